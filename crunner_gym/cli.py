@@ -1,0 +1,62 @@
+"""The ``crunner`` command line: one subcommand per experiment.
+
+Each subcommand lives in a module exposing ``add_arguments(parser)`` and
+``run(args) -> dict``; the dict is the experiment's figures. With ``--json``
+the command prints exactly one JSON object (the dict), otherwise a readable
+summary. Command modules keep heavy imports (torch, casadi) inside ``run``,
+so building the parser stays cheap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+import numpy as np
+
+# subcommand -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "model": ("crunner_gym.experiments.model", "write the MJCF the simulation uses"),
+    "hold": ("crunner_gym.experiments.hold", "stand under motor position hold and report what was measured"),
+    "bench": ("crunner_gym.experiments.bench", "benchmark raw mj_step of the full model"),
+}
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return obj.item()
+    return obj
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="crunner", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, (module, help_) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_, description=help_)
+        p.add_argument("--json", action="store_true", help="print one JSON object with the figures")
+        p.set_defaults(_module=module)
+        importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    result = _jsonable(importlib.import_module(args._module).run(args))
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key}: {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
