@@ -143,3 +143,21 @@ def write_atomic(text: str, path: str | Path) -> Path:
 def write_mjcf(p: RobotParams, path: str | Path) -> Path:
     """Write the MJCF the simulation uses (open it in MuJoCo's viewer)."""
     return write_atomic(build_mjcf(p), path)
+
+
+def build_sea_rig(stiffness: float, motor_inertia: float, link_inertia: float,
+                  damping: float = 0.0, timestep_s: float = 0.001, integrator: str = "Euler") -> str:
+    """One SEA (same tendon and motor elements as the robot) driving a link of known
+    inertia about a fixed axis, no gravity: the bench for checking eq. (3)-(4)."""
+    return f"""<mujoco model="sea_rig">
+  <option timestep="{timestep_s:.6g}" integrator="{integrator}" gravity="0 0 0"/>
+  <worldbody>
+    <body name="rotor_link"><joint name="rotor_link" type="hinge" axis="0 1 0" armature="{motor_inertia:.6g}"/>
+      <inertial pos="0 0 0" mass="0.001" diaginertia="1e-9 1e-9 1e-9"/></body>
+    <body name="link"><joint name="link" type="hinge" axis="0 1 0"/>
+      <inertial pos="0 0 0" mass="1" diaginertia="{link_inertia:.6g} {link_inertia:.6g} {link_inertia:.6g}"/></body>
+  </worldbody>
+  <tendon>{sea_tendon("link", "rotor_link", stiffness, damping)}</tendon>
+  <actuator>{motor("rotor_link", 400.0)}</actuator>
+</mujoco>
+"""

@@ -1,0 +1,65 @@
+"""Configuration errors name the offending key."""
+
+import copy
+
+import pytest
+
+from crunner_gym.config import ConfigError, from_mapping, load_yaml
+from crunner_gym.robot.params import DEFAULT_ROBOT_YAML, RobotParams, load_robot
+
+
+@pytest.fixture()
+def raw():
+    return load_yaml(DEFAULT_ROBOT_YAML)
+
+
+def _load(mapping):
+    return from_mapping(RobotParams, mapping, "robot")
+
+
+def test_default_loads():
+    p = load_robot()
+    assert p.actuators.stiffness_Nm_per_rad.as_tuple() == (451.0, 560.0, 423.0)
+    assert p.actuators.motor_inertia_kgm2 == 1.62
+    assert p.actuators.motor_torque_max_Nm == 400.0
+    assert p.actuators.motor_speed_max_rad_s == 5.2
+    assert p.actuators.link_torque_max_Nm == 200.0
+
+
+@pytest.mark.parametrize("path,value,message", [
+    (("trunk", "mass_kg"), -1.0, "robot.trunk.mass_kg: must be > 0"),
+    (("actuators", "stiffness_Nm_per_rad", "knee"), -560.0, "robot.actuators.stiffness_Nm_per_rad.knee: must be > 0"),
+    (("thigh", "inertia_kgm2"), 0.0, "robot.thigh.inertia_kgm2: must be > 0"),
+    (("actuators", "damper_Nms_per_rad", "hip"), -1.0, "robot.actuators.damper_Nms_per_rad.hip: must be >= 0"),
+    (("shank", "length_m"), "long", "robot.shank.length_m: expected a number"),
+    (("foot", "friction"), float("nan"), "robot.foot.friction: must be finite"),
+    (("simulation", "integrator"), "Verlet", "robot.simulation: integrator must be"),
+    (("joint_limits_rad", "knee"), {"lower": 1.0, "upper": 0.0}, "robot.joint_limits_rad.knee: lower (1.0) must be < upper"),
+])
+def test_impossible_values(raw, path, value, message):
+    bad = copy.deepcopy(raw)
+    node = bad
+    for k in path[:-1]:
+        node = node[k]
+    node[path[-1]] = value
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        _load(bad)
+
+
+def test_missing_key(raw):
+    del raw["shank"]["mass_kg"]
+    with pytest.raises(ConfigError, match=r"robot\.shank\.mass_kg: missing key"):
+        _load(raw)
+
+
+def test_unknown_key(raw):
+    raw["actuators"]["gear_ratio"] = 100
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) robot\.actuators\.gear_ratio"):
+        _load(raw)
+
+
+def test_bad_yaml(tmp_path):
+    f = tmp_path / "robot.yaml"
+    f.write_text("trunk: [unclosed\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_robot(f)
