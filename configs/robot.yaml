@@ -14,6 +14,11 @@ actuators:
   damper_Nms_per_rad: {hip: 0.0, knee: 0.0, ankle: 0.0}  # parallel damper, ref. [19]; off as on the robot
   rotor_mass_kg: 0.001              # [numerical] rotor body needs a mass; inertia is the armature B
 
+electrical:                         # [estimate] ../shared/ROBOT-ESTIMATE.md, "Electric power"
+  motor_constant_Nm_per_sqrtW: 8.77 # k_m^2 = stall torque / no-load speed = 400 / 5.2 = 76.9 N^2 m^2 / W
+  electronics_power_W: 0.0          # unknown; the paper excludes sensing and computation
+  regeneration: false               # a shared DC bus, but no energy returned to the supply
+
 trunk:
   mass_kg: 43.6                     # [fit] includes hip drives and electronics
   com_above_hip_m: 0.25             # [fit]

@@ -129,8 +129,18 @@ class Simulation:
 
 
 @dataclass(frozen=True)
+class Electrical:
+    """Motor electrics for the electric cost of transport (ROBOT-ESTIMATE.md)."""
+
+    motor_constant_Nm_per_sqrtW: float = positive()   # k_m, link-side referred: copper loss = tau_m^2 / k_m^2
+    electronics_power_W: float = nonnegative()        # constant power of the drives' electronics
+    regeneration: bool                                 # True: the supply takes back negative bus power
+
+
+@dataclass(frozen=True)
 class RobotParams:
     actuators: Actuators
+    electrical: Electrical
     trunk: Trunk
     thigh: Segment
     shank: Segment
