@@ -25,8 +25,10 @@ ROTOR_JOINTS = tuple(f"rotor_{name}" for name in LINK_JOINTS)
 FOOT_GEOMS = tuple(f"foot_{s}" for s in SIDES)
 SOLE_SITES = tuple(f"sole_{s}" for s in SIDES)
 
-# collision groups: floor <-> feet and floor <-> other links; robot parts never collide with each other
-_FLOOR = 'contype="1" conaffinity="2"'
+# collision groups: static ground (floor, fixed terrain) and movable terrain touch feet and links;
+# movable terrain also touches the ground; robot parts never collide with each other
+GROUND = 'contype="9" conaffinity="2"'
+MOVABLE_TERRAIN = 'contype="1" conaffinity="10"'
 _FOOT = 'contype="2" conaffinity="1"'
 _LINK = 'contype="4" conaffinity="1"'
 
@@ -86,8 +88,9 @@ def _leg(side: str, y: float, p: RobotParams) -> str:
     return _rotor(f"rotor_hip_{side}", f"0 {y:.6g} 0", p) + thigh
 
 
-def build_mjcf(p: RobotParams) -> str:
-    """The MJCF text of the C-Runner on a flat floor."""
+def build_mjcf(p: RobotParams, terrain_xml: str = "") -> str:
+    """The MJCF text of the C-Runner on a flat floor, plus optional terrain bodies
+    (``terrain_xml``, world-body children, see :mod:`crunner_gym.terrain`)."""
     a, tr, sim = p.actuators, p.trunk, p.simulation
     half = 0.5 * sim.leg_spacing_m
     legs = _leg("r", -half, p) + _leg("l", half, p)
@@ -107,7 +110,7 @@ def build_mjcf(p: RobotParams) -> str:
   </asset>
   <worldbody>
     <light name="sun" pos="0 -2 4" dir="0 0.5 -1" directional="true" castshadow="false"/>
-    <geom name="floor" type="plane" size="100 2 0.1" material="grid" {_FLOOR} friction="1 0.005 0.0001"/>
+    <geom name="floor" type="plane" size="100 2 0.1" material="grid" {GROUND} friction="1 0.005 0.0001"/>
     <body name="trunk" pos="0 0 0">
       <joint name="base_x" type="slide" axis="1 0 0"/>
       <joint name="base_z" type="slide" axis="0 0 1"/>
@@ -118,6 +121,7 @@ def build_mjcf(p: RobotParams) -> str:
       <camera name="side" mode="trackcom" pos="0 -3.2 0.4" xyaxes="1 0 0 0 0 1"/>
       {legs}
     </body>
+    {terrain_xml}
   </worldbody>
   <tendon>{tendons}</tendon>
   <actuator>{motors}</actuator>

@@ -48,9 +48,9 @@ class LimitCounts:
 class CRunnerSim:
     """MuJoCo plant of the C-Runner SEA biped."""
 
-    def __init__(self, params: RobotParams | None = None):
+    def __init__(self, params: RobotParams | None = None, terrain_xml: str = ""):
         self.params = params if params is not None else load_robot()
-        self.xml = build_mjcf(self.params)
+        self.xml = build_mjcf(self.params, terrain_xml)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -64,6 +64,9 @@ class CRunnerSim:
         self.link_dof = np.concatenate([self.base_dof, self.joint_dof])   # y of eq. (1)
         self.trunk_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "trunk")
         self.foot_geom = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in FOOT_GEOMS])
+        robot_geom = m.body_rootid[m.geom_bodyid] == self.trunk_body
+        robot_geom[self.foot_geom] = False
+        self._body_geom = np.flatnonzero(robot_geom)   # robot geoms other than the feet
         self.sole_site = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in SOLE_SITES])
         a = self.params.actuators
         self.stiffness = np.tile(a.stiffness_Nm_per_rad.as_tuple(), 2)           # K [N m/rad]
@@ -212,10 +215,9 @@ class CRunnerSim:
         return np.array([bool(np.any((con.geom1 == g) | (con.geom2 == g))) for g in self.foot_geom])
 
     def non_foot_contact(self) -> bool:
-        """Any robot part other than a foot touching the floor (a fall)."""
+        """Any robot part other than a foot touching the floor or terrain (a fall)."""
         con = self.data.contact[: self.data.ncon]
-        feet = np.isin(con.geom1, self.foot_geom) | np.isin(con.geom2, self.foot_geom)
-        return bool(np.any(~feet))
+        return bool(np.any(np.isin(con.geom1, self._body_geom) | np.isin(con.geom2, self._body_geom)))
 
     def motor_power(self) -> np.ndarray:
         """Motor mechanical power theta_dot * tau_m [W] per joint."""
