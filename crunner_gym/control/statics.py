@@ -38,3 +38,17 @@ def static_torques(model: pin.Model, data: pin.Data, y: np.ndarray,
             W[side] = sol[k:k + 3]
             k += 3
     return sol[:6], W
+
+
+def preload_standing(sim, hip_height_m: float = 0.80, pitch: float = 0.1,
+                     feet_x: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Put ``sim`` (a CRunnerSim) at rest in a double-support posture with the springs
+    preloaded to its static torques (theta = q + K^-1 tau). Returns (q, tau_static)."""
+    from crunner_gym.robot.pinocchio_model import build_link_model
+    from crunner_gym.robot.posture import double_support_pose
+
+    base, q = double_support_pose(sim, feet_x=feet_x, hip_height_m=hip_height_m, pitch=pitch)
+    model = build_link_model(sim.params)
+    tau, _ = static_torques(model, model.createData(), np.concatenate([base, q]))
+    sim.set_state(base, q, theta=q + tau / sim.stiffness)
+    return q, tau

@@ -30,6 +30,14 @@ from crunner_gym.robot.mjcf import (BASE_JOINTS, FOOT_GEOMS, LINK_JOINTS, ROTOR_
 from crunner_gym.robot.params import JOINTS, RobotParams, load_robot
 
 
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """An evenly strided index array as a slice; other arrays unchanged."""
+    step = np.diff(idx)
+    if len(idx) > 1 and np.all(step == step[0]) and step[0] > 0:
+        return slice(int(idx[0]), int(idx[-1]) + 1, int(step[0]))
+    return idx
+
+
 @dataclass
 class LimitCounts:
     """Control ticks at which an actuator limit was met (eq. (7), link torque)."""
@@ -73,6 +81,11 @@ class CRunnerSim:
         self.damping = np.tile(a.damper_Nms_per_rad.as_tuple(), 2)               # [N m s/rad]
         self.motor_inertia = np.full(6, a.motor_inertia_kgm2)                    # B [kg m^2]
         self.total_mass_kg = float(np.sum(m.body_mass))
+        self._torque_max, self._speed_max = a.motor_torque_max_Nm, a.motor_speed_max_rad_s
+        self._deflection_max = a.link_torque_max_Nm / self.stiffness   # [rad]
+        # strided index sets become slices (views, no copies) in the per-tick drive
+        self._rotor_v, self._rotor_p, self._joint_p = (_as_slice(i) for i in (self.rotor_dof, self.rotor_qpos,
+                                                                               self.joint_qpos))
         self.limit_counts = LimitCounts()
         self.motor_torque_applied = np.zeros(6)                                  # tau_m [N m]
         self._f6 = np.zeros(6)
@@ -100,24 +113,25 @@ class CRunnerSim:
     # ---- stepping ------------------------------------------------------------------------
     def drive(self, tau_m_cmd: np.ndarray) -> np.ndarray:
         """Motor drive: torque saturation and speed limiter; counts limit ticks. Returns tau_m."""
-        a = self.params.actuators
-        tau_m_cmd = np.asarray(tau_m_cmd, dtype=float)
-        if tau_m_cmd.shape != (6,) or not np.all(np.isfinite(tau_m_cmd)):
+        cmd = np.asarray(tau_m_cmd, dtype=float)
+        if cmd.shape != (6,) or not np.isfinite(cmd).all():
             raise ValueError(f"motor torque must be 6 finite numbers, got {tau_m_cmd!r}")
-        tau_m = np.clip(tau_m_cmd, -a.motor_torque_max_Nm, a.motor_torque_max_Nm)
-        dtheta = self.dtheta()
-        too_fast = np.abs(dtheta) >= a.motor_speed_max_rad_s
-        tau_m = np.where(too_fast & (tau_m * dtheta > 0.0), 0.0, tau_m)
-        pj = self.limit_counts.per_joint
-        sat = tau_m_cmd != np.clip(tau_m_cmd, -a.motor_torque_max_Nm, a.motor_torque_max_Nm)
-        over_speed = np.abs(dtheta) > a.motor_speed_max_rad_s
-        over_link = np.abs(self.spring_torque()) > a.link_torque_max_Nm
-        pj["motor_torque"] += sat
-        pj["motor_speed"] += over_speed
-        pj["link_torque"] += over_link
-        self.limit_counts.motor_torque += int(sat.any())
-        self.limit_counts.motor_speed += int(over_speed.any())
-        self.limit_counts.link_torque += int(over_link.any())
+        tau_m = np.clip(cmd, -self._torque_max, self._torque_max)
+        d, counts = self.data, self.limit_counts
+        dtheta = d.qvel[self._rotor_v]
+        over_speed = np.abs(dtheta) > self._speed_max
+        over_link = np.abs(d.qpos[self._rotor_p] - d.qpos[self._joint_p]) > self._deflection_max
+        sat = tau_m != cmd
+        if over_speed.any():
+            tau_m[over_speed & (tau_m * dtheta > 0.0)] = 0.0    # the drive cannot push faster
+            counts.motor_speed += 1
+            counts.per_joint["motor_speed"] += over_speed
+        if sat.any():
+            counts.motor_torque += 1
+            counts.per_joint["motor_torque"] += sat
+        if over_link.any():
+            counts.link_torque += 1
+            counts.per_joint["link_torque"] += over_link
         return tau_m
 
     def step(self, tau_m_cmd: np.ndarray, n_substeps: int = 1) -> None:
