@@ -1,0 +1,81 @@
+"""SEA motor position cascade, eq. (30)-(31).
+
+A desired link torque tau_d becomes a desired motor position through the
+spring, eq. (31):
+
+    theta_d = K^-1 tau_d + q,        dtheta_d = K^-1 dtau_d + dq,
+
+which an outer position loop and an inner PI velocity loop track, eq. (30):
+
+    dtheta_c = K_P (theta_d - theta) + dtheta_d                  (velocity command)
+    tau_m    = K_V,P (dtheta_c - dtheta) + K_V,I int (dtheta_c - dtheta) dt
+               + B ddtheta_d + tau_d.
+
+Saturations (eq. (7)): the velocity command is clipped to +-dtheta_max and the
+motor torque to +-tau_m,max; the integrator stops while the torque is clipped
+in the direction it would grow (conditional integration, no wind-up).
+
+With the link held and no derivative feedforward, the torque error obeys
+B e'' + K_V,P e' + (K_V,P K_P + K_V,I + K) e + K_V,I K_P int e dt = 0 (e = theta_d - theta,
+tau_d - tau = K e), so the
+paper's gains (K_P = 66.83 1/s, K_V,P = 95.31 N m s/rad, B = 1.62 kg m^2) give
+a torque loop of about 10 Hz with damping ratio ~0.45.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crunner_gym.control.params import SeaGains
+
+
+class SeaCascade:
+    """Eq. (30)-(31) for n joints at a fixed control period ``dt_s``.
+
+    ``stiffness`` K [N m/rad] and ``motor_inertia`` B [kg m^2] are per joint;
+    ``torque_max_Nm`` and ``speed_max_rad_s`` the drive limits of eq. (7).
+    The only state is the velocity-loop integral; :meth:`reset` clears it.
+    """
+
+    def __init__(self, gains: SeaGains, stiffness: np.ndarray, motor_inertia: np.ndarray,
+                 torque_max_Nm: float, speed_max_rad_s: float, dt_s: float):
+        self.gains = gains
+        self.K = np.asarray(stiffness, dtype=float)
+        self.B = np.asarray(motor_inertia, dtype=float)
+        if self.K.shape != self.B.shape or self.K.ndim != 1 or np.any(self.K <= 0) or np.any(self.B <= 0):
+            raise ValueError("stiffness and motor_inertia must be positive vectors of one length")
+        for name, v in (("torque_max_Nm", torque_max_Nm), ("speed_max_rad_s", speed_max_rad_s), ("dt_s", dt_s)):
+            if not (np.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        self.torque_max = float(torque_max_Nm)
+        self.speed_max = float(speed_max_rad_s)
+        self.dt = float(dt_s)
+        self.integral = np.zeros_like(self.K)    # int (dtheta_c - dtheta) dt [rad]
+        self.velocity_command = np.zeros_like(self.K)   # last dtheta_c [rad/s], for logging
+
+    def reset(self) -> None:
+        self.integral[:] = 0.0
+
+    def compute(self, tau_d: np.ndarray, q: np.ndarray, dq: np.ndarray, theta: np.ndarray,
+                dtheta: np.ndarray, dtau_d: np.ndarray | None = None,
+                ddtau_d: np.ndarray | None = None) -> np.ndarray:
+        """Motor torque tau_m [N m] for the desired link torque ``tau_d`` [N m].
+
+        ``dtau_d``, ``ddtau_d`` [N m/s, N m/s^2] are the desired torque's derivatives
+        if the caller knows them (default 0); the link acceleration is not measured and
+        taken as 0 in ddtheta_d.
+        """
+        g = self.gains
+        Kinv = 1.0 / self.K
+        theta_d = Kinv * tau_d + q                                   # eq. (31)
+        dtheta_d = dq if dtau_d is None else Kinv * dtau_d + dq
+        ddtheta_d = 0.0 if ddtau_d is None else Kinv * ddtau_d
+        v_c = np.clip(g.K_P * (theta_d - theta) + dtheta_d, -self.speed_max, self.speed_max)
+        e_v = v_c - dtheta
+        tau_m = g.K_VP * e_v + g.K_VI * self.integral + self.B * ddtheta_d + tau_d
+        clipped = np.clip(tau_m, -self.torque_max, self.torque_max)
+        # conditional integration: freeze where the torque is clipped and the error pushes further out
+        grow = (clipped == tau_m) | (np.sign(e_v) != np.sign(tau_m))
+        self.integral += np.where(grow, e_v * self.dt, 0.0)
+        self.velocity_command[:] = v_c
+        return clipped
