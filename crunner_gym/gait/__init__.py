@@ -1,0 +1,1 @@
+"""Online gait: primitive blending, the pattern generator and the walking controller."""
