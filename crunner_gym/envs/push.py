@@ -1,0 +1,87 @@
+"""Horizontal pushes on the base, applied through MuJoCo's ``xfrc_applied``.
+
+A push is a constant horizontal force on the trunk's centre of mass for a
+duration, starting at a given time or at a given gait phase of a given step.
+Its impulse is force x duration [N s]; positive pushes point forward (+x).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Push:
+    force_N: float            # horizontal, + forward
+    duration_s: float
+    start_s: float            # simulated time the push begins
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.force_N):
+            raise ValueError(f"push force_N must be finite, got {self.force_N}")
+        if not (np.isfinite(self.duration_s) and self.duration_s > 0.0):
+            raise ValueError(f"push duration_s must be > 0, got {self.duration_s}")
+        if not (np.isfinite(self.start_s) and self.start_s >= 0.0):
+            raise ValueError(f"push start_s must be >= 0, got {self.start_s}")
+
+    @classmethod
+    def from_impulse(cls, impulse_Ns: float, duration_s: float, start_s: float) -> "Push":
+        return cls(impulse_Ns / duration_s, duration_s, start_s)
+
+    @property
+    def impulse_Ns(self) -> float:
+        return self.force_N * self.duration_s
+
+    def force_at(self, t_s: float) -> float:
+        return self.force_N if self.start_s <= t_s < self.start_s + self.duration_s else 0.0
+
+
+@dataclass(frozen=True)
+class RandomPushes:
+    """Random pushes: one every ``interval_s`` on average (exponential gaps), impulse
+    uniform in +-[impulse_min_Ns, impulse_max_Ns], fixed duration."""
+
+    interval_s: float = 3.0
+    impulse_min_Ns: float = 5.0
+    impulse_max_Ns: float = 20.0
+    duration_s: float = 0.1
+    start_after_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not (self.interval_s > 0 and self.duration_s > 0 and self.start_after_s >= 0):
+            raise ValueError("random pushes need interval_s > 0, duration_s > 0, start_after_s >= 0")
+        if not 0.0 <= self.impulse_min_Ns <= self.impulse_max_Ns:
+            raise ValueError("random pushes need 0 <= impulse_min_Ns <= impulse_max_Ns")
+
+    def sample(self, rng: np.random.Generator, horizon_s: float) -> list[Push]:
+        pushes, t = [], self.start_after_s
+        while True:
+            t += rng.exponential(self.interval_s)
+            if t >= horizon_s:
+                return pushes
+            impulse = rng.uniform(self.impulse_min_Ns, self.impulse_max_Ns) * rng.choice((-1.0, 1.0))
+            pushes.append(Push.from_impulse(impulse, self.duration_s, t))
+            t += self.duration_s
+
+
+class PushSchedule:
+    """The pushes of one episode; writes the current force into ``xfrc_applied``."""
+
+    def __init__(self, body_id: int, pushes: list[Push] | tuple[Push, ...] = ()):
+        self.body_id = body_id
+        self.pushes = sorted(pushes, key=lambda p: p.start_s)
+
+    def add(self, push: Push) -> None:
+        self.pushes = sorted([*self.pushes, push], key=lambda p: p.start_s)
+
+    def force_at(self, t_s: float) -> float:
+        return float(sum(p.force_at(t_s) for p in self.pushes))
+
+    def apply(self, data, t_s: float) -> float:
+        """Set the trunk's external force for time ``t_s``; returns it [N]."""
+        f = self.force_at(t_s)
+        data.xfrc_applied[self.body_id, :] = 0.0
+        data.xfrc_applied[self.body_id, 0] = f
+        return f

@@ -1,0 +1,51 @@
+import numpy as np
+import pytest
+
+from crunner_gym.envs.push import Push, PushSchedule, RandomPushes
+from crunner_gym.envs.randomize import Randomization
+from crunner_gym.robot.params import load_robot
+from crunner_gym.robot.sim import CRunnerSim
+
+
+def test_push_impulse_and_timing():
+    p = Push.from_impulse(12.0, 0.1, start_s=1.0)
+    assert p.force_N == pytest.approx(120.0) and p.impulse_Ns == pytest.approx(12.0)
+    assert p.force_at(0.99) == 0.0 and p.force_at(1.0) == 120.0 and p.force_at(1.1) == 0.0
+    with pytest.raises(ValueError, match="duration_s must be > 0"):
+        Push(10.0, 0.0, 1.0)
+    with pytest.raises(ValueError, match="force_N must be finite"):
+        Push(float("nan"), 0.1, 1.0)
+
+
+def test_schedule_drives_the_base_and_the_impulse_shows_in_momentum():
+    sim = CRunnerSim()
+    sim.set_state(np.array([0.0, 30.0, 0.0]), np.zeros(6))   # in the air: momentum changes only by the push
+    sched = PushSchedule(sim.trunk_body, [Push.from_impulse(10.0, 0.05, start_s=0.01)])
+    v0 = sim.com_velocity()[0]
+    for _ in range(100):
+        sched.apply(sim.data, sim.time)
+        sim.step(np.zeros(6))
+    assert sim.total_mass_kg * (sim.com_velocity()[0] - v0) == pytest.approx(10.0, rel=0.02)
+
+
+def test_random_pushes_are_seeded_and_bounded():
+    rp = RandomPushes(interval_s=1.0, impulse_min_Ns=5.0, impulse_max_Ns=15.0)
+    a = rp.sample(np.random.default_rng(3), 30.0)
+    b = rp.sample(np.random.default_rng(3), 30.0)
+    assert a == b and len(a) > 5
+    assert all(5.0 <= abs(p.impulse_Ns) <= 15.0 + 1e-9 and p.start_s >= 2.0 for p in a)
+
+
+def test_randomization_changes_what_it_says_and_is_seeded():
+    p = load_robot()
+    r = Randomization(mass_spread=0.1, stiffness_spread=0.2, motor_inertia_spread=0.1, friction_range=(0.5, 0.9))
+    a, b = r.apply(p, np.random.default_rng(1)), r.apply(p, np.random.default_rng(1))
+    assert a == b and a != p
+    assert abs(a.trunk.mass_kg / p.trunk.mass_kg - 1) <= 0.1
+    assert abs(a.actuators.stiffness_Nm_per_rad.knee / 560.0 - 1) <= 0.2
+    assert 0.5 <= a.foot.friction <= 0.9
+    sim = CRunnerSim(a)   # the plant rebuilds from the new parameters
+    assert sim.stiffness[1] == a.actuators.stiffness_Nm_per_rad.knee
+    assert not Randomization().enabled and Randomization().apply(p, np.random.default_rng(0)) == p
+    with pytest.raises(ValueError, match="mass_spread"):
+        Randomization(mass_spread=1.5)
