@@ -13,10 +13,9 @@ pitch only, as on the boom.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
+from crunner_gym.io import write_text_atomic
 from crunner_gym.robot.params import JOINTS, SIDES, RobotParams
 
 BASE_JOINTS = ("base_x", "base_z", "base_pitch")
@@ -129,24 +128,9 @@ def build_mjcf(p: RobotParams, terrain_xml: str = "") -> str:
 """
 
 
-def write_atomic(text: str, path: str | Path) -> Path:
-    """Write ``text`` to ``path`` atomically (temp file in the same folder, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-    return path
-
-
 def write_mjcf(p: RobotParams, path: str | Path) -> Path:
     """Write the MJCF the simulation uses (open it in MuJoCo's viewer)."""
-    return write_atomic(build_mjcf(p), path)
+    return write_text_atomic(build_mjcf(p), path)
 
 
 def build_sea_rig(stiffness: float, motor_inertia: float, link_inertia: float,
