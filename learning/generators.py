@@ -1,0 +1,293 @@
+"""Learned primitive generators: step length k -> primitive parameters (paper sec. IV, ref. [4]).
+
+Three models behind one interface (:class:`Generator`): ``interp`` (linear
+interpolation between library neighbours, the baseline), ``gp`` (a Gaussian
+process, scikit-learn) and ``nn`` (a small MLP, torch). Each works on the
+primitives' free parameters, standardized and compressed by PCA (the
+parameters of neighbouring step lengths are strongly correlated, so a few
+components carry almost all the variance; ``n_components`` is stored with the
+model and its explained variance reported).
+
+Save/load: a folder with ``meta.json`` (kind, version, ranges, sizes),
+``arrays.npz`` (normalization, PCA basis, training data; read with
+``allow_pickle=False``) and, for ``nn``, ``weights.pt`` (a torch state dict,
+loaded with ``weights_only=True``). No pickled objects. A step length outside
+the training range raises :class:`OutOfRangeError`.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from abc import ABC, abstractmethod
+from pathlib import Path
+
+import numpy as np
+
+from crunner_gym.io import atomic_write, write_text_atomic
+
+FORMAT_VERSION = 1
+KINDS = ("interp", "gp", "nn")
+
+
+class OutOfRangeError(ValueError):
+    """A step length outside the range the generator was trained on."""
+
+
+class CorruptModelError(ValueError):
+    """A saved generator folder is missing files or has inconsistent contents."""
+
+
+class _Pca:
+    """Standardization + PCA of the parameter vectors (numpy SVD)."""
+
+    def __init__(self, mean: np.ndarray, scale: np.ndarray, basis: np.ndarray):
+        self.mean, self.scale, self.basis = mean, scale, basis     # basis: (n_components, n_params)
+
+    @classmethod
+    def fit(cls, P: np.ndarray, n_components: int) -> tuple["_Pca", float]:
+        mean = P.mean(axis=0)
+        scale = P.std(axis=0)
+        scale = np.where(scale > 1e-12, scale, 1.0)
+        Z = (P - mean) / scale
+        _, s, vt = np.linalg.svd(Z, full_matrices=False)
+        n = min(n_components, len(s))
+        explained = float(np.sum(s[:n] ** 2) / max(np.sum(s ** 2), 1e-300))
+        return cls(mean, scale, vt[:n]), explained
+
+    def encode(self, P: np.ndarray) -> np.ndarray:
+        return ((P - self.mean) / self.scale) @ self.basis.T
+
+    def decode(self, C: np.ndarray) -> np.ndarray:
+        return (C @ self.basis) * self.scale + self.mean
+
+
+class Generator(ABC):
+    """k [m] -> primitive parameter vector."""
+
+    kind: str
+
+    def __init__(self, n_components: int = 6, seed: int = 0):
+        if n_components < 1:
+            raise ValueError(f"n_components must be >= 1, got {n_components}")
+        self.n_components, self.seed = n_components, seed
+        self.k_train: np.ndarray | None = None
+        self.P_train: np.ndarray | None = None
+        self.explained_variance = float("nan")
+        self._pca: _Pca | None = None
+
+    # ---- interface -----------------------------------------------------------------------
+    def fit(self, k_m: np.ndarray, P: np.ndarray) -> "Generator":
+        k_m, P = np.asarray(k_m, float).ravel(), np.asarray(P, float)
+        if P.ndim != 2 or len(P) != len(k_m) or len(k_m) < 2:
+            raise ValueError(f"fit needs k (n,) and P (n, p) with n >= 2, got {k_m.shape}, {P.shape}")
+        if not (np.all(np.isfinite(k_m)) and np.all(np.isfinite(P))):
+            raise ValueError("fit data must be finite")
+        order = np.argsort(k_m)
+        self.k_train, self.P_train = k_m[order], P[order]
+        self._pca, self.explained_variance = _Pca.fit(self.P_train, self.n_components)
+        self._fit(self.k_train, self._pca.encode(self.P_train))
+        return self
+
+    def predict(self, k_m) -> np.ndarray:
+        """Parameters for step length(s) ``k_m`` [m]: shape (p,) for a scalar, else (n, p)."""
+        if self._pca is None:
+            raise RuntimeError(f"{self.kind} generator is not fitted")
+        k = np.atleast_1d(np.asarray(k_m, float))
+        lo, hi = self.k_range
+        tol = 1e-9 * max(1.0, hi - lo)
+        if not np.all(np.isfinite(k)) or np.any(k < lo - tol) or np.any(k > hi + tol):
+            raise OutOfRangeError(f"step length {k_m} m outside the trained range [{lo:.4f}, {hi:.4f}] m")
+        P = self._pca.decode(self._predict(np.clip(k, lo, hi)))
+        return P[0] if np.ndim(k_m) == 0 else P
+
+    @property
+    def k_range(self) -> tuple[float, float]:
+        return float(self.k_train[0]), float(self.k_train[-1])
+
+    def save(self, folder: str | Path) -> Path:
+        folder = Path(folder)
+        arrays = {"k_train": self.k_train, "P_train": self.P_train, "pca_mean": self._pca.mean,
+                  "pca_scale": self._pca.scale, "pca_basis": self._pca.basis, **self._extra_arrays()}
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        atomic_write(folder / "arrays.npz", lambda f: f.write(buf.getvalue()), binary=True)
+        self._save_extra(folder)
+        meta = {"kind": self.kind, "format_version": FORMAT_VERSION, "n_components": self.n_components,
+                "seed": self.seed, "k_range_m": list(self.k_range), "n_params": int(self.P_train.shape[1]),
+                "explained_variance": self.explained_variance, **self._extra_meta()}
+        write_text_atomic(json.dumps(meta, indent=1), folder / "meta.json")   # written last: marks a complete save
+        return folder
+
+    @staticmethod
+    def load(folder: str | Path) -> "Generator":
+        folder = Path(folder)
+        try:
+            meta = json.loads((folder / "meta.json").read_text())
+            with np.load(folder / "arrays.npz", allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except (OSError, ValueError, json.JSONDecodeError) as exc:
+            raise CorruptModelError(f"cannot read generator in {folder}: {exc}") from exc
+        if meta.get("format_version") != FORMAT_VERSION or meta.get("kind") not in KINDS:
+            raise CorruptModelError(f"{folder}: unknown kind/version {meta.get('kind')}/{meta.get('format_version')}")
+        gen = make_generator(meta["kind"], n_components=meta["n_components"], seed=meta["seed"])
+        try:
+            gen.k_train, gen.P_train = arrays["k_train"], arrays["P_train"]
+            gen._pca = _Pca(arrays["pca_mean"], arrays["pca_scale"], arrays["pca_basis"])
+        except KeyError as exc:
+            raise CorruptModelError(f"{folder}/arrays.npz lacks {exc}") from exc
+        if gen.P_train.shape[1] != meta["n_params"] or gen._pca.basis.shape[1] != meta["n_params"]:
+            raise CorruptModelError(f"{folder}: parameter sizes disagree with meta.json")
+        gen.explained_variance = meta["explained_variance"]
+        gen._load_extra(folder, meta, arrays)
+        return gen
+
+    def size_bytes(self, folder: str | Path) -> int:
+        return sum(f.stat().st_size for f in Path(folder).iterdir() if f.is_file())
+
+    # ---- per model -----------------------------------------------------------------------
+    @abstractmethod
+    def _fit(self, k: np.ndarray, C: np.ndarray) -> None: ...
+
+    @abstractmethod
+    def _predict(self, k: np.ndarray) -> np.ndarray: ...
+
+    def _extra_arrays(self) -> dict:
+        return {}
+
+    def _extra_meta(self) -> dict:
+        return {}
+
+    def _save_extra(self, folder: Path) -> None:
+        pass
+
+    def _load_extra(self, folder: Path, meta: dict, arrays: dict) -> None:
+        self._fit(self.k_train, self._pca.encode(self.P_train))
+
+
+class InterpGenerator(Generator):
+    """Linear interpolation between library neighbours (the baseline)."""
+
+    kind = "interp"
+
+    def _fit(self, k, C):
+        self._k, self._C = k, C
+
+    def _predict(self, k):
+        return np.stack([np.interp(k, self._k, c) for c in self._C.T], axis=1)
+
+
+class GpGenerator(Generator):
+    """Gaussian process per PCA component (shared kernel: constant x RBF + white noise)."""
+
+    kind = "gp"
+
+    def _fit(self, k, C, theta: np.ndarray | None = None):
+        from sklearn.gaussian_process import GaussianProcessRegressor
+        from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+        span = max(k[-1] - k[0], 1e-6)
+        kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(0.3 * span, (0.02 * span, 10 * span))
+                  + WhiteKernel(1e-8, (1e-12, 1e-5)))   # near-interpolating: the optima are noise-free
+        if theta is None:
+            self._gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=3,
+                                                random_state=self.seed)
+        else:   # reload: the fitted hyperparameters, no optimization -> the same posterior
+            self._gp = GaussianProcessRegressor(kernel.clone_with_theta(theta), normalize_y=True, optimizer=None)
+        self._gp.fit(k[:, None], C)
+
+    def _predict(self, k):
+        return np.asarray(self._gp.predict(k[:, None])).reshape(len(k), -1)
+
+    def _extra_arrays(self):
+        return {"gp_theta": self._gp.kernel_.theta}
+
+    def _load_extra(self, folder, meta, arrays):
+        if "gp_theta" not in arrays:
+            raise CorruptModelError(f"{folder}/arrays.npz lacks the GP hyperparameters")
+        self._fit(self.k_train, self._pca.encode(self.P_train), theta=arrays["gp_theta"])
+
+
+class NnGenerator(Generator):
+    """A tanh MLP 1 -> hidden -> hidden -> n_components, full-batch Adam then L-BFGS."""
+
+    kind = "nn"
+
+    def __init__(self, n_components: int = 6, seed: int = 0, hidden: int = 64, epochs: int = 3000):
+        super().__init__(n_components, seed)
+        self.hidden, self.epochs = hidden, epochs
+
+    def _net(self, n_out: int):
+        import torch
+
+        torch.manual_seed(self.seed)
+        return torch.nn.Sequential(torch.nn.Linear(1, self.hidden), torch.nn.Tanh(),
+                                   torch.nn.Linear(self.hidden, self.hidden), torch.nn.Tanh(),
+                                   torch.nn.Linear(self.hidden, n_out)).double()
+
+    def _scale_k(self, k):
+        lo, hi = self.k_range
+        return 2.0 * (k - lo) / max(hi - lo, 1e-12) - 1.0
+
+    def _fit(self, k, C):
+        import torch
+
+        self._c_scale = np.where(C.std(axis=0) > 1e-12, C.std(axis=0), 1.0)
+        x = torch.tensor(self._scale_k(k)[:, None])
+        y = torch.tensor(C / self._c_scale)
+        self._model = self._net(C.shape[1])
+        opt = torch.optim.Adam(self._model.parameters(), lr=3e-3)
+        for _ in range(self.epochs):
+            opt.zero_grad()
+            loss = torch.mean((self._model(x) - y) ** 2)
+            loss.backward()
+            opt.step()
+        lbfgs = torch.optim.LBFGS(self._model.parameters(), max_iter=500, tolerance_grad=1e-12,
+                                  tolerance_change=1e-15, line_search_fn="strong_wolfe")
+
+        def closure():
+            lbfgs.zero_grad()
+            loss = torch.mean((self._model(x) - y) ** 2)
+            loss.backward()
+            return loss
+
+        lbfgs.step(closure)
+
+    def _predict(self, k):
+        import torch
+
+        with torch.no_grad():
+            out = self._model(torch.tensor(self._scale_k(k)[:, None])).numpy()
+        return out * self._c_scale
+
+    def _extra_arrays(self):
+        return {"nn_c_scale": self._c_scale}
+
+    def _extra_meta(self):
+        return {"hidden": self.hidden, "epochs": self.epochs}
+
+    def _save_extra(self, folder):
+        import torch
+
+        buf = io.BytesIO()
+        torch.save(self._model.state_dict(), buf)
+        atomic_write(folder / "weights.pt", lambda f: f.write(buf.getvalue()), binary=True)
+
+    def _load_extra(self, folder, meta, arrays):
+        import torch
+
+        self.hidden, self.epochs = meta["hidden"], meta["epochs"]
+        try:
+            state = torch.load(folder / "weights.pt", weights_only=True)
+            self._c_scale = arrays["nn_c_scale"]
+            self._model = self._net(len(self._c_scale))
+            self._model.load_state_dict(state)
+        except (OSError, RuntimeError, KeyError) as exc:
+            raise CorruptModelError(f"cannot load NN weights from {folder}: {exc}") from exc
+
+
+def make_generator(kind: str, **kwargs) -> Generator:
+    classes = {"interp": InterpGenerator, "gp": GpGenerator, "nn": NnGenerator}
+    if kind not in classes:
+        raise ValueError(f"unknown generator kind {kind!r}; choose one of {KINDS}")
+    return classes[kind](**kwargs)
