@@ -1,0 +1,1 @@
+"""Offline optimization: cyclic walking primitives of the SEA biped (paper sec. IV)."""

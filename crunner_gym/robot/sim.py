@@ -209,6 +209,11 @@ class CRunnerSim:
     def foot_wrenches(self) -> np.ndarray:
         """Contact wrenches W_C = [f_x, f_z, tau_y] on the right and left foot, shape (2, 3)."""
         m, d = self.model, self.data
+        # after mj_step1 the contacts are the new state's but efc_force is still the last
+        # solve's (for the old contact set): recompute the constraint forces of this state
+        mujoco.mj_fwdActuation(m, d)
+        mujoco.mj_fwdAcceleration(m, d)
+        mujoco.mj_fwdConstraint(m, d)
         W = np.zeros((2, 3))
         for i in range(d.ncon):
             c = d.contact[i]
