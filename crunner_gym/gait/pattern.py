@@ -1,0 +1,139 @@
+"""Pattern generator: a continuous walking reference from step primitives (paper sec. III-V).
+
+A step primitive is sampled in its own frame: the stance sole point at the
+origin, the stance leg first in q, the step starting at lift-off (single
+support [0, t_ssp)) and ending with the double support [t_ssp, T). The
+generator places each step in the world (x offset of the stance foot),
+mirrors the legs when the left foot stands, and sequences steps from the
+step tasks k that the planner hands it. A change of step length is a blend
+of eq. (14) over the single support of the new step, from the primitive of
+the previous length (whose start is the mirrored end of the last step) to
+the primitive of the new one, so the reference stays C2.
+
+Where the swing foot actually lands (the planner's proposal, the
+swing-foot adjustment of eq. (17), an RL residual, a push) can differ from
+the primitive's k; the next step is anchored at the foot's measured
+position, and the anchor moves there smoothly with the same blend weight,
+so the reference has no jump.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from crunner_gym.gait.blend import BlendWeight, blend
+
+RIGHT, LEFT = 0, 1
+
+
+@dataclass(frozen=True)
+class StepSample:
+    """A primitive at one instant, in its own frame (stance leg first)."""
+
+    y: np.ndarray          # (9,) [x, z, pitch, q_stance(3), q_swing(3)] [m, m, rad, rad]
+    dy: np.ndarray
+    ddy: np.ndarray
+    wrenches: np.ndarray   # (2, 3) planned wrenches [stance, swing] [N, N, N m]
+
+
+class StepPrimitive(Protocol):
+    step_length_m: float
+    t_ssp_s: float
+    duration_s: float
+
+    def sample(self, t_s: float) -> StepSample: ...
+
+
+def mirror(v: np.ndarray) -> np.ndarray:
+    """Swap the leg blocks of a 9-vector y (or of a (2, n) per-foot array)."""
+    v = np.asarray(v)
+    if v.shape == (9,):
+        return np.concatenate([v[:3], v[6:9], v[3:6]])
+    return v[::-1].copy()
+
+
+@dataclass(frozen=True)
+class WalkReference:
+    """The generator's output at one instant, in the world frame (right leg first)."""
+
+    y: np.ndarray
+    dy: np.ndarray
+    ddy: np.ndarray
+    wrenches: np.ndarray          # (2, 3) right, left
+    balancing: tuple[bool, bool]  # right, left: in contact (balancing mode) or swinging
+    stance: int                   # RIGHT or LEFT
+    phase: float                  # time within the step / step duration, [0, 1)
+    step_index: int
+
+
+class PatternGenerator:
+    """Sequences step primitives into a world-frame reference; :meth:`sample` per tick."""
+
+    def __init__(self, primitive_for):
+        """``primitive_for(k_m)`` returns the StepPrimitive of step length k (library or learned)."""
+        self.primitive_for = primitive_for
+        self._step = None
+
+    def start(self, t_s: float, k_m: float, stance: int, stance_x_m: float) -> None:
+        """Begin walking at time ``t_s`` with a step of length ``k_m`` (the previous one too)."""
+        self.step_index = 0
+        self._begin(t_s, self.primitive_for(k_m), self.primitive_for(k_m), stance, stance_x_m, stance_x_m)
+        self._next_k = k_m
+
+    def request(self, k_m: float) -> None:
+        """The step task for the next step (the planner's output, at touchdown)."""
+        if not np.isfinite(k_m):
+            raise ValueError(f"step length must be finite, got {k_m}")
+        self._next_k = float(k_m)
+
+    @property
+    def current_k(self) -> float:
+        return self._new.step_length_m
+
+    @property
+    def next_k(self) -> float:
+        return self._next_k
+
+    def _begin(self, t_s, old, new, stance, anchor_from, anchor_to) -> None:
+        if old.duration_s != new.duration_s or old.t_ssp_s != new.t_ssp_s:
+            raise ValueError("blended primitives must share their timing")
+        self._t0, self._old, self._new, self.stance = t_s, old, new, stance
+        self._anchor_from, self._anchor_to = anchor_from, anchor_to
+        self._beta = BlendWeight(0.0, new.t_ssp_s)
+
+    def advance(self, t_s: float, touchdown_x_m: float | None = None) -> bool:
+        """Start the next step if the current one is over at ``t_s``. ``touchdown_x_m``:
+        the measured sole x of the foot that becomes the stance foot (default: planned).
+        Returns True when a new step began."""
+        if t_s < self._t0 + self._new.duration_s - 1e-9:
+            return False
+        planned = self._anchor_to + self._new.step_length_m
+        landed = planned if touchdown_x_m is None else float(touchdown_x_m)
+        self.step_index += 1
+        self._begin(self._t0 + self._new.duration_s, self._new, self.primitive_for(self._next_k),
+                    1 - self.stance, planned, landed)
+        return True
+
+    def sample(self, t_s: float) -> WalkReference:
+        tau = min(max(t_s - self._t0, 0.0), self._new.duration_s)
+        b = self._beta(tau)
+        a, n = self._old.sample(tau), self._new.sample(tau)
+        if self._old is self._new:
+            y, dy, ddy, W = n.y.copy(), n.dy.copy(), n.ddy.copy(), n.wrenches.copy()
+        else:
+            y, dy, ddy = blend(b, (a.y, a.dy, a.ddy), (n.y, n.dy, n.ddy))
+            W = b[0] * a.wrenches + (1.0 - b[0]) * n.wrenches
+        # anchor: from the planned to the measured stance position, with the blend weight
+        shift = self._anchor_to - self._anchor_from
+        y[0] += self._anchor_to - b[0] * shift
+        dy[0] -= b[1] * shift
+        ddy[0] -= b[2] * shift
+        single = tau < self._new.t_ssp_s
+        balancing = (True, not single)            # [stance, swing]
+        if self.stance == LEFT:
+            y, dy, ddy, W = mirror(y), mirror(dy), mirror(ddy), mirror(W)
+            balancing = balancing[::-1]
+        return WalkReference(y, dy, ddy, W, balancing, self.stance, tau / self._new.duration_s, self.step_index)

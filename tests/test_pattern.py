@@ -1,0 +1,80 @@
+"""Pattern generator on an analytic test primitive (smooth in t and in k)."""
+
+import numpy as np
+import pytest
+
+from crunner_gym.gait.pattern import LEFT, RIGHT, PatternGenerator, StepSample, mirror
+
+
+class AnalyticStep:
+    """A smooth cyclic stand-in with the primitive interface: the swing leg runs half a
+    period (one step) ahead of the stance leg, so the mirrored end equals the start."""
+
+    t_ssp_s, duration_s = 0.6, 0.8
+
+    def __init__(self, k):
+        self.step_length_m = k
+
+    def sample(self, t):
+        T, k = self.duration_s, self.step_length_m
+        w, ph = np.pi / T, np.arange(3)
+        a = np.r_[w * t + ph, w * (t + T) + ph]            # stance leg, swing leg one step ahead
+        W2 = 2 * w                                          # base z: one period per step
+        y = np.r_[-k / 2 + k * t / T, 0.8 + 0.01 * np.sin(W2 * t), 0.1, k * np.cos(a)]
+        dy = np.r_[k / T, 0.01 * W2 * np.cos(W2 * t), 0.0, -k * w * np.sin(a)]
+        ddy = np.r_[0.0, -0.01 * W2 ** 2 * np.sin(W2 * t), 0.0, -k * w * w * np.cos(a)]
+        W = np.array([[0, 600.0 + k, 0], [0, 50.0 * k, 0]])
+        return StepSample(y, dy, ddy, W)
+
+
+def _run(pg, t_end, dt=1e-3, touchdown=None):
+    out, t = [], 0.0
+    while t < t_end:
+        pg.advance(t, touchdown)
+        out.append(pg.sample(t))
+        t += dt
+    return out
+
+
+def test_constant_steps_advance_the_anchor_and_alternate_legs():
+    pg = PatternGenerator(AnalyticStep)
+    pg.start(0.0, 0.2, RIGHT, 0.0)
+    refs = _run(pg, 2.4)
+    assert [r.stance for r in refs[:2400:800]] == [RIGHT, LEFT, RIGHT]
+    assert refs[1000].y[0] == pytest.approx(0.2 + AnalyticStep(0.2).sample(0.2).y[0])
+    assert refs[100].balancing == (True, False) and refs[700].balancing == (True, True)
+    assert refs[900].balancing == (False, True)          # left stance, right swinging
+    np.testing.assert_allclose(refs[900].y[3:6], AnalyticStep(0.2).sample(0.1).y[6:9])   # legs mirrored
+
+
+def test_step_length_change_is_c2_and_lands_on_the_new_primitive():
+    pg = PatternGenerator(AnalyticStep)
+    pg.start(0.0, 0.1, RIGHT, 0.0)
+    pg.request(0.3)
+    refs = _run(pg, 1.6, dt=1e-4)
+    Y = np.array([r.y for r in refs])
+    dY = np.array([r.dy for r in refs])
+    ddY = np.array([r.ddy for r in refs])
+    h = 1e-4
+    np.testing.assert_allclose(np.gradient(Y, h, axis=0)[5:-5], dY[5:-5], atol=2e-3)
+    np.testing.assert_allclose(np.gradient(dY, h, axis=0)[5:-5], ddY[5:-5], atol=5e-2)
+    # no jumps at the step switch (t = 0.8 s), neither in y nor in its derivatives
+    i = 8000
+    for arr in (Y, dY, ddY):
+        assert np.max(np.abs(arr[i] - arr[i - 1])) < 0.01 * max(1.0, np.max(np.abs(arr)))
+    # by the end of the blend (t = 0.8 + 0.6 s) it is the new primitive, mirrored, at the new anchor
+    r = refs[int(1.45 / h)]
+    assert r.step_index == 1 and r.phase * 0.8 > 0.6
+    new = AnalyticStep(0.3).sample(r.phase * 0.8)
+    np.testing.assert_allclose(r.y, mirror(new.y) + np.r_[0.1, np.zeros(8)], atol=1e-9)
+
+
+def test_touchdown_offset_moves_the_anchor_smoothly():
+    pg = PatternGenerator(AnalyticStep)
+    pg.start(0.0, 0.2, RIGHT, 0.0)
+    refs = _run(pg, 1.6, touchdown=0.25)        # the foot landed 5 cm further than planned
+    x = np.array([r.y[0] for r in refs])
+    assert np.max(np.abs(np.diff(x))) < 2e-3
+    assert x[1500] == pytest.approx(0.25 + AnalyticStep(0.2).sample(0.7).y[0])
+    with pytest.raises(ValueError, match="finite"):
+        pg.request(np.nan)
