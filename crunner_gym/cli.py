@@ -21,6 +21,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "model": ("crunner_gym.experiments.model", "write the MJCF the simulation uses"),
     "hold": ("crunner_gym.experiments.hold", "stand under motor position hold and report what was measured"),
     "bench": ("crunner_gym.experiments.bench", "benchmark raw mj_step of the full model"),
+    "stiffness": ("crunner_gym.experiments.stiffness_report", "intrinsic stiffness, K_x,opt and biarticulation figures (eq. 25-37)"),
+    "plan-bench": ("crunner_gym.experiments.plan_bench", "solve-time distribution of the MPC step planner"),
 }
 
 

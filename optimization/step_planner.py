@@ -1,0 +1,303 @@
+"""MPC step planner of the paper's sec. V, eq. (15)-(16), run at each touchdown.
+
+Model. A point mass m (the robot's total mass) at the CoM, its height z kept
+constant over the plan (the current CoM height), its horizontal motion x(t) a
+clamped B-spline whose first two control points are fixed by the current CoM
+position and velocity; the rest (``n_free_params``, paper: 20) are free.
+
+Contacts. The plan starts at a touchdown: a double-support phase (DSP) on the
+old stance foot p_0 and the foot p_1 that just landed, then single support
+(SSP) on p_1 while p_0 swings to p_2, DSP on (p_1, p_2), and so on; the timing
+is fixed (paper: SSP 0.6 s, DSP 0.2 s). Every foothold that touches down within
+the horizon beyond p_1 is a decision variable, relative to p_1; each step
+|p_j - p_j-1| is at most ``step_length_max_m``. The step task of the next step
+is k = p_2 - p_1.
+
+Wrenches, eq. (16). The contacts must supply the point mass's wrench
+m (g + x'') about the CoM; at a foot point p (on the floor, z = 0) that is
+W(p) = [m x'', m g, m z x'' - m g (x - p)] (moment about +y, the convention of
+:mod:`crunner_gym.control.contact`). In DSP the redundancy is resolved as in
+eq. (9) by a blending weight: the load moves linearly from the trailing to the
+leading foot over the DSP (alpha_j(t), summing to one), and foot j carries
+W_j = alpha_j W(p_alpha), p_alpha = sum_j alpha_j p_j, its moment taken about
+its own point (the wrenches then sum to the required one exactly). Each W_j
+must satisfy eq. (6) through :class:`~crunner_gym.control.contact.ContactModel`
+with the planning margins (paper: 60 % of the CoP range) at every grid time
+(paper: every 0.1 s) and at the spline's interior knots, where x'' kinks (on
+the grid alone a plan left the CoP window by up to 6 cm between grid points;
+with the knots, by about 1 mm on a 10x finer grid). All feet in contact then
+share one CoP offset from their foot point, x - p_alpha - z x''/g: a window
+sliding from foot to foot.
+
+Cost, eq. (15), read with squared errors (the printed linear terms would be
+unbounded) and its last term as the integral of the squared CoM acceleration:
+a0 (x_hat - x(t_p))^2 + a1 (v_hat - x'(t_p))^2 + a2 int x''^2 dt (the integral
+exact, by Gauss quadrature: sampled on the grid, the spline could wiggle
+unpenalized between samples), with x_hat = x(0) + v_hat t_p, v_hat the target
+walking speed; plus a small ``step_regularization`` (k_j - v_hat T_step)^2 per
+future step, so that the footholds, which the cost touches only through the
+constraints, are unique.
+
+With z constant and the blending fixed, W is affine in the decision variables
+and the problem is a strictly convex QP, solved exactly by DAQP (a dense
+active-set solver), warm-started from a previous plan's solution. No
+approximation of eq. (15)-(16) is made by this choice.
+
+Use::
+
+    planner = StepPlanner(load_planner_config(), robot.total_mass_kg, robot.foot)
+    plan = planner.plan(com_x_m, com_vx_mps, com_z_m, stance_x_m, touchdown_x_m,
+                        target_speed_mps, warm_start=previous_plan)
+    plan.success, plan.step_length_m, plan.footholds_m, plan.com_x(t)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import daqp
+import numpy as np
+
+from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
+from crunner_gym.control.contact import ContactModel
+from crunner_gym.robot.params import Foot
+from optimization.splines import UniformBSpline
+
+GRAVITY_M_S2 = 9.81
+DEFAULT_PLANNER_YAML = CONFIG_DIR / "planner.yaml"
+_INF = 1e30                 # DAQP's "no bound"
+_DAQP_OPTIMAL = 1
+_FEASIBILITY_TOL = 1e-6     # [N, N m] constraint check after the solve
+
+
+@dataclass(frozen=True)
+class PlannerContact:
+    """Planning margins of eq. (6)."""
+
+    cop_fraction: float = positive()       # share of the CoP range usable (paper: 0.6)
+    friction_fraction: float = positive()  # share of the friction coefficient usable
+
+    def __post_init__(self) -> None:
+        for name in ("cop_fraction", "friction_fraction"):
+            if getattr(self, name) > 1.0:
+                raise ValueError(f"{name} must be <= 1, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class PlannerWeights:
+    """Weights of eq. (15) (squared errors) and of the foothold regularization."""
+
+    a0: float = nonnegative()                   # [1/m^2] terminal position
+    a1: float = nonnegative()                   # [s^2/m^2] terminal velocity
+    a2: float = positive()                      # [s^3/m^2] integral of x''^2
+    step_regularization: float = positive()     # [1/m^2]
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    horizon_s: float = positive()           # t_p
+    grid_dt_s: float = positive()           # cost and constraint grid
+    n_free_params: int = positive()         # free B-spline control points of x(t)
+    spline_degree: int = positive()
+    ssp_s: float = positive()
+    dsp_s: float = positive()
+    step_length_max_m: float = positive()
+    contact: PlannerContact
+    weights: PlannerWeights
+
+    def __post_init__(self) -> None:
+        n = self.horizon_s / self.grid_dt_s
+        if abs(n - round(n)) > 1e-9:
+            raise ValueError(f"horizon_s ({self.horizon_s}) must be a multiple of grid_dt_s ({self.grid_dt_s})")
+        if not 2 <= self.spline_degree <= 5:
+            raise ValueError(f"spline_degree must be in 2..5, got {self.spline_degree}")
+        if self.n_free_params + 2 <= self.spline_degree:
+            raise ValueError(f"n_free_params must be >= spline_degree - 1, got {self.n_free_params}")
+        if self.ssp_s + self.dsp_s >= self.horizon_s:
+            raise ValueError("the horizon must cover more than one step (ssp_s + dsp_s < horizon_s)")
+
+    @property
+    def step_time_s(self) -> float:
+        return self.ssp_s + self.dsp_s
+
+
+def load_planner_config(path: str | Path = DEFAULT_PLANNER_YAML) -> PlannerConfig:
+    """Load and validate ``configs/planner.yaml`` (or ``path``)."""
+    return load(PlannerConfig, path, "planner")
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """Result of :meth:`StepPlanner.plan`. Positions are absolute x [m] on the floor."""
+
+    success: bool                 # False: the fallback (nominal step, no CoM trajectory)
+    step_length_m: float          # the next step task k = p_2 - p_1
+    footholds_m: np.ndarray       # [p_0 (old stance), p_1 (touchdown), p_2, ...]
+    com_height_m: float           # z, constant over the plan
+    com_ctrl_m: np.ndarray | None  # control points of x(t); None for the fallback
+    spline: UniformBSpline
+    solve_time_s: float           # wall time of the whole plan() call
+    status: str
+    decision: np.ndarray | None   # QP solution (relative to p_1), for warm starts
+
+    def com_x(self, t, nu: int = 0) -> np.ndarray:
+        """d^nu x / dt^nu of the planned CoM at times ``t`` [s] from the touchdown."""
+        if self.com_ctrl_m is None:
+            raise ValueError("a fallback plan has no CoM trajectory")
+        return self.spline.basis(t, nu) @ self.com_ctrl_m
+
+
+class StepPlanner:
+    """The QP form of eq. (15)-(16) for a fixed timing; :meth:`plan` at each touchdown."""
+
+    def __init__(self, config: PlannerConfig, mass_kg: float, foot: Foot):
+        if not (np.isfinite(mass_kg) and mass_kg > 0.0):
+            raise ValueError(f"mass_kg must be finite and > 0, got {mass_kg}")
+        self.config, self.mass_kg = config, float(mass_kg)
+        c = config
+        self.contact = ContactModel.from_foot(foot, c.contact.cop_fraction, c.contact.friction_fraction)
+        self.spline = UniformBSpline(0.0, c.horizon_s, c.n_free_params + 2 - c.spline_degree, c.spline_degree)
+        n_grid = int(round(c.horizon_s / c.grid_dt_s))
+        self.t_grid = np.linspace(0.0, c.horizon_s, n_grid + 1)
+        # contacts j = 0, 1, ... touch down at (j - 1) T_step; those landing within the horizon
+        self.n_contacts = 2 + int(np.ceil(c.horizon_s / c.step_time_s - 1.0 - 1e-9))
+        self.n_future = self.n_contacts - 2
+        self.n_vars = c.n_free_params + self.n_future
+        start = self.spline.basis(0.0, 0)[0], self.spline.basis(0.0, 1)[0]
+        if np.any(start[0][1:] != 0.0) or np.any(start[1][2:] != 0.0):
+            raise RuntimeError("clamped spline expected: x(0), x'(0) depend on the first two control points only")
+        self._start = np.array([start[0][:2], start[1][:2]])       # [x(0), x'(0)] = _start @ ctrl[:2]
+        # decision variables v: the free control points, then the future footholds (relative to p_1);
+        # control points = S v + s(x(0), x'(0)), footholds = P v + p(p_0)
+        n_free = c.n_free_params
+        self._S = np.zeros((self.spline.n_ctrl, self.n_vars))
+        self._S[2:, :n_free] = np.eye(n_free)
+        self._P = np.zeros((self.n_contacts, self.n_vars))
+        self._P[2:, n_free:] = np.eye(self.n_future)
+        self._steps = (self._P[1:] - self._P[:-1])[1:]              # future steps p_j - p_j-1 (j >= 2)
+
+        # cost, eq. (15): sum_i w_i (G_i v - r_i)^2, G and w fixed, r from the state
+        B_end = [self.spline.basis(c.horizon_s, nu)[0] for nu in range(2)]
+        # the acceleration integral exactly: Gauss-Legendre on each knot interval (x'' has degree d - 2)
+        nodes, w_nodes = np.polynomial.legendre.leggauss(c.spline_degree)
+        knots = np.unique(self.spline.knots)
+        half = 0.5 * np.diff(knots)
+        t_quad = ((knots[:-1] + half)[:, None] + half[:, None] * nodes[None, :]).ravel()
+        B_quad = self.spline.basis(t_quad, 2)
+        w = c.weights
+        self._B_cost = np.vstack([B_end[0], B_end[1], B_quad])      # x(t_p), x'(t_p), x'' at the nodes
+        G = np.vstack([self._B_cost @ self._S, self._steps])
+        weights = np.concatenate([[w.a0, w.a1], w.a2 * (half[:, None] * w_nodes[None, :]).ravel(),
+                                  np.full(self.n_future, w.step_regularization)])
+        self._GW = 2.0 * G.T * weights
+        self._H = self._GW @ G
+
+        # eq. (6) on the grid and at the interior knots, where x'' has its kinks: between these
+        # points the CoP moves with the CoM's smooth curvature only (checked on a 10x grid)
+        self.t_constraints = np.unique(np.concatenate([self.t_grid, knots]))
+        self._B_con = [self.spline.basis(self.t_constraints, nu) for nu in (0, 2)]   # x, x''
+        self._alpha = self.load_weights(self.t_constraints)
+        # W(p_alpha) = L(z) [x, x'', p_alpha] + w_g, L(z) = L0 + z L1 (eq. (16), see _wrench_coefficients);
+        # the rows A W of eq. (6) as R(z) v + r: R = R0 + z R1
+        X = np.stack([self._B_con[0] @ self._S, self._B_con[1] @ self._S, self._alpha @ self._P])
+        L0, _ = self._wrench_coefficients(0.0)
+        L1 = self._wrench_coefficients(1.0)[0] - L0
+        A6 = self.contact.A
+        self._R0, self._R1 = (np.einsum("ri,ij,jkn->krn", A6, L, X) for L in (L0, L1))
+        # the normal-force rows are constant, f_z = alpha_j m g >= 0 = f_min (the planning contact
+        # model has no minimum load): dropped
+        self._varies = ~np.all((self._R0 == 0.0) & (self._R1 == 0.0), axis=2)
+        # each foot j in contact carries alpha_j W: A W <= b / alpha_j; the feet's rows differ
+        # only there (b = 0 but for f_min), so the tightest one stands for all
+        active = self._alpha > 1e-12
+        ratio = np.divide(self.contact.b[None, :, None], self._alpha[:, None, :],
+                          out=np.full(active.shape[:1] + (5,) + active.shape[1:], np.inf), where=active[:, None, :])
+        self._b_tight = ratio.min(axis=2)                           # (n_times, 5)
+
+    # ---- model ----------------------------------------------------------------------------
+    def load_weights(self, t) -> np.ndarray:
+        """alpha_j(t) of each contact j (shape (len(t), n_contacts)), eq. (9)-like blending:
+        the load ramps linearly onto a foot over the DSP after its touchdown and off it over
+        the next DSP; the weights sum to one."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        c = self.config
+        touchdown = (np.arange(self.n_contacts) - 1.0) * c.step_time_s
+        ramp = lambda s: np.clip(s, 0.0, 1.0)  # noqa: E731
+        on = ramp((t[:, None] - touchdown[None, :]) / c.dsp_s)
+        off = ramp((t[:, None] - touchdown[None, :] - c.step_time_s) / c.dsp_s)
+        return on - off
+
+    def _wrench_coefficients(self, z: float) -> tuple[np.ndarray, np.ndarray]:
+        """W(p_alpha) = L [x, x'', p_alpha] + w (eq. (16) for the point mass at height z):
+        f_x = m x'', f_z = m g, tau_y = m z x'' - m g (x - p_alpha)."""
+        m, g = self.mass_kg, GRAVITY_M_S2
+        L = np.array([[0.0, m, 0.0], [0.0, 0.0, 0.0], [-m * g, m * z, m * g]])
+        return L, np.array([0.0, m * g, 0.0])
+
+    # ---- the QP ---------------------------------------------------------------------------
+    def _qp(self, x0, v0, z, p0, speed):
+        """H, f, A, b of min 1/2 v'Hv + f'v s.t. A v <= b (coordinates relative to p_1), and the
+        offsets s (control points), p (footholds)."""
+        c = self.config
+        s = np.zeros(self.spline.n_ctrl)
+        s[:2] = np.linalg.solve(self._start, [x0, v0])
+        p = np.zeros(self.n_contacts)
+        p[0] = p0
+        fixed_steps = (p[1:] - p[:-1])[1:]
+        k_nominal = speed * c.step_time_s
+        r = np.concatenate([[x0 + speed * c.horizon_s, speed], np.zeros(len(self._B_cost) - 2)]) - self._B_cost @ s
+        f = -self._GW @ np.concatenate([r, k_nominal - fixed_steps])
+        L, w_g = self._wrench_coefficients(z)
+        W0 = np.stack([self._B_con[0] @ s, self._B_con[1] @ s, self._alpha @ p], axis=1) @ L.T + w_g
+        bound = self._b_tight - W0 @ self.contact.A.T
+        A = (self._R0 + z * self._R1)[self._varies]
+        A = np.vstack([A, self._steps, -self._steps])               # maximum step length
+        b = np.concatenate([bound[self._varies], c.step_length_max_m - fixed_steps,
+                            c.step_length_max_m + fixed_steps])
+        return self._H, f, A, b, s, p
+
+    def plan(self, com_x_m: float, com_vx_mps: float, com_z_m: float, stance_x_m: float,
+             touchdown_x_m: float, target_speed_mps: float, warm_start: StepPlan | None = None) -> StepPlan:
+        """Plan from a touchdown: CoM state (x [m], x' [m/s], height z [m]), the old stance
+        foot p_0 and the landed foot p_1 (sole points below the ankles, x [m]), the target
+        walking speed [m/s]. Returns a :class:`StepPlan`; on failure the fallback (the
+        nominal step v_hat T_step, clipped to the maximum) with ``success = False``."""
+        t_start = time.perf_counter()
+        values = dict(com_x_m=com_x_m, com_vx_mps=com_vx_mps, com_z_m=com_z_m, stance_x_m=stance_x_m,
+                      touchdown_x_m=touchdown_x_m, target_speed_mps=target_speed_mps)
+        for name, v in values.items():
+            if not np.isfinite(v):
+                raise ValueError(f"{name} must be finite, got {v}")
+        if com_z_m <= 0.0:
+            raise ValueError(f"com_z_m must be > 0 (CoM above the floor), got {com_z_m}")
+        origin = float(touchdown_x_m)
+        H, f, A, bu, s, p = self._qp(com_x_m - origin, com_vx_mps, com_z_m, stance_x_m - origin, target_speed_mps)
+        kwargs = {}
+        if warm_start is not None and warm_start.decision is not None:
+            kwargs["primal_start"] = np.asarray(warm_start.decision, dtype=float)
+        v, _, flag, _ = daqp.solve(H, f, A, bu, np.full_like(bu, -_INF), np.zeros(len(bu), dtype=np.int32), **kwargs)
+        if flag != _DAQP_OPTIMAL:
+            status = f"QP not solved (DAQP exit flag {flag}: infeasible from this state)"
+        elif np.max(A @ v - bu) > _FEASIBILITY_TOL:
+            status = f"QP solution violates its constraints by {np.max(A @ v - bu):.3g}"
+        else:
+            footholds = self._P @ v + p + origin
+            return StepPlan(True, float(footholds[2] - footholds[1]), footholds, float(com_z_m),
+                            self._S @ v + s + origin, self.spline, time.perf_counter() - t_start, "optimal", v)
+        c = self.config
+        k = float(np.clip(target_speed_mps * c.step_time_s, -c.step_length_max_m, c.step_length_max_m))
+        footholds = np.concatenate([[stance_x_m], touchdown_x_m + k * np.arange(self.n_contacts - 1)])
+        return StepPlan(False, k, footholds, float(com_z_m), None, self.spline,
+                        time.perf_counter() - t_start, status, None)
+
+    # ---- evaluation -------------------------------------------------------------------------
+    def contact_wrenches(self, plan: StepPlan, t) -> np.ndarray:
+        """W_j(t) = alpha_j(t) W(p_alpha(t)) of every contact (shape (len(t), n_contacts, 3)),
+        eq. (16) with the blending, for a successful plan; zero for a foot not in contact."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        alpha = self.load_weights(t)
+        L, w0 = self._wrench_coefficients(plan.com_height_m)
+        W = np.stack([plan.com_x(t), plan.com_x(t, 2), alpha @ plan.footholds_m], axis=1) @ L.T + w0
+        return alpha[:, :, None] * W[:, None, :]
