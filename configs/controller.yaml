@@ -15,7 +15,7 @@ contact:                      # eq. (6) at the control level: the full foot [pap
 balancer:
   com_stiffness: diagonal     # 'intrinsic': K_CoM of eq. (25)/(26) at the current posture, as the paper proposes
   com_stiffness_diag: [770.0, 8000.0, 800.0]   # [tuned] x ~ K_x,opt = m g / h (eq. 33-34); z, pitch within eq. (35)
-  com_damping_ratio: 0.7      # [tuned] xi of the generalized-eigenvalue damping design (eq. 29)
+  com_damping_ratio: 0.3      # [paper] xi of the generalized-eigenvalue damping design on M_cart (eq. 29)
   foot_stiffness_diag: [2000.0, 2000.0, 100.0]  # [tuned] swing foot, interaction mode
   foot_damping_diag: [60.0, 60.0, 2.0]          # [tuned]
   qp:

@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("crunner_gym.experiments.bench", "benchmark raw mj_step of the full model"),
     "stiffness": ("crunner_gym.experiments.stiffness_report", "intrinsic stiffness, K_x,opt and biarticulation figures (eq. 25-37)"),
     "plan-bench": ("crunner_gym.experiments.plan_bench", "solve-time distribution of the MPC step planner"),
+    "stand": ("crunner_gym.experiments.stand", "balance in double and single support, then pushes, through the SEA inner loop"),
 }
 
 

@@ -15,11 +15,14 @@ Saturations (eq. (7)): the velocity command is clipped to +-dtheta_max and the
 motor torque to +-tau_m,max; the integrator stops while the torque is clipped
 in the direction it would grow (conditional integration, no wind-up).
 
-With the link held and no derivative feedforward, the torque error obeys
-B e'' + K_V,P e' + (K_V,P K_P + K_V,I + K) e + K_V,I K_P int e dt = 0 (e = theta_d - theta,
-tau_d - tau = K e), so the
-paper's gains (K_P = 66.83 1/s, K_V,P = 95.31 N m s/rad, B = 1.62 kg m^2) give
-a torque loop of about 10 Hz with damping ratio ~0.45.
+With the link held and no derivative feedforward, the error e = theta_d - theta
+(so tau_d - tau = K e) obeys
+
+    B e'' + K_V,P e' + (K_V,P K_P + K_V,I + K) e + K_V,I K_P int e dt = 0,
+
+so the paper's gains (K_P = 66.83 1/s, K_V,P = 95.31 N m s/rad, K_V,I = 25.92
+N m/rad, B = 1.62 kg m^2) give a torque loop of about 10 Hz with damping ratio
+~0.45 (10-90 % rise ~20 ms; tests/test_sea.py checks it).
 """
 
 from __future__ import annotations
@@ -70,10 +73,10 @@ class SeaCascade:
         theta_d = Kinv * tau_d + q                                   # eq. (31)
         dtheta_d = dq if dtau_d is None else Kinv * dtau_d + dq
         ddtheta_d = 0.0 if ddtau_d is None else Kinv * ddtau_d
-        v_c = np.clip(g.K_P * (theta_d - theta) + dtheta_d, -self.speed_max, self.speed_max)
+        v_c = (g.K_P * (theta_d - theta) + dtheta_d).clip(-self.speed_max, self.speed_max)
         e_v = v_c - dtheta
         tau_m = g.K_VP * e_v + g.K_VI * self.integral + self.B * ddtheta_d + tau_d
-        clipped = np.clip(tau_m, -self.torque_max, self.torque_max)
+        clipped = tau_m.clip(-self.torque_max, self.torque_max)
         # conditional integration: freeze where the torque is clipped and the error pushes further out
         grow = (clipped == tau_m) | (np.sign(e_v) != np.sign(tau_m))
         self.integral += np.where(grow, e_v * self.dt, 0.0)

@@ -1,0 +1,49 @@
+"""One control tick of the inner loop (paper sec. VI-VII): balancer, then SEA cascade.
+
+Reads only what the robot's sensors give (link q, dq; motor theta, dtheta;
+base pose and velocity) through :class:`~crunner_gym.robot.sim.CRunnerSim`'s
+named queries, and returns the motor torque command for ``sim.step``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crunner_gym.control.balancer import Balancer, BalancerOutput, ComplianceGains, Reference
+from crunner_gym.control.params import ControllerConfig
+from crunner_gym.control.sea import SeaCascade
+from crunner_gym.robot.pinocchio_model import build_link_model
+from crunner_gym.robot.sim import CRunnerSim
+
+
+class InnerLoop:
+    """Balancer eq. (18)-(22) + SEA motor cascade eq. (30)-(31) for one simulated robot."""
+
+    def __init__(self, config: ControllerConfig, sim: CRunnerSim):
+        p = sim.params
+        a = p.actuators
+        self.sim = sim
+        self.model = build_link_model(p)
+        self.balancer = Balancer(config, p, self.model)
+        self.sea = SeaCascade(config.sea, sim.stiffness, sim.motor_inertia, a.motor_torque_max_Nm,
+                              a.motor_speed_max_rad_s, p.simulation.timestep_s)
+
+    def compute(self, ref: Reference, gains: ComplianceGains) -> tuple[np.ndarray, BalancerOutput]:
+        """Motor torques tau_m (6,) [N m] for this tick, and the balancer's output."""
+        s = self.sim
+        q, dq = s.q(), s.dq()
+        y = np.concatenate([s.base_pose(), q])
+        dy = np.concatenate([s.base_velocity(), dq])
+        out = self.balancer.compute(y, dy, ref, gains)
+        return self.sea.compute(out.tau, q, dq, s.theta(), s.dtheta()), out
+
+    def precompensate(self, ref: Reference, gains: ComplianceGains) -> None:
+        """Put the robot at the reference posture at rest with the springs pre-loaded to the
+        balancer's torques, theta = q + K^-1 tau (so it starts in equilibrium), and clear the
+        SEA integrators."""
+        s = self.sim
+        y = np.asarray(ref.y, dtype=float)
+        s.set_state(y[:3], y[3:])
+        out = self.balancer.compute(y, np.zeros(9), ref, gains)
+        s.set_state(y[:3], y[3:], theta=y[3:] + out.tau / s.stiffness)
+        self.sea.reset()

@@ -1,0 +1,142 @@
+"""Force distribution of the balancer: the QP of eq. (20)-(21) subject to eq. (6).
+
+The balancing feet's wrenches W = [W_1; ...; W_n] (floor on foot, each
+[f_x, f_z, tau_y] at its sole point, see :mod:`crunner_gym.control.contact`)
+must produce a desired wrench w about the CoM, eq. (21):
+
+    G W = w,     G = [J_bal,u,1^T ... J_bal,u,n^T]   (3 x 3n)
+
+and, among those, be closest to the planned wrenches W^d, eq. (20):
+
+    min (W - W^d)^T Q (W - W^d)   s.t.   G W = w,   A_i W_i <= b_i   (eq. (6)).
+
+When no W satisfies both (the balancer asks for more than the contacts can
+give), the defined fallback is the admissible W whose resulting wrench is
+closest to w in the task-weighted norm,
+
+    min (G W - w)^T S (G W - w) + eps (W - W^d)^T Q (W - W^d)   s.t.   A_i W_i <= b_i,
+
+and the result says ``feasible = False``. The fallback always satisfies eq.
+(6) (it exists whenever f_min >= 0: W_i = [0, f_min, 0] is admissible).
+
+Solved with DAQP through persistent workspaces (one pair per number of
+balancing feet), so that each tick updates the data in place and the active
+set of the last solve warm-starts the next.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import daqp
+import numpy as np
+
+from crunner_gym.control.contact import ContactModel
+
+_EQ, _INEQ = 5, 0           # DAQP constraint senses
+_DAQP_OPTIMAL = 1           # exit flag of a solved problem (no soft constraints are used)
+
+
+class WrenchQPError(RuntimeError):
+    """The QP solver failed on the fallback problem, which is always feasible (a solver bug)."""
+
+
+@dataclass(frozen=True)
+class WrenchQPResult:
+    W: np.ndarray          # (n, 3) foot wrenches [N, N, N m], each satisfying eq. (6)
+    feasible: bool         # False: eq. (21) could not be met with eq. (6); W is the fallback
+    residual: np.ndarray   # (3,) G W - w [N, N, N m]; ~0 when feasible
+
+
+class _Workspace:
+    """A DAQP model set up once for a fixed problem size."""
+
+    def __init__(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, bu: np.ndarray,
+                 bl: np.ndarray, sense: np.ndarray):
+        self.model = daqp.Model()
+        flag, _ = self.model.setup(H, f, A, bu, bl, sense)
+        if flag < 0:
+            raise WrenchQPError(f"DAQP setup failed (exit flag {flag})")
+
+    def solve(self, H, f, A, bu, bl) -> tuple[np.ndarray, int]:
+        self.model.update(H=H, f=f, A=A, bupper=bu, blower=bl)
+        x, _, flag, _ = self.model.solve()
+        return x, flag
+
+
+class WrenchQP:
+    """Eq. (20)-(21) with eq. (6), for one or two balancing feet.
+
+    ``contact`` is the control level's contact model (full foot, ``f_min``);
+    ``q_diag`` the diagonal of Q per foot [1/N^2, 1/N^2, 1/(N m)^2];
+    ``task_weights`` the diagonal of S of the fallback, ``eps`` its
+    regularization weight.
+    """
+
+    def __init__(self, contact: ContactModel, q_diag: tuple[float, float, float],
+                 task_weights: tuple[float, float, float], eps: float):
+        if min(q_diag) <= 0.0 or min(task_weights) <= 0.0 or eps <= 0.0:
+            raise ValueError("q_diag, task_weights and eps must be positive")
+        self.contact = contact
+        self._q = np.asarray(q_diag, dtype=float)
+        self._s = np.diag(np.asarray(task_weights, dtype=float))
+        self._eps = float(eps)
+        self._A1, self._b1 = contact.A, contact.b
+        self._exact: dict[int, _Workspace] = {}
+        self._fallback: dict[int, _Workspace] = {}
+        self._data: dict[int, dict[str, np.ndarray]] = {}
+
+    def _buffers(self, n: int) -> dict[str, np.ndarray]:
+        """Preallocated problem data for ``n`` feet (built once per n)."""
+        if n not in self._data:
+            nc = self._A1.shape[0]
+            Ain = np.zeros((n * nc, 3 * n))
+            for i in range(n):
+                Ain[i * nc:(i + 1) * nc, 3 * i:3 * i + 3] = self._A1
+            bin_ = np.tile(self._b1, n)
+            Q = np.diag(np.tile(self._q, n))
+            self._data[n] = {
+                "Q": Q, "Ain": Ain, "bin": bin_,
+                "A": np.vstack([np.zeros((3, 3 * n)), Ain]),            # [G; A_ineq]
+                "bu": np.concatenate([np.zeros(3), bin_]),
+                "bl": np.concatenate([np.zeros(3), np.full(n * nc, -1e30)]),
+                "H_fb": np.zeros((3 * n, 3 * n)),
+                "bl_fb": np.full(n * nc, -1e30),
+            }
+            d = self._data[n]
+            sense = np.concatenate([np.full(3, _EQ), np.full(n * nc, _INEQ)]).astype(np.int32)
+            d["A"][:3, :3] = np.eye(3)      # placeholder G for the setup; solve() updates it
+            self._exact[n] = _Workspace(Q, np.zeros(3 * n), d["A"], d["bu"], d["bl"], sense)
+            self._fallback[n] = _Workspace(Q, np.zeros(3 * n), Ain, bin_, d["bl_fb"],
+                                           np.full(n * nc, _INEQ, dtype=np.int32))
+        return self._data[n]
+
+    def solve(self, G: np.ndarray, w: np.ndarray, W_des: np.ndarray) -> WrenchQPResult:
+        """Foot wrenches for the CoM wrench ``w`` (3,) through ``G`` (3, 3n), closest to
+        ``W_des`` (n, 3). Never returns NaN: infeasible requests give the fallback."""
+        G = np.asarray(G, dtype=float)
+        w = np.asarray(w, dtype=float)
+        W_des = np.asarray(W_des, dtype=float)
+        n = W_des.shape[0] if W_des.ndim == 2 else -1
+        if W_des.shape != (n, 3) or n not in (1, 2) or G.shape != (3, 3 * n) or w.shape != (3,):
+            raise ValueError(f"expected G (3, 3n), w (3,), W_des (n, 3) with n in (1, 2); "
+                             f"got {G.shape}, {w.shape}, {W_des.shape}")
+        if not (np.isfinite(G).all() and np.isfinite(w).all() and np.isfinite(W_des).all()):
+            raise ValueError("wrench QP data must be finite")
+        d = self._buffers(n)
+        wd = W_des.reshape(-1)
+        Q = d["Q"]
+        f = -(Q @ wd)
+        d["A"][:3] = G
+        d["bu"][:3] = w
+        d["bl"][:3] = w
+        x, flag = self._exact[n].solve(Q, f, d["A"], d["bu"], d["bl"])
+        if flag == _DAQP_OPTIMAL and np.isfinite(x).all():   # else infeasible (or unsolved): fallback
+            return WrenchQPResult(x.reshape(n, 3), True, G @ x - w)
+        GS = G.T @ self._s
+        np.add(GS @ G, self._eps * Q, out=d["H_fb"])
+        f_fb = -(GS @ w) - self._eps * (Q @ wd)
+        x, flag = self._fallback[n].solve(d["H_fb"], f_fb, d["Ain"], d["bin"], d["bl_fb"])
+        if flag != _DAQP_OPTIMAL or not np.isfinite(x).all():
+            raise WrenchQPError(f"DAQP failed on the always-feasible fallback (exit flag {flag})")
+        return WrenchQPResult(x.reshape(n, 3), False, G @ x - w)

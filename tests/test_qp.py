@@ -1,0 +1,114 @@
+"""The force-distribution QP of eq. (20)-(21) under eq. (6), against quadprog."""
+
+import numpy as np
+import pytest
+import quadprog
+
+from crunner_gym.control.contact import ContactModel
+from crunner_gym.control.wrench_qp import WrenchQP
+
+CONTACT = ContactModel(mu=0.8, cop_min_m=-0.06, cop_max_m=0.18, f_min_N=10.0)
+Q_DIAG = (1e-4, 1e-4, 1e-2)
+S_DIAG = (1.0, 1.0, 100.0)
+EPS = 1e-6
+
+
+def _qp():
+    return WrenchQP(CONTACT, Q_DIAG, S_DIAG, EPS)
+
+
+def _instance(rng, n):
+    """A CoM-wrench map of n feet ~0.8 m below the CoM and a request around the weight."""
+    G = np.zeros((3, 3 * n))
+    for i in range(n):
+        rx, rz = rng.uniform(-0.25, 0.25), rng.uniform(-0.9, -0.7)      # sole point - CoM [m]
+        G[:, 3 * i:3 * i + 3] = [[1, 0, 0], [0, 1, 0], [rz, -rx, 1]]
+    w = np.array([rng.normal(0, 60), rng.uniform(200, 900), rng.normal(0, 40)])
+    W_des = np.tile([0.0, w[1] / n, 0.0], (n, 1)) + rng.normal(0, 5, (n, 3))
+    return G, w, W_des
+
+
+def _quadprog(G, w, W_des, exact):
+    """Independent solution: the exact problem (None if infeasible) or the fallback."""
+    n = W_des.shape[0]
+    Q = np.diag(np.tile(Q_DIAG, n))
+    A_in = np.kron(np.eye(n), CONTACT.A)
+    b_in = np.tile(CONTACT.b, n)
+    if exact:
+        C, b, meq = np.vstack([G, -A_in]).T, np.concatenate([w, -b_in]), 3
+        H, a = Q, Q @ W_des.ravel()
+    else:
+        S = np.diag(S_DIAG)
+        C, b, meq = -A_in.T, -b_in, 0
+        H = G.T @ S @ G + EPS * Q
+        a = G.T @ S @ w + EPS * Q @ W_des.ravel()
+    try:
+        return quadprog.solve_qp(H, a, C, b, meq)[0]
+    except ValueError:   # quadprog: "constraints are inconsistent, no solution"
+        return None
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_matches_quadprog_and_satisfies_eq6(n):
+    rng = np.random.default_rng(12 + n)
+    qp = _qp()
+    n_feasible = n_infeasible = 0
+    for _ in range(400):
+        G, w, W_des = _instance(rng, n)
+        res = qp.solve(G, w, W_des)
+        ref = _quadprog(G, w, W_des, exact=True)
+        assert res.feasible == (ref is not None)
+        if ref is None:
+            ref = _quadprog(G, w, W_des, exact=False)
+            n_infeasible += 1
+        else:
+            n_feasible += 1
+            np.testing.assert_allclose(res.residual, 0.0, atol=1e-6)
+        np.testing.assert_allclose(res.W.ravel(), ref, rtol=1e-6, atol=1e-5)
+        assert np.all(np.isfinite(res.W))
+        for Wi in res.W:
+            assert CONTACT.violation(Wi) <= 1e-7
+    assert n_feasible > 50 and n_infeasible > 20      # both branches exercised
+
+
+def test_infeasible_request_gives_flagged_fallback():
+    qp = _qp()
+    G = np.array([[1, 0, 0], [0, 1, 0], [-0.8, 0.0, 1]], dtype=float)   # one foot below the CoM
+    # a pitch moment only a CoP 0.5 m ahead of the ankle could give, and a pulling foot
+    for w in ([0.0, 657.0, -0.5 * 657.0], [0.0, -100.0, 0.0], [900.0, 300.0, 0.0]):
+        res = qp.solve(G, np.array(w), np.array([[0.0, 657.0, 0.0]]))
+        assert not res.feasible
+        assert np.all(np.isfinite(res.W)) and np.all(np.isfinite(res.residual))
+        assert CONTACT.satisfied(res.W[0], tol=1e-7)
+        assert np.linalg.norm(res.residual) > 1.0
+    # the pulling request ends at the minimum normal force, nothing else
+    res = qp.solve(G, np.array([0.0, -100.0, 0.0]), np.array([[0.0, 657.0, 0.0]]))
+    np.testing.assert_allclose(res.W[0], [0.0, CONTACT.f_min_N, 0.0], atol=1e-4)
+
+
+def test_warm_workspace_reused_across_sizes():
+    """Alternating one and two feet (SSP / DSP) keeps giving the independent solution."""
+    rng = np.random.default_rng(3)
+    qp = _qp()
+    for k in range(60):
+        n = 1 + k % 2
+        G, w, W_des = _instance(rng, n)
+        res = qp.solve(G, w, W_des)
+        ref = _quadprog(G, w, W_des, exact=res.feasible)
+        np.testing.assert_allclose(res.W.ravel(), ref, rtol=1e-6, atol=1e-5)
+
+
+@pytest.mark.parametrize("G,w,W_des,msg", [
+    (np.eye(3), np.zeros(3), np.zeros((2, 3)), "expected G"),
+    (np.eye(3), np.zeros(2), np.zeros((1, 3)), "expected G"),
+    (np.zeros((3, 9)), np.zeros(3), np.zeros((3, 3)), "expected G"),
+    (np.eye(3), np.array([0.0, np.nan, 0.0]), np.zeros((1, 3)), "finite"),
+])
+def test_bad_input_raises(G, w, W_des, msg):
+    with pytest.raises(ValueError, match=msg):
+        _qp().solve(G, w, W_des)
+
+
+def test_bad_weights_raise():
+    with pytest.raises(ValueError, match="positive"):
+        WrenchQP(CONTACT, (1e-4, 0.0, 1e-2), S_DIAG, EPS)
