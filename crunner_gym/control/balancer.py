@@ -60,9 +60,14 @@ class Reference:
     ddy: np.ndarray        # (9,) its acceleration
     wrenches: np.ndarray   # (2, 3) planned foot wrenches W^d (right, left) [N, N, N m]
     balancing: tuple[bool, bool]   # per foot: True = balancing mode, False = interaction mode
+    foot_offset: np.ndarray | None = None   # (2, 3) shift of an interaction foot's target sole pose
+                                            # from the kinematics of y (eq. (17) landing adjustment) [m, m, rad]
 
     def __post_init__(self) -> None:
-        for name, shape in (("y", (9,)), ("dy", (9,)), ("ddy", (9,)), ("wrenches", (2, 3))):
+        if self.foot_offset is None:
+            object.__setattr__(self, "foot_offset", np.zeros((2, 3)))
+        for name, shape in (("y", (9,)), ("dy", (9,)), ("ddy", (9,)), ("wrenches", (2, 3)),
+                            ("foot_offset", (2, 3))):
             v = np.asarray(getattr(self, name), dtype=float)
             if v.shape != shape or not np.isfinite(v).all():
                 raise ValueError(f"Reference.{name} must be finite with shape {shape}, got {v.shape}")
@@ -167,13 +172,12 @@ class Balancer:
         bal_u, bal_l = [], []
         for side, fid in enumerate(self.soles):
             J = planar_jacobian(model, data, fid)
-            J_u = J[:, :3] @ Jxu_inv
-            J_l = J[:, 3:] - J_u @ J_xl
+            J_u, J_l = stiffness.in_task_coordinates(J_x, J)
             if ref.balancing[side]:
                 bal_u.append(J_u)
                 bal_l.append(J_l)
                 continue
-            x_f_d = sole_pose(self.data_ref, fid)
+            x_f_d = sole_pose(self.data_ref, fid) + ref.foot_offset[side]
             v_f_d = planar_jacobian(model, self.data_ref, fid) @ ref.dy
             W_int[side] = gains.K_foot @ (sole_pose(data, fid) - x_f_d) + gains.D_foot @ (J @ dy - v_f_d)
             w -= J_u.T @ W_int[side]

@@ -123,7 +123,7 @@ def foot_jacobian(model: pin.Model, data: pin.Data, y: np.ndarray, side: str) ->
     return _jacobians(model, data, y)[1][SIDES.index(side)]
 
 
-def _in_task_coordinates(J_task: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def in_task_coordinates(J_task: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A 3x9 Jacobian (w.r.t. y) rewritten w.r.t. (v_x, q_dot) of eq. (18): [J_u, J_l].
 
     With v_x = J_tb y_dot_base + J_tq q_dot: y_dot_base = J_tb^-1 (v_x - J_tq q_dot).
@@ -134,7 +134,7 @@ def _in_task_coordinates(J_task: np.ndarray, J: np.ndarray) -> tuple[np.ndarray,
 
 def _constr_com(J_task: np.ndarray, J_foot: np.ndarray) -> np.ndarray:
     """Eq. (24): -J_foot,u^-1 J_foot,l."""
-    J_u, J_l = _in_task_coordinates(J_task, J_foot)
+    J_u, J_l = in_task_coordinates(J_task, J_foot)
     return -np.linalg.solve(J_u, J_l)
 
 
@@ -154,7 +154,7 @@ def constrained_swing_foot_jacobian(model: pin.Model, data: pin.Data, y: np.ndar
     _check_side(stance)
     J_task, feet = _jacobians(model, data, y)
     i = SIDES.index(stance)
-    S_u, S_l = _in_task_coordinates(J_task, feet[1 - i])
+    S_u, S_l = in_task_coordinates(J_task, feet[1 - i])
     return S_u @ _constr_com(J_task, feet[i]) + S_l
 
 
