@@ -21,8 +21,14 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "model": ("crunner_gym.experiments.model", "write the MJCF the simulation uses"),
     "hold": ("crunner_gym.experiments.hold", "stand under motor position hold and report what was measured"),
     "bench": ("crunner_gym.experiments.bench", "benchmark raw mj_step of the full model"),
+    "optimize": ("crunner_gym.experiments.optimize", "regenerate the walking-primitive library (OCP over step length)"),
+    "primitives": ("crunner_gym.experiments.primitives", "list the shipped walking primitives or sample one step"),
+    "rigid-compare": ("crunner_gym.experiments.rigid_compare", "replay SEA- and rigid-optimal primitives on the SEA robot"),
     "stiffness": ("crunner_gym.experiments.stiffness_report", "intrinsic stiffness, K_x,opt and biarticulation figures (eq. 25-37)"),
     "plan-bench": ("crunner_gym.experiments.plan_bench", "solve-time distribution of the MPC step planner"),
+    "env-bench": ("crunner_gym.experiments.env_bench", "env speed beside Walker2d-v5; --soak: long run with pushes"),
+    "seesaw": ("crunner_gym.experiments.seesaw", "experiment 2: walking over the unmodelled see-saw"),
+    "walk": ("crunner_gym.experiments.walk", "experiment 1: flat walking, cost of transport, Fig. 5-8"),
     "stand": ("crunner_gym.experiments.stand", "balance in double and single support, then pushes, through the SEA inner loop"),
 }
 

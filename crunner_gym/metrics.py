@@ -10,7 +10,10 @@ Per control tick, with tau the link torque, tau_m the motor torque:
 
 Link and mechanical energies count positive work only, joint by joint
 (negative work of one joint is dissipated, not stored): E = int sum_j
-max(P_j, 0) dt. Cost of transport CoT = E / (m g d).
+max(P_j, 0) dt. The net work int sum_j P_j dt, the paper's formula read
+literally, is kept too (``*_net``): in steady walking without motor friction
+the net mechanical work equals the net link work (the springs and rotors
+return their energy over a cycle). Cost of transport CoT = E / (m g d).
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ class EnergyMeter:
     link_J: float = 0.0
     mech_J: float = 0.0
     electric_J: float = 0.0
+    link_net_J: float = 0.0
+    mech_net_J: float = 0.0
 
     def powers(self, dq: np.ndarray, tau: np.ndarray, dtheta: np.ndarray,
                tau_m: np.ndarray) -> tuple[float, float, float]:
@@ -49,6 +54,8 @@ class EnergyMeter:
         self.link_J += p[0] * dt_s
         self.mech_J += p[1] * dt_s
         self.electric_J += p[2] * dt_s
+        self.link_net_J += float(dq @ tau) * dt_s
+        self.mech_net_J += float(dtheta @ tau_m) * dt_s
         return p
 
     def cost_of_transport(self, mass_kg: float, distance_m: float) -> dict[str, float]:
@@ -56,4 +63,5 @@ class EnergyMeter:
         if not distance_m > 0.0:
             raise ValueError(f"cost of transport needs a positive distance, got {distance_m} m")
         w = mass_kg * GRAVITY_M_S2 * distance_m
-        return {"cot_link": self.link_J / w, "cot_mech": self.mech_J / w, "cot_electric": self.electric_J / w}
+        return {"cot_link": self.link_J / w, "cot_mech": self.mech_J / w, "cot_electric": self.electric_J / w,
+                "cot_link_net": self.link_net_J / w, "cot_mech_net": self.mech_net_J / w}

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import json
+import warnings
 from abc import ABC, abstractmethod
 from pathlib import Path
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from crunner_gym.io import atomic_write, write_text_atomic
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2   # 2: Matern GP kernel, ``info`` in meta.json
 KINDS = ("interp", "gp", "nn")
 
 
@@ -38,6 +39,19 @@ class CorruptModelError(ValueError):
     """A saved generator folder is missing files or has inconsistent contents."""
 
 
+def _standardize(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mean, scale, standardized P); a constant parameter keeps scale 1."""
+    mean, scale = P.mean(axis=0), P.std(axis=0)
+    scale = np.where(scale > 1e-12, scale, 1.0)
+    return mean, scale, (P - mean) / scale
+
+
+def explained_variance_ratio(P: np.ndarray) -> np.ndarray:
+    """Fraction of the standardized variance of the rows of ``P`` along each principal component."""
+    s = np.linalg.svd(_standardize(np.asarray(P, float))[2], compute_uv=False)
+    return s ** 2 / max(np.sum(s ** 2), 1e-300)
+
+
 class _Pca:
     """Standardization + PCA of the parameter vectors (numpy SVD)."""
 
@@ -46,10 +60,7 @@ class _Pca:
 
     @classmethod
     def fit(cls, P: np.ndarray, n_components: int) -> tuple["_Pca", float]:
-        mean = P.mean(axis=0)
-        scale = P.std(axis=0)
-        scale = np.where(scale > 1e-12, scale, 1.0)
-        Z = (P - mean) / scale
+        mean, scale, Z = _standardize(P)
         _, s, vt = np.linalg.svd(Z, full_matrices=False)
         n = min(n_components, len(s))
         explained = float(np.sum(s[:n] ** 2) / max(np.sum(s ** 2), 1e-300))
@@ -66,11 +77,15 @@ class Generator(ABC):
     """k [m] -> primitive parameter vector."""
 
     kind: str
+    # stated tolerance: largest error at a training point, in units of each parameter's standard
+    # deviation over the training set (PCA truncation included); checked by the tests
+    train_tol_std: float
 
     def __init__(self, n_components: int = 6, seed: int = 0):
         if n_components < 1:
             raise ValueError(f"n_components must be >= 1, got {n_components}")
         self.n_components, self.seed = n_components, seed
+        self.info: dict = {}      # free-form provenance saved in meta.json (e.g. the library fingerprint)
         self.k_train: np.ndarray | None = None
         self.P_train: np.ndarray | None = None
         self.explained_variance = float("nan")
@@ -105,8 +120,11 @@ class Generator(ABC):
     def k_range(self) -> tuple[float, float]:
         return float(self.k_train[0]), float(self.k_train[-1])
 
-    def save(self, folder: str | Path) -> Path:
+    def save(self, folder: str | Path, info: dict | None = None) -> Path:
+        """Write the model to ``folder``; ``info`` (JSON-able) replaces :attr:`info` and is saved with it."""
         folder = Path(folder)
+        if info is not None:
+            self.info = dict(info)
         arrays = {"k_train": self.k_train, "P_train": self.P_train, "pca_mean": self._pca.mean,
                   "pca_scale": self._pca.scale, "pca_basis": self._pca.basis, **self._extra_arrays()}
         buf = io.BytesIO()
@@ -115,7 +133,7 @@ class Generator(ABC):
         self._save_extra(folder)
         meta = {"kind": self.kind, "format_version": FORMAT_VERSION, "n_components": self.n_components,
                 "seed": self.seed, "k_range_m": list(self.k_range), "n_params": int(self.P_train.shape[1]),
-                "explained_variance": self.explained_variance, **self._extra_meta()}
+                "explained_variance": self.explained_variance, "info": self.info, **self._extra_meta()}
         write_text_atomic(json.dumps(meta, indent=1), folder / "meta.json")   # written last: marks a complete save
         return folder
 
@@ -139,6 +157,7 @@ class Generator(ABC):
         if gen.P_train.shape[1] != meta["n_params"] or gen._pca.basis.shape[1] != meta["n_params"]:
             raise CorruptModelError(f"{folder}: parameter sizes disagree with meta.json")
         gen.explained_variance = meta["explained_variance"]
+        gen.info = meta.get("info", {})
         gen._load_extra(folder, meta, arrays)
         return gen
 
@@ -169,6 +188,7 @@ class InterpGenerator(Generator):
     """Linear interpolation between library neighbours (the baseline)."""
 
     kind = "interp"
+    train_tol_std = 1e-9
 
     def _fit(self, k, C):
         self._k, self._C = k, C
@@ -178,23 +198,39 @@ class InterpGenerator(Generator):
 
 
 class GpGenerator(Generator):
-    """Gaussian process per PCA component (shared kernel: constant x RBF + white noise)."""
+    """Gaussian process on the PCA components (one kernel for all: constant x Matern + white noise).
+
+    Kernel chosen by leave-one-out on the shipped library (each interior entry predicted
+    from the others, then re-checked with the OCP): the optima are not smooth in k (the
+    solver changes branch where a constraint becomes active), and smooth kernels turn that
+    into overshoot: worst left-out cost +17 % (Matern 5/2), +39 % (Matern 3/2) and far
+    worse for an RBF whose length scale the likelihood shrinks to the grid spacing. The
+    exponential kernel (Matern 1/2) with a length scale of at least ``LENGTH_SCALE_SPANS[0]``
+    times the trained range gives +2.2 %: its posterior mean between two training points
+    depends on those two only and is nearly linear, i.e. close to the ``interp`` baseline."""
 
     kind = "gp"
+    train_tol_std = 1e-3
+    NU = 0.5                            # Matern smoothness
+    LENGTH_SCALE_SPANS = (3.0, 100.0)   # length-scale bounds in units of the trained k range
 
     def _fit(self, k, C, theta: np.ndarray | None = None):
+        from sklearn.exceptions import ConvergenceWarning
         from sklearn.gaussian_process import GaussianProcessRegressor
-        from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+        from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
         span = max(k[-1] - k[0], 1e-6)
-        kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(0.3 * span, (0.02 * span, 10 * span))
-                  + WhiteKernel(1e-8, (1e-12, 1e-5)))   # near-interpolating: the optima are noise-free
+        lo, hi = self.LENGTH_SCALE_SPANS
+        kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * Matern(lo * span, (lo * span, hi * span), nu=self.NU)
+                  + WhiteKernel(1e-10, (1e-12, 1e-6)))   # near-interpolating: the optima are noise-free
         if theta is None:
             self._gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=3,
                                                 random_state=self.seed)
         else:   # reload: the fitted hyperparameters, no optimization -> the same posterior
             self._gp = GaussianProcessRegressor(kernel.clone_with_theta(theta), normalize_y=True, optimizer=None)
-        self._gp.fit(k[:, None], C)
+        with warnings.catch_warnings():   # the length scale resting on its lower bound is by design
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            self._gp.fit(k[:, None], C)
 
     def _predict(self, k):
         return np.asarray(self._gp.predict(k[:, None])).reshape(len(k), -1)
@@ -209,20 +245,30 @@ class GpGenerator(Generator):
 
 
 class NnGenerator(Generator):
-    """A tanh MLP 1 -> hidden -> hidden -> n_components, full-batch Adam then L-BFGS."""
+    """A ReLU MLP 1 -> hidden -> hidden -> n_components (float64): full-batch AdamW with weight
+    decay, then L-BFGS on the plain mean squared error to pin the training points.
+
+    Architecture chosen by leave-one-out on the shipped library, as for the GP (worst / median
+    cost increase of the left-out entries): tanh, 64 units (the first version) +335 / +12 %;
+    ReLU 64: +78 / +11 %; ReLU 256, decay 1e-4: +21 / +4.6 %; ReLU 256, decay 1e-3: +15 / +6.9 %;
+    ReLU 512: +26 / +14 %; a 5-seed ensemble of ReLU 256: +24 / +3.6 % (the ``interp`` baseline:
+    +2.2 / +0.7 %). A piecewise-linear network with weight decay leans towards the piecewise-linear
+    interpolant, which suits optima that are not smooth in k; it does not reach it."""
 
     kind = "nn"
+    train_tol_std = 1e-3
 
-    def __init__(self, n_components: int = 6, seed: int = 0, hidden: int = 64, epochs: int = 3000):
+    def __init__(self, n_components: int = 6, seed: int = 0, hidden: int = 256, epochs: int = 3000,
+                 weight_decay: float = 1e-3):
         super().__init__(n_components, seed)
-        self.hidden, self.epochs = hidden, epochs
+        self.hidden, self.epochs, self.weight_decay = hidden, epochs, weight_decay
 
     def _net(self, n_out: int):
         import torch
 
         torch.manual_seed(self.seed)
-        return torch.nn.Sequential(torch.nn.Linear(1, self.hidden), torch.nn.Tanh(),
-                                   torch.nn.Linear(self.hidden, self.hidden), torch.nn.Tanh(),
+        return torch.nn.Sequential(torch.nn.Linear(1, self.hidden), torch.nn.ReLU(),
+                                   torch.nn.Linear(self.hidden, self.hidden), torch.nn.ReLU(),
                                    torch.nn.Linear(self.hidden, n_out)).double()
 
     def _scale_k(self, k):
@@ -236,7 +282,7 @@ class NnGenerator(Generator):
         x = torch.tensor(self._scale_k(k)[:, None])
         y = torch.tensor(C / self._c_scale)
         self._model = self._net(C.shape[1])
-        opt = torch.optim.Adam(self._model.parameters(), lr=3e-3)
+        opt = torch.optim.AdamW(self._model.parameters(), lr=3e-3, weight_decay=self.weight_decay)
         for _ in range(self.epochs):
             opt.zero_grad()
             loss = torch.mean((self._model(x) - y) ** 2)
@@ -264,7 +310,7 @@ class NnGenerator(Generator):
         return {"nn_c_scale": self._c_scale}
 
     def _extra_meta(self):
-        return {"hidden": self.hidden, "epochs": self.epochs}
+        return {"hidden": self.hidden, "epochs": self.epochs, "weight_decay": self.weight_decay}
 
     def _save_extra(self, folder):
         import torch
@@ -276,8 +322,8 @@ class NnGenerator(Generator):
     def _load_extra(self, folder, meta, arrays):
         import torch
 
-        self.hidden, self.epochs = meta["hidden"], meta["epochs"]
         try:
+            self.hidden, self.epochs, self.weight_decay = meta["hidden"], meta["epochs"], meta["weight_decay"]
             state = torch.load(folder / "weights.pt", weights_only=True)
             self._c_scale = arrays["nn_c_scale"]
             self._model = self._net(len(self._c_scale))

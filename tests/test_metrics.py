@@ -16,6 +16,7 @@ def test_energy_meter_counts_positive_work_and_copper_loss():
     assert p_link == 20.0 and p_mech == 30.0
     assert p_in == pytest.approx(30.0 + 100.0 / 100.0 + 5.0)
     assert meter.link_J == 10.0 and meter.mech_J == 15.0
+    assert meter.link_net_J == 0.0 and meter.mech_net_J == 15.0     # +20 W and -20 W cancel
     # braking without regeneration: the supply delivers nothing, never negative
     assert meter.powers(np.zeros(6), np.zeros(6), -3.0 * one, 100.0 * one)[2] == 0.0
     regen = EnergyMeter(Electrical(10.0, 0.0, True))

@@ -28,14 +28,20 @@ class InnerLoop:
         self.sea = SeaCascade(config.sea, sim.stiffness, sim.motor_inertia, a.motor_torque_max_Nm,
                               a.motor_speed_max_rad_s, p.simulation.timestep_s)
 
-    def compute(self, ref: Reference, gains: ComplianceGains) -> tuple[np.ndarray, BalancerOutput]:
-        """Motor torques tau_m (6,) [N m] for this tick, and the balancer's output."""
+    def compute(self, ref: Reference, gains: ComplianceGains, dtau_d: np.ndarray | None = None,
+                ddtau_d: np.ndarray | None = None) -> tuple[np.ndarray, BalancerOutput]:
+        """Motor torques tau_m (6,) [N m] for this tick, and the balancer's output.
+
+        ``dtau_d``, ``ddtau_d``: the planned link torque's derivatives (a primitive's), fed
+        forward to the SEA cascade with the reference acceleration (eq. (30): theta_d-dot,
+        theta_d-ddot); None at rest."""
         s = self.sim
         q, dq = s.q(), s.dq()
         y = np.concatenate([s.base_pose(), q])
         dy = np.concatenate([s.base_velocity(), dq])
         out = self.balancer.compute(y, dy, ref, gains)
-        return self.sea.compute(out.tau, q, dq, s.theta(), s.dtheta()), out
+        ddq_d = None if ddtau_d is None else ref.ddy[3:]
+        return self.sea.compute(out.tau, q, dq, s.theta(), s.dtheta(), dtau_d, ddtau_d, ddq_d), out
 
     def precompensate(self, ref: Reference, gains: ComplianceGains) -> None:
         """Put the robot at the reference posture at rest with the springs pre-loaded to the

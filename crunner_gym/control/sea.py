@@ -61,18 +61,18 @@ class SeaCascade:
 
     def compute(self, tau_d: np.ndarray, q: np.ndarray, dq: np.ndarray, theta: np.ndarray,
                 dtheta: np.ndarray, dtau_d: np.ndarray | None = None,
-                ddtau_d: np.ndarray | None = None) -> np.ndarray:
+                ddtau_d: np.ndarray | None = None, ddq_d: np.ndarray | None = None) -> np.ndarray:
         """Motor torque tau_m [N m] for the desired link torque ``tau_d`` [N m].
 
         ``dtau_d``, ``ddtau_d`` [N m/s, N m/s^2] are the desired torque's derivatives
-        if the caller knows them (default 0); the link acceleration is not measured and
-        taken as 0 in ddtheta_d.
+        if the caller knows them (a planned trajectory's; default 0); ``ddq_d`` [rad/s^2]
+        the desired link acceleration (default 0): ddtheta_d = ddq_d + K^-1 ddtau_d.
         """
         g = self.gains
         Kinv = 1.0 / self.K
         theta_d = Kinv * tau_d + q                                   # eq. (31)
         dtheta_d = dq if dtau_d is None else Kinv * dtau_d + dq
-        ddtheta_d = 0.0 if ddtau_d is None else Kinv * ddtau_d
+        ddtheta_d = (0.0 if ddtau_d is None else Kinv * ddtau_d) + (0.0 if ddq_d is None else ddq_d)
         v_c = (g.K_P * (theta_d - theta) + dtheta_d).clip(-self.speed_max, self.speed_max)
         e_v = v_c - dtheta
         tau_m = g.K_VP * e_v + g.K_VI * self.integral + self.B * ddtheta_d + tau_d

@@ -37,6 +37,9 @@ class StepSample:
     dy: np.ndarray
     ddy: np.ndarray
     wrenches: np.ndarray   # (2, 3) planned wrenches [stance, swing] [N, N, N m]
+    tau: np.ndarray | None = None     # (6,) planned link torque [N m] (stance leg first)
+    dtau: np.ndarray | None = None    # its time derivatives [N m/s], [N m/s^2]
+    ddtau: np.ndarray | None = None
 
 
 class StepPrimitive(Protocol):
@@ -48,10 +51,12 @@ class StepPrimitive(Protocol):
 
 
 def mirror(v: np.ndarray) -> np.ndarray:
-    """Swap the leg blocks of a 9-vector y (or of a (2, n) per-foot array)."""
+    """Swap the leg blocks of a 9-vector y, of a 6-vector q or tau, or of a (2, n) per-foot array."""
     v = np.asarray(v)
     if v.shape == (9,):
         return np.concatenate([v[:3], v[6:9], v[3:6]])
+    if v.shape == (6,):
+        return np.concatenate([v[3:], v[:3]])
     return v[::-1].copy()
 
 
@@ -63,6 +68,8 @@ class WalkReference:
     dy: np.ndarray
     ddy: np.ndarray
     wrenches: np.ndarray          # (2, 3) right, left
+    dtau: np.ndarray | None       # (6,) planned link-torque derivatives [N m/s] (None: not given)
+    ddtau: np.ndarray | None      # [N m/s^2]
     balancing: tuple[bool, bool]  # right, left: in contact (balancing mode) or swinging
     stance: int                   # RIGHT or LEFT
     phase: float                  # time within the step / step duration, [0, 1)
@@ -94,6 +101,11 @@ class PatternGenerator:
         return self._new.step_length_m
 
     @property
+    def anchor_x_m(self) -> float:
+        """World x of the current stance sole point as the reference places it."""
+        return self._anchor_to
+
+    @property
     def next_k(self) -> float:
         return self._next_k
 
@@ -118,22 +130,30 @@ class PatternGenerator:
         return True
 
     def sample(self, t_s: float) -> WalkReference:
-        tau = min(max(t_s - self._t0, 0.0), self._new.duration_s)
-        b = self._beta(tau)
-        a, n = self._old.sample(tau), self._new.sample(tau)
+        t_step = min(max(t_s - self._t0, 0.0), self._new.duration_s)
+        b = self._beta(t_step)
+        a, n = self._old.sample(t_step), self._new.sample(t_step)
+        torques = n.tau is not None and a.tau is not None
         if self._old is self._new:
             y, dy, ddy, W = n.y.copy(), n.dy.copy(), n.ddy.copy(), n.wrenches.copy()
+            dtau, ddtau = (n.dtau, n.ddtau) if torques else (None, None)
         else:
             y, dy, ddy = blend(b, (a.y, a.dy, a.ddy), (n.y, n.dy, n.ddy))
             W = b[0] * a.wrenches + (1.0 - b[0]) * n.wrenches
+            dtau = ddtau = None
+            if torques:   # the same product rule as y: tau(t) = beta tau_1 + (1 - beta) tau_2
+                _, dtau, ddtau = blend(b, (a.tau, a.dtau, a.ddtau), (n.tau, n.dtau, n.ddtau))
         # anchor: from the planned to the measured stance position, with the blend weight
         shift = self._anchor_to - self._anchor_from
         y[0] += self._anchor_to - b[0] * shift
         dy[0] -= b[1] * shift
         ddy[0] -= b[2] * shift
-        single = tau < self._new.t_ssp_s
+        single = t_step < self._new.t_ssp_s
         balancing = (True, not single)            # [stance, swing]
         if self.stance == LEFT:
             y, dy, ddy, W = mirror(y), mirror(dy), mirror(ddy), mirror(W)
+            if dtau is not None:
+                dtau, ddtau = mirror(dtau), mirror(ddtau)
             balancing = balancing[::-1]
-        return WalkReference(y, dy, ddy, W, balancing, self.stance, tau / self._new.duration_s, self.step_index)
+        return WalkReference(y, dy, ddy, W, dtau, ddtau, balancing, self.stance, t_step / self._new.duration_s,
+                             self.step_index)

@@ -1,0 +1,35 @@
+# Walking OCP of the cyclic primitives (paper sec. IV and VIII), optimization/ocp.py.
+timing:
+  ssp_s: 0.6                  # [paper] single support
+  dsp_s: 0.2                  # [paper] double support
+spline:
+  knot_interval_s: 0.05       # base and swing-foot B-spline knots; must divide ssp_s and the step
+  degree: 5                   # >= 5: q in C^4, so tau-ddot and the motor torque (eq. (10)) are continuous
+  alpha_intervals: 6          # load-sharing weight alpha(t) of eq. (9) on the double support
+  alpha_degree: 3             # >= 3: alpha-ddot continuous
+grid:
+  solve_dt_s: 0.005           # constraints and cost (trapezoid) evaluated every solve_dt_s
+  check_refinement: 10        # the fine re-check runs on a grid this many times finer
+  check_tol: 1.0e-6           # fine-grid violation accepted, in each constraint's unit (N, N m, rad, rad/s, m)
+margins:
+  cop_fraction: 0.6           # [paper] only 60 % of the CoP range
+  friction_fraction: 0.8      # [estimate] planning friction cone 80 % of the foot's mu
+  motor_speed_fraction: 0.6   # [paper] only 60 % of the motor speed limit
+  solve_backoff: 0.98         # the solve uses this fraction of every bound, so the fine grid stays inside
+  backoff_retries: 2          # fine-grid violation: re-solve with the margin doubled (0.96, then 0.92)
+swing:
+  clearance_m: 0.02           # [paper] lift the swing foot by at least 20 mm during the forward swing
+  clearance_window: [0.15, 0.85]   # part of the single support (fractions) that counts as forward swing
+knee_min_rad: 0.1             # knee flexion kept off the stretched-leg singularity of the leg IK
+guess:
+  hip_height_m: 0.80
+  hip_ahead_m: 0.03           # hip ahead of the stance ankle at mid step
+  pitch_rad: 0.05
+  lift_m: 0.05
+ipopt:
+  max_iter: 400
+  tol: 1.0e-7
+  max_wall_time_s: 300.0
+  print_level: 0
+  hessian_approximation: exact   # or limited-memory (L-BFGS: quicker to build, more iterations)
+cost_scale: 1.0e-4            # IPOPT sees cost_scale * Gamma (eq. (5), [N^2 m^2 s])

@@ -1,0 +1,38 @@
+"""`crunner optimize`: regenerate the walking-primitive library (paper sec. IV).
+
+Solves the walking OCP on a grid of step lengths, in parallel over contiguous
+chunks of the grid (each warm-starting from its neighbour), and writes
+``optimization/data/primitives.npz`` atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--max-step", type=float, default=0.40, help="largest step length on the grid [m]")
+    parser.add_argument("--spacing", type=float, default=0.05, help="grid spacing of the step length [m]")
+    parser.add_argument("--workers", type=int, default=1, help="parallel solver processes (each warm-starts its chunk)")
+    parser.add_argument("--output", default=None, help="library file (default: the shipped one)")
+    parser.add_argument("--ocp-config", default=None, help="OCP YAML (default configs/ocp.yaml)")
+    parser.add_argument("--rigid", action="store_true",
+                        help="the equivalent rigid robot (tau_m = tau + B ddq); use with --output")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> dict:
+    import numpy as np
+
+    from optimization.library import DEFAULT_LIBRARY, generate
+
+    if not (args.spacing > 0 and args.max_step >= 0):
+        raise SystemExit(f"--spacing must be > 0 and --max-step >= 0, got {args.spacing}, {args.max_step}")
+    grid = np.round(np.arange(0.0, args.max_step + 0.5 * args.spacing, args.spacing), 6)
+    if args.rigid and args.output is None:
+        raise SystemExit("--rigid needs --output (the shipped library is the SEA one)")
+    out = generate(grid, args.output or DEFAULT_LIBRARY, workers=args.workers, progress=not args.no_progress,
+                   ocp_yaml=args.ocp_config, ocp_overrides={"actuation": "rigid"} if args.rigid else None)
+    return {"written": out["written"], "solved_m": out["solved"],
+            "largest_feasible_m": max(out["solved"]) if out["solved"] else None,
+            "infeasible": {f"{k:.3f}": v for k, v in out["infeasible"].items()}}

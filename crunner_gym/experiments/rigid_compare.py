@@ -1,0 +1,80 @@
+"""`crunner rigid-compare`: SEA-optimal versus rigid-optimal primitives on the SEA robot (issue item 6).
+
+The paper (sec. I, VIII) found that trajectories optimised for an equivalent
+rigid robot (tau_m = tau + B ddq, the motor inertia on the link) cannot walk
+the SEA robot faster than about 0.1 m/s. This replays both libraries on the
+simulated SEA robot through the walking controller (pattern generator,
+balancer, SEA cascade; no step planner unless asked), one constant step length
+at a time, from the primitive's lift-off state with the springs preloaded to
+the planned link torque (theta = q + K^-1 tau), and reports which speeds each
+library walks without falling.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--sea-library", default=None, help="SEA library (default: the shipped one)")
+    parser.add_argument("--rigid-library", required=True, help="rigid library (`crunner optimize --rigid --output ...`)")
+    parser.add_argument("--duration", type=float, default=6.0, help="walking time per run [s]")
+    parser.add_argument("--planner", choices=("none", "heuristic"), default="none",
+                        help="none: pure replay through the balancer; heuristic: with eq. (17)")
+
+
+def _walk(lib, k: float, duration_s: float, planner: str) -> dict:
+    import numpy as np
+
+    from crunner_gym.config import from_mapping, load_yaml
+    from crunner_gym.gait.walker import DEFAULT_WALKING_YAML, Walker, WalkingConfig
+    from crunner_gym.robot.sim import CRunnerSim
+
+    ks = lib.step_lengths
+    cache = {}
+
+    def primitive_for(k_req: float):
+        kk = float(ks[int(np.argmin(np.abs(ks - k_req)))])
+        if kk not in cache:
+            cache[kk] = lib.primitive(kk)
+        return cache[kk]
+
+    prim = primitive_for(k)
+    cfg = {**load_yaml(DEFAULT_WALKING_YAML), "step_planner": planner, "start_step_length_m": prim.step_length_m,
+           "target_speed_mps": prim.step_length_m / prim.duration_s, "max_step_change_m": 1e-9}   # hold k
+    sim = CRunnerSim(lib.robot_params)
+    walker = Walker(sim, primitive_for, from_mapping(WalkingConfig, cfg, "walking"))
+    walker.reset()
+    s = prim.evaluate(0.0)
+    y, dy = s["y"][0], s["dy"][0]
+    K = sim.stiffness
+    sim.set_state(y[:3], y[3:], theta=y[3:] + s["tau"][0] / K, dbase=dy[:3], dq=dy[3:],
+                  dtheta=dy[3:] + s["dtau"][0] / K)   # SEA preload, also for rigid primitives
+    x0 = sim.base_pose()[0]
+    n = int(round(duration_s / sim.params.simulation.timestep_s))
+    fell_at = None
+    for i in range(n):
+        info = walker.tick()
+        sim.step(info.tau_m)
+        if sim.non_foot_contact() or sim.base_pose()[1] < 0.5 or not np.all(np.isfinite(sim.y())):
+            fell_at = sim.time
+            break
+    t = sim.time
+    return {"step_length_m": prim.step_length_m, "planned_speed_m_s": prim.step_length_m / prim.duration_s,
+            "walked": fell_at is None, "fell_at_s": fell_at,
+            "mean_speed_m_s": float((sim.base_pose()[0] - x0) / t) if t > 0 else 0.0,
+            "limit_ticks": sim.limit_counts.as_dict()}
+
+
+def run(args: argparse.Namespace) -> dict:
+    from optimization.library import DEFAULT_LIBRARY
+    from optimization.primitive import PrimitiveLibrary
+
+    out = {}
+    for name, path in (("sea", args.sea_library or DEFAULT_LIBRARY), ("rigid", args.rigid_library)):
+        lib = PrimitiveLibrary(path)
+        runs = [_walk(lib, float(k), args.duration, args.planner) for k in lib.step_lengths]
+        ok = [r["planned_speed_m_s"] for r in runs if r["walked"]]
+        out[name] = {"library": str(path), "actuation": lib.ocp_config.actuation, "runs": runs,
+                     "fastest_walked_m_s": max(ok) if ok else None}
+    return out

@@ -1,0 +1,66 @@
+"""``crunner seesaw``: experiment 2 of the paper (sec. VIII-B, Fig. 1), the unmodelled see-saw.
+
+The controller plans for a flat floor; in front of the robot lies an obstacle
+100 mm high that rises in two steps and tips over once crossed
+(:class:`~crunner_gym.terrain.Seesaw`). Each seed places the obstacle
+differently (its start uniform in [``--start-min``, ``--start-max``] m), so
+the feet meet its edges at different gait phases. A trial counts as crossed
+when the CoM is ``--beyond`` m past the plank's front end without a fall.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seeds", type=int, default=10, help="number of trials (seeds 0..N-1)")
+    p.add_argument("--speed", type=float, default=None, help="target speed [m/s] (default: configs/walking.yaml)")
+    p.add_argument("--planner", choices=("mpc", "heuristic", "none"), default=None)
+    p.add_argument("--start-min", type=float, default=0.8, help="nearest obstacle start [m]")
+    p.add_argument("--start-max", type=float, default=1.2, help="farthest obstacle start [m]")
+    p.add_argument("--beyond", type=float, default=0.5, help="CoM distance past the plank's end to count [m]")
+    p.add_argument("--max-s", type=float, default=60.0, help="time limit per trial [s]")
+
+
+def trial(seed: int, args) -> dict:
+    import dataclasses
+
+    import numpy as np
+
+    from crunner_gym.gait.walker import Walker, load_walking
+    from crunner_gym.robot.sim import CRunnerSim
+    from crunner_gym.terrain import Seesaw
+    from learning.source import PrimitiveSource
+    from optimization.primitive import PrimitiveLibrary
+    from optimization.step_planner import StepPlanner, load_planner_config
+
+    rng = np.random.default_rng(seed)
+    seesaw = Seesaw(x_start_m=float(rng.uniform(args.start_min, args.start_max)))
+    sim = CRunnerSim(terrain_xml=seesaw.xml())
+    cfg = load_walking()
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in (("target_speed_mps", args.speed),
+                                                          ("step_planner", args.planner)) if v is not None})
+    planner = StepPlanner(load_planner_config(), sim.total_mass_kg, sim.params.foot)
+    walker = Walker(sim, PrimitiveSource(PrimitiveLibrary()), cfg, planner=planner)
+    walker.reset()
+    goal = seesaw.x_end_m + args.beyond
+    fell = False
+    while sim.time < args.max_s and sim.com()[0] < goal:
+        info = walker.tick()
+        sim.step(info.tau_m)
+        if sim.non_foot_contact() or sim.base_pose()[1] < 0.55:
+            fell = True
+            break
+    hinge = sim.model.joint("seesaw_hinge")
+    return {"seed": seed, "seesaw_start_m": seesaw.x_start_m, "crossed": (not fell) and sim.com()[0] >= goal,
+            "fell": fell, "time_s": sim.time, "com_x_m": float(sim.com()[0]),
+            "seesaw_tipped": bool(sim.data.qpos[hinge.qposadr[0]] > 0.5 * seesaw.tipped_angle_rad)}
+
+
+def run(args: argparse.Namespace) -> dict:
+    if args.seeds <= 0 or not args.start_min <= args.start_max:
+        raise SystemExit("--seeds must be > 0 and --start-min <= --start-max")
+    trials = [trial(s, args) for s in range(args.seeds)]
+    return {"trials": len(trials), "crossed": sum(t["crossed"] for t in trials),
+            "tipped": sum(t["seesaw_tipped"] for t in trials), "per_trial": trials}

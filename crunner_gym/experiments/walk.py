@@ -1,0 +1,161 @@
+"""``crunner walk``: experiment 1 of the paper (sec. VIII-A), flat walking and its cost of transport.
+
+The whole model-based system (:class:`~crunner_gym.gait.walker.Walker`)
+walks ``--distance`` metres (paper: about 18 m) at ``--speed`` (paper:
+0.175 m/s; Fig. 7: 0.31 m/s). Cost of transport three ways
+(:mod:`crunner_gym.metrics`), measured once the robot has reached its
+speed (after ``--warmup-s``), beside the paper's 0.13 / 1.21 / 3.16.
+Figures like the paper's Fig. 5-8 are written as PNG files into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+PAPER_COT = {"cot_link": 0.13, "cot_mech": 1.21, "cot_electric": 3.16}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--speed", type=float, default=None, help="target speed [m/s] (default: configs/walking.yaml)")
+    p.add_argument("--distance", type=float, default=18.0, help="distance to walk [m]")
+    p.add_argument("--planner", choices=("mpc", "heuristic", "none"), default=None,
+                   help="step planner (default: configs/walking.yaml)")
+    p.add_argument("--generator", default=None, help="folder of a learned primitive generator (default: interp)")
+    p.add_argument("--warmup-s", type=float, default=8.0, help="time excluded from the CoT and mean speed [s]")
+    p.add_argument("--max-s", type=float, default=None, help="give up after this simulated time [s]")
+    p.add_argument("--out", default="out/walk", help="folder for the PNG figures")
+    p.add_argument("--no-plots", action="store_true")
+
+
+def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, log=False):
+    """Walk; returns (figures, log arrays or None)."""
+    import dataclasses
+
+    import numpy as np
+
+    from crunner_gym.gait.walker import Walker, load_walking
+    from crunner_gym.metrics import EnergyMeter
+    from crunner_gym.robot.sim import CRunnerSim
+    from learning.source import PrimitiveSource
+    from optimization.primitive import PrimitiveLibrary
+    from optimization.step_planner import StepPlanner, load_planner_config
+
+    cfg = load_walking()
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in (("target_speed_mps", speed_mps),
+                                                          ("step_planner", planner_name)) if v is not None})
+    if not cfg.target_speed_mps > 0 or not distance_m > 0:
+        raise SystemExit("--speed and --distance must be > 0")
+    sim = CRunnerSim()
+    gen = None
+    if generator_path is not None:
+        from learning.generators import Generator
+        gen = Generator.load(generator_path)
+    source = PrimitiveSource(PrimitiveLibrary(), gen)
+    planner = StepPlanner(load_planner_config(), sim.total_mass_kg, sim.params.foot)
+    walker = Walker(sim, source, cfg, planner=planner)
+    walker.reset()
+    meter = EnergyMeter(sim.params.electrical)
+    dt = sim.model.opt.timestep
+    max_s = max_s if max_s is not None else warmup_s + 3.0 * distance_m / cfg.target_speed_mps
+    rows, fell, x_warm, t_warm, infeasible = [], False, None, None, 0
+    x_start = sim.com()[0]
+    wall0 = time.perf_counter()
+    while sim.time < max_s:
+        info = walker.tick()
+        sim.step(info.tau_m)
+        infeasible += int(not info.qp_feasible)
+        if sim.non_foot_contact() or sim.base_pose()[1] < 0.55:
+            fell = True
+            break
+        if sim.time >= warmup_s:
+            if x_warm is None:
+                x_warm, t_warm = sim.com()[0], sim.time
+            meter.add(dt, sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied)
+        if log:
+            r = info.reference
+            rows.append(np.concatenate([[sim.time], r.y, sim.y(), sim.spring_torque(), sim.motor_torque_applied,
+                                        sim.com(), [sim.foot_pose(0)[0], sim.foot_pose(1)[0]],
+                                        meter.powers(sim.dq(), sim.spring_torque(), sim.dtheta(),
+                                                     sim.motor_torque_applied)]))
+        if sim.com()[0] - x_start >= distance_m:
+            break
+    wall = time.perf_counter() - wall0
+    distance = float(sim.com()[0] - x_start)
+    walked = distance - (x_warm - x_start) if x_warm is not None else 0.0
+    figures = {"target_speed_mps": cfg.target_speed_mps, "step_planner": cfg.step_planner,
+               "distance_m": distance, "time_s": sim.time, "fell": fell,
+               "mean_speed_mps": walked / (sim.time - t_warm) if x_warm is not None and sim.time > t_warm else 0.0}
+    if walked > 0:
+        figures.update(meter.cost_of_transport(sim.total_mass_kg, walked))
+    else:
+        figures.update({k: None for k in PAPER_COT})
+    figures["paper_cot"] = PAPER_COT
+    times = np.array(walker.planner_times_s) * 1e3
+    figures.update({"planner_ms_median": float(np.median(times)) if len(times) else None,
+                    "planner_ms_max": float(np.max(times)) if len(times) else None,
+                    "planner_calls": len(times), "planner_failures": walker.planner_failures,
+                    "limit_violations": sim.limit_counts.as_dict(), "qp_infeasible_ticks": infeasible,
+                    "primitive_clamps": source.clamped, "rtf": sim.time / wall})
+    return figures, (np.array(rows) if log else None)
+
+
+def plot(rows, out: Path) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    out.mkdir(parents=True, exist_ok=True)
+    t = rows[:, 0]
+    y_ref, y = rows[:, 1:10], rows[:, 10:19]
+    tau, tau_m = rows[:, 19:25], rows[:, 25:31]
+    com, feet, power = rows[:, 31:33], rows[:, 33:35], rows[:, 35:38]
+    mid = len(t) // 2
+    two = slice(mid, min(len(t), mid + 1600))          # two steps at 1 kHz
+    one = slice(mid, min(len(t), mid + 800))
+    paths = []
+    fig, ax = plt.subplots(3, 1, sharex=True, figsize=(7, 7))
+    ax[0].plot(t[two], y_ref[two, 3], "--", label="planned")
+    ax[0].plot(t[two], y[two, 3], label="measured")
+    ax[0].set_ylabel("hip_r q [rad]")
+    ax[0].legend()
+    ax[1].plot(t[two], tau[two, 0])
+    ax[1].set_ylabel("tau [N m]")
+    ax[2].plot(t[two], tau_m[two, 0])
+    ax[2].set_ylabel("tau_m [N m]")
+    ax[2].set_xlabel("t [s]")
+    fig.suptitle("Fig. 5: right hip over two steps")
+    paths.append(out / "fig5_hip.png")
+    fig.savefig(paths[-1], dpi=100)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, name in enumerate(("link q-dot' tau (>0 per joint)", "motor theta-dot' tau_m (>0 per joint)",
+                              "electric P_in")):
+        ax.plot(t[one], power[one, k], label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("power [W]")
+    ax.legend()
+    ax.set_title("Fig. 6: power over one step")
+    paths.append(out / "fig6_power.png")
+    fig.savefig(paths[-1], dpi=100)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(t, com[:, 0], label="CoM measured")
+    ax.plot(t, feet[:, 0], "r", lw=0.8, label="right foot")
+    ax.plot(t, feet[:, 1], "g", lw=0.8, label="left foot")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("x [m]")
+    ax.legend()
+    ax.set_title("Fig. 7: CoM and feet")
+    paths.append(out / "fig7_com_feet.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close("all")
+    return [str(p) for p in paths]
+
+
+def run(args: argparse.Namespace) -> dict:
+    figures, rows = walk(args.speed, args.distance, args.planner, args.generator, args.warmup_s, args.max_s,
+                         log=not args.no_plots)
+    if rows is not None and len(rows) > 10:
+        figures["plots"] = plot(rows, Path(args.out))
+    return figures

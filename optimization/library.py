@@ -1,0 +1,180 @@
+"""The primitive library over step length (paper sec. IV, VIII): generation and file format.
+
+File format (``optimization/data/primitives.npz``, read with ``allow_pickle=False``),
+version :data:`FORMAT_VERSION`; M entries sorted by step length:
+
+=================  ===============  ==============================================
+array              shape            meaning
+=================  ===============  ==============================================
+``metadata``       () str           JSON: format, version, robot and OCP configs
+                                    (the YAML mappings), parameterisation sizes,
+                                    constraint group names, units, creation time
+``step_length_m``  (M,)             step task k [m] (walking speed k / T)
+``x``              (M, n_free)      free OCP parameters
+``controls``       (M, n_full)      full spline control vector
+                                    (:meth:`StepParameterization.full`)
+``cost``           (M,)             Gamma of eq. (5) on the fine grid [N^2 m^2 s]
+``max_violation``  (M,)             largest fine-grid constraint violation
+``margins``        (M, n_groups)    smallest fine-grid slack per constraint group
+                                    (``metadata.groups``; its unit in the name)
+``peaks``          (M, 3)           peak |tau|, |tau_m|, |theta-dot| / their limits
+``iterations``     (M,)             IPOPT iterations
+``solve_time_s``   (M,)             IPOPT wall time [s], all attempts
+``backoff``        (M,)             fraction of the bounds used in the last solve
+=================  ===============  ==============================================
+
+:func:`generate` solves the grid in contiguous chunks, one per worker process,
+each warm-starting every step from its neighbour below; it writes the file
+atomically (temp file in the same folder, then ``os.replace``) and only when at
+least one step solved.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+import numpy as np
+
+from crunner_gym.config import load_yaml
+from crunner_gym.io import atomic_write
+from crunner_gym.robot.params import DEFAULT_ROBOT_YAML
+
+FORMAT = "crunner-primitives"
+FORMAT_VERSION = 1
+DEFAULT_LIBRARY = Path(__file__).resolve().parent / "data" / "primitives.npz"
+ARRAYS = ("step_length_m", "x", "controls", "cost", "max_violation", "margins", "peaks",
+          "iterations", "solve_time_s", "backoff")
+
+
+class LibraryFormatError(ValueError):
+    """A primitive library file is missing, unreadable or not of this format/version."""
+
+
+def read_library(path: str | Path = DEFAULT_LIBRARY) -> tuple[dict, dict]:
+    """(metadata, arrays) of a library file; :class:`LibraryFormatError` naming the problem."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise LibraryFormatError(f"{path}: no primitive library (run `crunner optimize`)") from None
+    except Exception as exc:   # zipfile.BadZipFile, ValueError (pickled arrays), OSError
+        raise LibraryFormatError(f"{path}: not a readable npz file ({exc})") from exc
+    if "metadata" not in data:
+        raise LibraryFormatError(f"{path}: no 'metadata' entry")
+    try:
+        meta = json.loads(str(data.pop("metadata")))
+    except json.JSONDecodeError as exc:
+        raise LibraryFormatError(f"{path}: metadata is not JSON ({exc})") from exc
+    if meta.get("format") != FORMAT or meta.get("version") != FORMAT_VERSION:
+        raise LibraryFormatError(f"{path}: format {meta.get('format')!r} version {meta.get('version')!r}, "
+                                 f"expected {FORMAT!r} version {FORMAT_VERSION}")
+    missing = [a for a in ARRAYS if a not in data]
+    if missing:
+        raise LibraryFormatError(f"{path}: missing arrays {missing}")
+    M = len(data["step_length_m"])
+    bad = [a for a in ARRAYS if data[a].shape[:1] != (M,)]
+    if bad or M == 0:
+        raise LibraryFormatError(f"{path}: arrays {bad} do not have one row per entry ({M} entries)")
+    if data["x"].shape[1] != meta["n_free"] or data["controls"].shape[1] != meta["n_full"]:
+        raise LibraryFormatError(f"{path}: parameter arrays do not match the metadata sizes")
+    if not all(np.all(np.isfinite(data[a])) for a in ("step_length_m", "x", "controls", "cost")):
+        raise LibraryFormatError(f"{path}: non-finite parameters or costs")
+    return meta, data
+
+
+def write_library(path: str | Path, meta: dict, arrays: dict) -> Path:
+    """Write a library file atomically (temp file + os.replace)."""
+    buf = io.BytesIO()
+    np.savez(buf, metadata=np.array(json.dumps(meta)), **{k: np.asarray(arrays[k]) for k in ARRAYS})
+    return atomic_write(path, lambda f: f.write(buf.getvalue()), binary=True)
+
+
+def _metadata(ocp, robot_map: dict, ocp_map: dict) -> dict:
+    from optimization.ocp import GROUPS
+    return {"format": FORMAT, "version": FORMAT_VERSION, "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "robot": robot_map, "ocp": ocp_map,
+            "n_free": ocp.par.n_free, "n_full": ocp.par.n_full, "groups": list(GROUPS),
+            "peaks": ["tau", "tau_m", "dtheta"],
+            "units": {"step_length_m": "m", "cost": "N^2 m^2 s", "solve_time_s": "s"},
+            "duration_s": ocp.cfg.duration_s, "ssp_s": ocp.cfg.timing.ssp_s}
+
+
+def _solve_chunk(args) -> None:
+    """Worker: solve step lengths in ascending order, each warm-started from the previous."""
+    chunk, robot_map, ocp_map, queue = args
+    ocp = _make_ocp(robot_map, ocp_map)
+    from optimization.ocp import InfeasibleStepError
+    x0 = None
+    for k in chunk:
+        try:
+            sol = ocp.solve(k, x0)
+            x0 = sol.x
+            queue.put(("ok", k, dataclasses.asdict(sol)))
+        except InfeasibleStepError as exc:
+            queue.put(("infeasible", k, str(exc)))
+
+
+def _make_ocp(robot_map: dict, ocp_map: dict):
+    from crunner_gym.config import from_mapping
+    from crunner_gym.robot.params import RobotParams
+    from optimization.ocp import OcpConfig, WalkingOCP
+    return WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, ocp_map, "ocp"))
+
+
+def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1, progress: bool = True,
+             robot_yaml: str | Path = DEFAULT_ROBOT_YAML, ocp_yaml: str | Path | None = None,
+             ocp_overrides: dict | None = None) -> dict:
+    """Solve the OCP for every step length [m] and write the library of the feasible ones.
+
+    ``ocp_overrides``: top-level keys replacing those of the OCP YAML (e.g. ``{"actuation":
+    "rigid"}``); the metadata stores the mapping actually used.
+    Returns {"written": path or None, "solved": [...], "infeasible": {k: message}}."""
+    from optimization.ocp import DEFAULT_OCP_YAML
+
+    robot_map = load_yaml(robot_yaml)
+    ocp_map = {**load_yaml(ocp_yaml or DEFAULT_OCP_YAML), **(ocp_overrides or {})}
+    ocp = _make_ocp(robot_map, ocp_map)          # validates both before any work
+    ks = sorted(float(k) for k in step_lengths)
+    if not ks or ks[0] < 0.0:
+        raise ValueError(f"step lengths must be a non-empty list of values >= 0 m, got {step_lengths}")
+    workers = max(1, min(int(workers), len(ks)))
+    chunks = [list(c) for c in np.array_split(ks, workers)]
+    ctx = mp.get_context("spawn")
+    queue = ctx.Manager().Queue()
+    results, infeasible = {}, {}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(ks), desc="primitives", unit="step")
+    with ctx.Pool(workers) as pool:
+        pending = pool.map_async(_solve_chunk, [(c, robot_map, ocp_map, queue) for c in chunks])
+        for _ in ks:
+            status, k, payload = queue.get()
+            (results if status == "ok" else infeasible)[k] = payload
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(f"k={k:.3f} {status}")
+        pending.get()
+    if bar is not None:
+        bar.close()
+    if not results:
+        return {"written": None, "solved": [], "infeasible": infeasible}
+    meta = _metadata(ocp, robot_map, ocp_map)
+    sols = [results[k] for k in sorted(results)]
+    groups = meta["groups"]
+    arrays = {"step_length_m": [s["step_length_m"] for s in sols], "x": [s["x"] for s in sols],
+              "controls": [s["controls"] for s in sols], "cost": [s["cost"] for s in sols],
+              "max_violation": [s["max_violation"] for s in sols],
+              "margins": [[s["margins"][g] for g in groups] for s in sols],
+              "peaks": [[s["peaks"][p] for p in meta["peaks"]] for s in sols],
+              "iterations": [s["iterations"] for s in sols], "solve_time_s": [s["solve_time_s"] for s in sols],
+              "backoff": [s["backoff"] for s in sols]}
+    meta["infeasible"] = {f"{k:.4f}": msg for k, msg in sorted(infeasible.items())}
+    written = write_library(path, meta, arrays)
+    return {"written": str(written), "solved": sorted(results), "infeasible": infeasible}

@@ -1,0 +1,406 @@
+"""The walking OCP of the cyclic primitives (paper sec. III-IV, eq. (5)-(13)).
+
+For a step length k [m], minimise Gamma = int_0^T tau_m' tau_m dt (eq. (5)) over
+the free spline parameters of :class:`optimization.step.StepParameterization`
+subject to, on the solve grid:
+
+* eq. (6) on every foot in contact (right foot all step, left foot in double
+  support), through :class:`crunner_gym.control.contact.ContactModel` with the
+  planning margins (60 % of the CoP range);
+* eq. (7): |theta-dot| <= 60 % of the motor speed limit, |tau_m| <= tau_m,max;
+  the link torque |tau| <= tau_max; the joint limits (knee >= knee_min_rad, off
+  the stretched-leg singularity);
+* the swing foot (heel and toe) above the floor in single support, and at
+  least ``clearance_m`` above it during the forward swing.
+
+Eq. (8), (12), (13), the impact-invariant touch-down and cyclicity hold by
+construction of the parameterisation. Every bound is tightened by
+``solve_backoff`` in the solve; after it, :meth:`WalkingOCP.check` re-evaluates
+every constraint with the true bounds on a grid ``check_refinement`` times finer
+(NumPy, the same formulas). A violation there (between solve-grid points) makes
+:meth:`WalkingOCP.solve` re-solve from the solution with the margin 1 - backoff
+doubled, up to ``backoff_retries`` times, then raise :class:`InfeasibleStepError`
+when any constraint is still violated by more than ``check_tol``.
+IPOPT through casadi ``nlpsol`` (``expand=True``, exact Hessian); the step
+length and the backoff are NLP parameters, so one solver (built once, about a
+minute and 4 GB) serves the whole library. ``actuation: rigid`` solves the same
+OCP for the equivalent rigid robot (issue item 6, :mod:`optimization.step`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
+from crunner_gym.control.contact import ContactModel
+from crunner_gym.robot.params import RobotParams, load_robot
+from optimization.jet import Jet
+from optimization.step import SeaBiped, StepParameterization, walking_step
+
+DEFAULT_OCP_YAML = CONFIG_DIR / "ocp.yaml"
+
+
+# ---- configuration ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Timing:
+    ssp_s: float = positive()
+    dsp_s: float = positive()
+
+
+@dataclass(frozen=True)
+class SplineConfig:
+    knot_interval_s: float = positive()
+    degree: int = positive()
+    alpha_intervals: int = positive()
+    alpha_degree: int = positive()
+
+
+@dataclass(frozen=True)
+class Grid:
+    solve_dt_s: float = positive()
+    check_refinement: int = positive()
+    check_tol: float = positive()
+
+
+@dataclass(frozen=True)
+class Margins:
+    cop_fraction: float = positive()
+    friction_fraction: float = positive()
+    motor_speed_fraction: float = positive()
+    solve_backoff: float = positive()
+    backoff_retries: int = nonnegative()   # re-solves, each doubling 1 - backoff, after fine-grid violations
+
+    def __post_init__(self) -> None:
+        for name in ("cop_fraction", "friction_fraction", "motor_speed_fraction", "solve_backoff"):
+            if getattr(self, name) > 1.0:
+                raise ValueError(f"{name} must be <= 1, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class Swing:
+    clearance_m: float = nonnegative()
+    clearance_window: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        lo, hi = self.clearance_window
+        if not 0.0 <= lo < hi <= 1.0:
+            raise ValueError(f"clearance_window must satisfy 0 <= lo < hi <= 1, got {self.clearance_window}")
+
+
+@dataclass(frozen=True)
+class Guess:
+    hip_height_m: float = positive()
+    hip_ahead_m: float
+    pitch_rad: float
+    lift_m: float = nonnegative()
+
+
+@dataclass(frozen=True)
+class IpoptConfig:
+    max_iter: int = positive()
+    tol: float = positive()
+    max_wall_time_s: float = positive()
+    print_level: int = nonnegative()
+    hessian_approximation: str    # "exact" (symbolic, slower to build) or "limited-memory" (L-BFGS)
+
+    def __post_init__(self) -> None:
+        if self.hessian_approximation not in ("exact", "limited-memory"):
+            raise ValueError(f"hessian_approximation must be exact or limited-memory, got {self.hessian_approximation!r}")
+
+
+@dataclass(frozen=True)
+class OcpConfig:
+    timing: Timing
+    spline: SplineConfig
+    grid: Grid
+    margins: Margins
+    swing: Swing
+    knee_min_rad: float = nonnegative()
+    guess: Guess
+    ipopt: IpoptConfig
+    cost_scale: float = positive()
+    actuation: Literal["sea", "rigid"] = "sea"   # rigid: the equivalent stiff robot (item 6 of the issue)
+
+    @property
+    def duration_s(self) -> float:
+        return self.timing.ssp_s + self.timing.dsp_s
+
+
+def load_ocp_config(path: str | Path = DEFAULT_OCP_YAML) -> OcpConfig:
+    """Load and validate ``configs/ocp.yaml``."""
+    return load(OcpConfig, path, "ocp")
+
+
+def parameterization(cfg: OcpConfig) -> StepParameterization:
+    s = cfg.spline
+    return StepParameterization(cfg.timing.ssp_s, cfg.timing.dsp_s, s.knot_interval_s, s.degree,
+                                s.alpha_intervals, s.alpha_degree)
+
+
+# ---- errors and results -------------------------------------------------------------------
+class InfeasibleStepError(RuntimeError):
+    """No step satisfying every constraint was found; ``violations`` maps each violated
+    constraint to its largest violation (in the constraint's unit)."""
+
+    def __init__(self, step_length_m: float, violations: dict[str, float], detail: str = ""):
+        self.step_length_m, self.violations = step_length_m, dict(violations)
+        listed = ", ".join(f"{k} by {v:.3g}" for k, v in sorted(violations.items(), key=lambda kv: -kv[1]))
+        super().__init__(f"step length {step_length_m:.3f} m infeasible: {listed or 'no constraint listed'}"
+                         + (f" ({detail})" if detail else ""))
+
+
+@dataclass
+class StepSolution:
+    """A solved primitive: free parameters, full control vector, figures."""
+
+    step_length_m: float
+    x: np.ndarray                 # free parameters
+    controls: np.ndarray          # full control vector (StepParameterization.full)
+    cost: float                   # Gamma of eq. (5) on the fine grid [N^2 m^2 s]
+    iterations: int
+    solve_time_s: float
+    status: str
+    max_violation: float          # largest fine-grid violation over all constraints (their units)
+    margins: dict                 # per constraint: smallest fine-grid slack (negative = violated)
+    peaks: dict                   # peak |tau|, |tau_m|, |theta-dot| as fractions of their limits
+    backoff: float                # fraction of every bound used in the (last) solve
+
+
+# ---- constraints --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Bounds:
+    """The physical bounds of the OCP, scaled by ``backoff`` (1.0 = the true bounds)."""
+
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    tau_max: float
+    tau_m_max: float
+    dtheta_max: float
+    contact: ContactModel
+    clearance_m: float
+
+    @classmethod
+    def build(cls, p: RobotParams, cfg: OcpConfig, backoff: float = 1.0) -> "Bounds":
+        a, mg = p.actuators, cfg.margins
+        lim = p.joint_limits_rad.as_tuple()
+        lower = np.array([r.lower for r in lim] * 2)
+        lower[[1, 4]] = np.maximum(lower[[1, 4]], cfg.knee_min_rad)
+        upper = np.array([r.upper for r in lim] * 2)
+        shrink = (1.0 - backoff) * 0.5 * (upper - lower)           # each joint bound moves inward
+        return cls(lower + shrink, upper - shrink, backoff * a.link_torque_max_Nm,
+                   backoff * a.motor_torque_max_Nm,
+                   backoff * mg.motor_speed_fraction * a.motor_speed_max_rad_s,
+                   ContactModel.from_foot(p.foot, cop_fraction=backoff * mg.cop_fraction,
+                                          friction_fraction=backoff * mg.friction_fraction),
+                   cfg.swing.clearance_m / backoff)
+
+
+GROUPS = ("q_rad", "tau_Nm", "tau_m_Nm", "dtheta_rad_s", "contact_r_N", "contact_l_N", "swing_z_m")
+
+
+def constraint_values(out: dict, A) -> dict:
+    """The constrained quantities of a step evaluation (lists of rows), keyed by GROUPS;
+    ``A``: the contact rows of eq. (6) (``ContactModel.A``, NumPy or casadi)."""
+    W = [[w.c[0] for w in Wf] for Wf in out["W"]]
+    rows = lambda Wf: [sum(A[r, j] * Wf[j] for j in range(3)) for r in range(A.shape[0])]  # noqa: E731
+    return {"q_rad": [v.c[0] for v in out["y"][3:]], "tau_Nm": [v.c[0] for v in out["tau"]],
+            "tau_m_Nm": list(out["tau_m"]), "dtheta_rad_s": list(out["dtheta"]),
+            "contact_r_N": rows(W[0]), "contact_l_N": rows(W[1]),
+            "swing_z_m": [out["swing_heel_z"], out["swing_toe_z"]]}
+
+
+def constraint_bounds(b: Bounds, cfg: OcpConfig, t: np.ndarray) -> dict:
+    """(lower, upper) per group, arrays (rows, len(t)); +-inf where a row does not apply."""
+    n = len(t)
+    full = lambda lo, hi, r: (np.broadcast_to(np.asarray(lo, float).reshape(-1, 1), (r, n)).copy(),  # noqa: E731
+                              np.broadcast_to(np.asarray(hi, float).reshape(-1, 1), (r, n)).copy())
+    ssp = t < cfg.timing.ssp_s - 1e-12
+    out = {"q_rad": full(b.q_lower, b.q_upper, 6), "tau_Nm": full(-b.tau_max, b.tau_max, 6),
+           "tau_m_Nm": full(-b.tau_m_max, b.tau_m_max, 6),
+           "dtheta_rad_s": full(-b.dtheta_max, b.dtheta_max, 6),
+           "contact_r_N": full(-np.inf, b.contact.b, 5), "contact_l_N": full(-np.inf, b.contact.b, 5)}
+    out["contact_l_N"][1][:, ssp] = np.inf               # the left foot is in the air in single support
+    lo, hi = cfg.swing.clearance_window
+    z_lo = np.where(ssp, 0.0, -np.inf)
+    window = (t >= lo * cfg.timing.ssp_s) & (t <= hi * cfg.timing.ssp_s)
+    z_lo[window] = b.clearance_m
+    out["swing_z_m"] = (np.vstack([z_lo, z_lo]), np.full((2, n), np.inf))
+    return out
+
+
+# ---- the OCP ------------------------------------------------------------------------------
+class WalkingOCP:
+    """The walking OCP for one robot and configuration; :meth:`solve` for any step length."""
+
+    def __init__(self, robot: RobotParams | None = None, cfg: OcpConfig | None = None):
+        self.params = robot if robot is not None else load_robot()
+        self.cfg = cfg if cfg is not None else load_ocp_config()
+        self.robot = SeaBiped.from_params(self.params, rigid=self.cfg.actuation == "rigid")
+        self.par = parameterization(self.cfg)
+        T, dt = self.cfg.duration_s, self.cfg.grid.solve_dt_s
+        n = T / dt
+        if abs(n - round(n)) > 1e-9:
+            raise ValueError(f"solve_dt_s {dt} must divide the step duration {T} s")
+        self.t_solve = np.linspace(0.0, T, int(round(n)) + 1)
+        self.t_check = np.linspace(0.0, T, int(round(n)) * self.cfg.grid.check_refinement + 1)
+        self.true_bounds = Bounds.build(self.params, self.cfg, 1.0)
+        self._solver = None
+
+    # -- evaluation with NumPy --------------------------------------------------------------
+    def evaluate(self, controls: np.ndarray, t: np.ndarray) -> dict:
+        """The step (see :func:`optimization.step.walking_step`) at times ``t`` [s], NumPy."""
+        return walking_step(self.robot, *self.par.jets(controls, t))
+
+    def check(self, controls: np.ndarray, t: np.ndarray | None = None) -> tuple[dict, dict]:
+        """Smallest slack per constraint group with the true bounds (negative = violated) and
+        Gamma, on the fine grid by default."""
+        t = self.t_check if t is None else t
+        out = self.evaluate(controls, t)
+        vals = constraint_values(out, self.true_bounds.contact.A)
+        bounds = constraint_bounds(self.true_bounds, self.cfg, t)
+        margins = {}
+        for g in GROUPS:
+            v = np.array(vals[g], dtype=float).reshape(len(vals[g]), -1)
+            lo, hi = bounds[g]
+            slack = np.minimum(v - lo, hi - v)
+            margins[g] = float(np.min(slack)) if np.isfinite(slack).any() else float("inf")
+            if np.isnan(v).any():
+                margins[g] = float("-inf")
+        tau_m = np.array(out["tau_m"], dtype=float)
+        cost = float(np.trapezoid(np.sum(tau_m ** 2, axis=0), t))
+        a = self.params.actuators
+        peaks = {"tau": float(np.max(np.abs(np.array(vals["tau_Nm"])))) / a.link_torque_max_Nm,
+                 "tau_m": float(np.max(np.abs(tau_m))) / a.motor_torque_max_Nm,
+                 "dtheta": float(np.max(np.abs(np.array(out["dtheta"])))) / a.motor_speed_max_rad_s}
+        return margins, {"cost": cost, "peaks": peaks}
+
+    # -- initial guess --------------------------------------------------------------------
+    def initial_guess(self, k: float) -> np.ndarray:
+        """Free parameters fitted (least squares) to a simple step: hip moving at k / T at
+        constant height and pitch, swing foot on a smooth arc, alpha falling linearly."""
+        g, T, ssp = self.cfg.guess, self.cfg.duration_s, self.cfg.timing.ssp_s
+        t = np.linspace(0.0, T, 161)
+        u = np.clip(t / ssp, 0.0, 1.0)
+        smooth = u ** 4 * (35 - 84 * u + 70 * u ** 2 - 20 * u ** 3)      # zero derivatives 1..3 at 0, 1
+        target = [g.hip_ahead_m + k * (t / T - 0.5), np.full_like(t, g.hip_height_m), np.full_like(t, g.pitch_rad),
+                  -k + 2 * k * smooth, g.lift_m * 64 * (u * (1 - u)) ** 3, 0 * t,
+                  np.clip((T - t) / (T - ssp), 0.0, 1.0)]
+        E, Ea = self.par.basis_stack(t)
+        n, na, N = self.par.spline.n_ctrl, self.par.alpha_spline.n_ctrl, len(t)
+        A = np.zeros((7 * N, self.par.n_full))
+        for ch in range(6):
+            A[ch * N:(ch + 1) * N, ch * n:(ch + 1) * n] = E[:, 0, :]
+        A[6 * N:, 6 * n:] = Ea[:, 0, :]
+        rhs = np.concatenate(target) - A @ (k * self.par.shift + self.par.const)
+        x, *_ = np.linalg.lstsq(A @ self.par.S, rhs, rcond=None)
+        return x
+
+    # -- the NLP ----------------------------------------------------------------------------
+    def _build(self):
+        import casadi as ca
+
+        par, t = self.par, self.t_solve
+        N = len(t)
+        cb, cs, caj = ca.SX.sym("cb", 5, 3), ca.SX.sym("cs", 5, 3), ca.SX.sym("ca", 3)
+
+        # the contact rows A(b) W of the solve are affine in the backoff b (mu and the CoP range
+        # scale with b), so b is an NLP parameter: A(b) = A(1) + (1 - b) (A(1/2) - A(1)) / (1/2)
+        b_sym = ca.SX.sym("b")
+        A1 = Bounds.build(self.params, self.cfg, 1.0).contact.A
+        A_half = Bounds.build(self.params, self.cfg, 0.5).contact.A
+        A = ca.DM(A1) + 2.0 * (1.0 - b_sym) * ca.DM(A_half - A1)
+
+        def point(alpha: Jet | None, name: str):
+            out = walking_step(self.robot, [Jet([cb[r, ch] for r in range(5)]) for ch in range(3)],
+                               [Jet([cs[r, ch] for r in range(5)]) for ch in range(3)], alpha)
+            vals = constraint_values(out, A)
+            rows = ca.vertcat(*[v for g in GROUPS for v in vals[g]])
+            return ca.Function(name, [cb, cs, caj, b_sym], [rows, sum(v * v for v in out["tau_m"])])
+
+        f_ssp = point(None, "ssp_point")        # single support: the closed form (alpha = 1)
+        f_dsp = point(Jet([caj[r] for r in range(3)]), "dsp_point")
+
+        x, k, b = ca.SX.sym("x", par.n_free), ca.SX.sym("k"), ca.SX.sym("backoff")
+        full = ca.mtimes(ca.DM(par.S), x) + k * ca.DM(par.shift) + ca.DM(par.const)
+        n = par.spline.n_ctrl
+        base, swing, alpha = (ca.reshape(full[:3 * n], n, 3), ca.reshape(full[3 * n:6 * n], n, 3), full[6 * n:])
+        E, Ea = par.basis_stack(t)
+        CB = ca.horzcat(*[ca.mtimes(ca.DM(E[i]), base) for i in range(N)])        # 5 x 3N
+        CS = ca.horzcat(*[ca.mtimes(ca.DM(E[i]), swing) for i in range(N)])
+        CA = ca.horzcat(*[ca.mtimes(ca.DM(Ea[i]), alpha) for i in range(N)])      # 3 x N
+        n_ssp = int(np.sum(t < self.cfg.timing.ssp_s - 1e-12))                   # t is sorted
+        R1, C1 = f_ssp.map(n_ssp)(CB[:, :3 * n_ssp], CS[:, :3 * n_ssp], CA[:, :n_ssp], ca.repmat(b, 1, n_ssp))
+        R2, C2 = f_dsp.map(N - n_ssp)(CB[:, 3 * n_ssp:], CS[:, 3 * n_ssp:], CA[:, n_ssp:],
+                                      ca.repmat(b, 1, N - n_ssp))
+        R, C2 = ca.horzcat(R1, R2), ca.horzcat(C1, C2)
+        lo, hi = self._solve_bounds(1.0)
+        idx = np.flatnonzero((np.isfinite(lo) | np.isfinite(hi)).T.ravel())       # column-major, as vec(R)
+        g = ca.vec(R)[idx.tolist()]
+        w = np.full(N, t[1] - t[0])
+        w[[0, -1]] *= 0.5
+        f = self.cfg.cost_scale * ca.dot(ca.DM(w), C2.T)
+        ip = self.cfg.ipopt
+        opts = {"expand": True, "print_time": False,
+                "ipopt": {"max_iter": ip.max_iter, "tol": ip.tol, "print_level": ip.print_level,
+                          "max_wall_time": ip.max_wall_time_s, "sb": "yes", "mu_strategy": "adaptive",
+                          "hessian_approximation": ip.hessian_approximation}}
+        solver = ca.nlpsol("walking_ocp", "ipopt", {"x": x, "p": ca.vertcat(k, b), "f": f, "g": g}, opts)
+        self._solver = (solver, idx)
+
+    def _solve_bounds(self, backoff: float) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) of every constraint row on the solve grid, bounds scaled by ``backoff``."""
+        bounds = constraint_bounds(Bounds.build(self.params, self.cfg, backoff), self.cfg, self.t_solve)
+        return np.vstack([bounds[g][0] for g in GROUPS]), np.vstack([bounds[g][1] for g in GROUPS])
+
+    def solve(self, step_length_m: float, x0: np.ndarray | None = None) -> StepSolution:
+        """Solve for step length ``step_length_m`` [m] (warm start ``x0``, else the simple guess).
+
+        Raises :class:`InfeasibleStepError` when the step cannot be reached or any constraint
+        is violated on the fine grid by more than ``check_tol``; ValueError for a negative k."""
+        k = float(step_length_m)
+        if not np.isfinite(k) or k < 0.0:
+            raise ValueError(f"step length must be a finite number >= 0 m, got {step_length_m!r}")
+        reach = self._reach_violation(k)
+        if reach > 0.0:
+            raise InfeasibleStepError(k, {"leg_reach_m": reach}, "feet too far apart at the nominal hip height")
+        if self._solver is None:
+            self._build()
+        solver, idx = self._solver
+        x = self.initial_guess(k) if x0 is None else np.asarray(x0, dtype=float)
+        if x.shape != (self.par.n_free,):
+            raise ValueError(f"warm start has shape {x.shape}, expected ({self.par.n_free},)")
+        mg, tol = self.cfg.margins, self.cfg.grid.check_tol
+        backoff, iterations, elapsed = mg.solve_backoff, 0, 0.0
+        for attempt in range(mg.backoff_retries + 1):
+            lo, hi = self._solve_bounds(backoff)
+            t0 = time.perf_counter()
+            res = solver(x0=x, p=[k, backoff], lbg=lo.T.ravel()[idx], ubg=hi.T.ravel()[idx])
+            elapsed += time.perf_counter() - t0
+            stats = solver.stats()
+            iterations += int(stats["iter_count"])
+            x = np.array(res["x"], dtype=float).ravel()
+            controls = self.par.full(x, k)
+            margins, figs = self.check(controls)
+            violations = {g: -m for g, m in margins.items() if not m >= -tol}
+            if not stats["success"] or not violations:
+                break
+            backoff = 1.0 - 2.0 * (1.0 - backoff)     # violated between grid points: tighten, re-solve
+        if violations or not stats["success"]:
+            raise InfeasibleStepError(k, violations, f"IPOPT: {stats['return_status']}")
+        return StepSolution(k, x, controls, figs["cost"], iterations, elapsed, stats["return_status"],
+                            max(0.0, -min(margins.values())), margins, figs["peaks"], backoff)
+
+    def _reach_violation(self, k: float) -> float:
+        """How far [m] an ankle is beyond the leg's reach (knee at knee_min_rad) in the nominal
+        start posture: hip at the guess height, between the feet k apart (+ hip_ahead_m)."""
+        l1, l2 = self.robot.model.segment_lengths(0)
+        reach = np.sqrt(l1 ** 2 + l2 ** 2 + 2 * l1 * l2 * np.cos(self.cfg.knee_min_rad))
+        g = self.cfg.guess
+        dz = g.hip_height_m + self.robot.model.soles[0][1][1]          # hip above the ankle axes
+        dx = max(abs(g.hip_ahead_m - 0.5 * k), abs(g.hip_ahead_m + 0.5 * k))
+        return max(0.0, float(np.hypot(dx, dz)) - reach)

@@ -1,0 +1,118 @@
+"""Evaluate shipped walking primitives with NumPy only (no casadi): the online side's view.
+
+A primitive is one cyclic step of duration T = t_ssp + t_dsp for a step length
+k (:mod:`optimization.step`): single support on the right foot, then double
+support, ending at right-foot lift-off. Frame: the right sole point below the
+ankle at the origin, flat. The next step is the same primitive with the legs
+swapped (q_r <-> q_l, wrenches swapped) and shifted by k in x.
+
+:meth:`Primitive.evaluate` returns, at times t in [0, T] [s]: y, dy, ddy (9: base
+x, z, pitch and q), q, dq, ddq, tau (link torque, eq. (2)/(9)), dtau, theta, dtheta
+(motor side, eq. (3)), tau_m (motor torque, eq. (10)) and the per-foot wrench
+W = [f_x, f_z, tau_y] (right, left; floor on foot, world axes, moment about +y at
+the sole point below the ankle). Exact: the same formulas as the OCP, with
+Taylor arithmetic in time (:mod:`optimization.jet`).
+
+:meth:`Primitive.sample` serves :class:`crunner_gym.gait.pattern.StepPrimitive`
+(one instant, a ``StepSample``); it tabulates the step once on a 1 ms grid and
+answers from the table on grid instants, evaluating exactly elsewhere.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from crunner_gym.config import from_mapping
+from crunner_gym.gait.pattern import StepSample
+from crunner_gym.robot.params import RobotParams
+from optimization.library import DEFAULT_LIBRARY, read_library
+from optimization.ocp import OcpConfig, parameterization
+from optimization.step import SeaBiped, StepParameterization, walking_step
+
+
+class Primitive:
+    """One solved step (see the module docstring)."""
+
+    TABLE_DT_S = 0.001
+
+    def __init__(self, step_length_m: float, controls: np.ndarray, par: StepParameterization,
+                 robot: SeaBiped, figures: dict):
+        self.step_length_m, self.controls, self.par, self.robot = float(step_length_m), controls, par, robot
+        self.figures = figures
+        self.duration_s, self.t_ssp_s = par.duration_s, par.ssp_s
+        self._table = None
+
+    def sample(self, t_s: float) -> StepSample:
+        """The step at one instant ``t_s`` [s] (pattern-generator protocol)."""
+        if self._table is None:
+            n = int(round(self.duration_s / self.TABLE_DT_S))
+            self._table = self.evaluate(np.linspace(0.0, self.duration_s, n + 1))
+        i = t_s / self.TABLE_DT_S
+        j = int(round(i))
+        s, idx = (self._table, j) if abs(i - j) < 1e-6 and 0 <= j < len(self._table["t"]) else (self.evaluate(t_s), 0)
+        tau, tau_m, ddq = s["tau"][idx], s["tau_m"][idx], s["ddq"][idx]
+        ddtau = self.robot.stiffness * ((tau_m - tau) / self.robot.motor_inertia - ddq)   # eq. (10) solved for tau-ddot
+        return StepSample(s["y"][idx].copy(), s["dy"][idx].copy(), s["ddy"][idx].copy(), s["wrench"][idx].copy(),
+                          tau.copy(), s["dtau"][idx].copy(), ddtau)
+
+    def evaluate(self, t) -> dict:
+        """All quantities at times ``t`` [s] (scalar or array within [0, T]); arrays (len(t), ...)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if t.ndim != 1 or not np.all(np.isfinite(t)) or t.min() < 0.0 or t.max() > self.duration_s + 1e-12:
+            raise ValueError(f"sample times must lie in [0, {self.duration_s}] s")
+        out = walking_step(self.robot, *self.par.jets(self.controls, t))
+        y = np.array([[v.deriv(k) for v in out["y"]] for k in range(3)], dtype=float).transpose(0, 2, 1)
+        W = np.array([[w.c[0] for w in Wf] for Wf in out["W"]], dtype=float).transpose(2, 0, 1)
+        tr = lambda v: np.array(v, dtype=float).T  # noqa: E731
+        return {"t": t, "y": y[0], "dy": y[1], "ddy": y[2], "q": y[0][:, 3:], "dq": y[1][:, 3:],
+                "ddq": y[2][:, 3:], "tau": tr([v.c[0] for v in out["tau"]]),
+                "dtau": tr([v.deriv(1) for v in out["tau"]]), "theta": tr(out["theta"]),
+                "dtheta": tr(out["dtheta"]), "tau_m": tr(out["tau_m"]), "wrench": W}
+
+
+class PrimitiveLibrary:
+    """The shipped library (``optimization/data/primitives.npz`` by default)."""
+
+    def __init__(self, path: str | Path = DEFAULT_LIBRARY):
+        self.path = Path(path)
+        self.meta, self.data = read_library(self.path)
+        self.robot_params = from_mapping(RobotParams, self.meta["robot"], "robot")
+        self.ocp_config = from_mapping(OcpConfig, self.meta["ocp"], "ocp")
+        self.par = parameterization(self.ocp_config)
+        if self.par.n_free != self.meta["n_free"] or self.par.n_full != self.meta["n_full"]:
+            raise ValueError(f"{self.path}: parameterisation sizes differ from the stored OCP config")
+        self.robot = SeaBiped.from_params(self.robot_params, rigid=self.ocp_config.actuation == "rigid")
+
+    @property
+    def step_lengths(self) -> np.ndarray:
+        return self.data["step_length_m"].copy()
+
+    def entries(self) -> list[dict]:
+        """Per entry: step_length_m, speed_m_s, cost, max_violation, iterations, solve_time_s,
+        backoff, margins (per constraint group) and peaks (fractions of the limits)."""
+        d, T = self.data, self.par.duration_s
+        return [{"step_length_m": float(d["step_length_m"][i]), "speed_m_s": float(d["step_length_m"][i]) / T,
+                 "cost": float(d["cost"][i]), "max_violation": float(d["max_violation"][i]),
+                 "iterations": int(d["iterations"][i]), "solve_time_s": float(d["solve_time_s"][i]),
+                 "backoff": float(d["backoff"][i]),
+                 "margins": dict(zip(self.meta["groups"], map(float, d["margins"][i]))),
+                 "peaks": dict(zip(self.meta["peaks"], map(float, d["peaks"][i])))}
+                for i in range(len(d["step_length_m"]))]
+
+    def primitive(self, step_length_m: float, tol: float = 1e-6) -> Primitive:
+        """The entry with this step length [m] (within ``tol``); ValueError listing the grid otherwise."""
+        ks = self.data["step_length_m"]
+        i = int(np.argmin(np.abs(ks - float(step_length_m))))
+        if abs(ks[i] - float(step_length_m)) > tol:
+            raise ValueError(f"no primitive with step length {step_length_m} m; the library has "
+                             f"{', '.join(f'{k:.3f}' for k in ks)} m")
+        return Primitive(ks[i], self.data["controls"][i], self.par, self.robot, self.entries()[i])
+
+    def primitive_from_parameters(self, step_length_m: float, x: np.ndarray) -> Primitive:
+        """A primitive from free parameters ``x`` (e.g. a learned generator's prediction)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.par.n_free,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"parameters must be {self.par.n_free} finite numbers, got shape {x.shape}")
+        return Primitive(step_length_m, self.par.full(x, float(step_length_m)), self.par, self.robot, {})
