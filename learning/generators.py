@@ -2,11 +2,11 @@
 
 Three models behind one interface (:class:`Generator`): ``interp`` (linear
 interpolation between library neighbours, the baseline), ``gp`` (a Gaussian
-process, scikit-learn) and ``nn`` (a small MLP, torch). Each works on the
-primitives' free parameters, standardized and compressed by PCA (the
-parameters of neighbouring step lengths are strongly correlated, so a few
-components carry almost all the variance; ``n_components`` is stored with the
-model and its explained variance reported).
+process, scikit-learn, exponential kernel) and ``nn`` (a ReLU MLP, torch).
+Each works on the primitives' free parameters, standardized and compressed by
+PCA (``n_components`` is stored with the model and its explained variance
+reported; :mod:`learning.dataset` says how many and why). The GP kernel and
+the network were chosen by leave-one-out on the library (class docstrings).
 
 Save/load: a folder with ``meta.json`` (kind, version, ranges, sizes),
 ``arrays.npz`` (normalization, PCA basis, training data; read with
@@ -210,7 +210,7 @@ class GpGenerator(Generator):
     depends on those two only and is nearly linear, i.e. close to the ``interp`` baseline."""
 
     kind = "gp"
-    train_tol_std = 1e-3
+    train_tol_std = 1e-4
     NU = 0.5                            # Matern smoothness
     LENGTH_SCALE_SPANS = (3.0, 100.0)   # length-scale bounds in units of the trained k range
 
@@ -256,7 +256,7 @@ class NnGenerator(Generator):
     interpolant, which suits optima that are not smooth in k; it does not reach it."""
 
     kind = "nn"
-    train_tol_std = 1e-3
+    train_tol_std = 1e-4
 
     def __init__(self, n_components: int = 6, seed: int = 0, hidden: int = 256, epochs: int = 3000,
                  weight_decay: float = 1e-3):
@@ -281,23 +281,28 @@ class NnGenerator(Generator):
         self._c_scale = np.where(C.std(axis=0) > 1e-12, C.std(axis=0), 1.0)
         x = torch.tensor(self._scale_k(k)[:, None])
         y = torch.tensor(C / self._c_scale)
-        self._model = self._net(C.shape[1])
-        opt = torch.optim.AdamW(self._model.parameters(), lr=3e-3, weight_decay=self.weight_decay)
-        for _ in range(self.epochs):
-            opt.zero_grad()
-            loss = torch.mean((self._model(x) - y) ** 2)
-            loss.backward()
-            opt.step()
-        lbfgs = torch.optim.LBFGS(self._model.parameters(), max_iter=500, tolerance_grad=1e-12,
-                                  tolerance_change=1e-15, line_search_fn="strong_wolfe")
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)   # a tiny full-batch problem: one thread is faster, and the same on every machine
+        try:
+            self._model = self._net(C.shape[1])
+            opt = torch.optim.AdamW(self._model.parameters(), lr=3e-3, weight_decay=self.weight_decay)
+            for _ in range(self.epochs):
+                opt.zero_grad()
+                loss = torch.mean((self._model(x) - y) ** 2)
+                loss.backward()
+                opt.step()
+            lbfgs = torch.optim.LBFGS(self._model.parameters(), max_iter=500, tolerance_grad=1e-12,
+                                      tolerance_change=1e-15, line_search_fn="strong_wolfe")
 
-        def closure():
-            lbfgs.zero_grad()
-            loss = torch.mean((self._model(x) - y) ** 2)
-            loss.backward()
-            return loss
+            def closure():
+                lbfgs.zero_grad()
+                loss = torch.mean((self._model(x) - y) ** 2)
+                loss.backward()
+                return loss
 
-        lbfgs.step(closure)
+            lbfgs.step(closure)
+        finally:
+            torch.set_num_threads(threads)
 
     def _predict(self, k):
         import torch

@@ -16,12 +16,11 @@ library's parameterisation and, when it records one, the library's fingerprint
 from __future__ import annotations
 
 from collections import OrderedDict
+from pathlib import Path
 
 import numpy as np
 
-from pathlib import Path
-
-from learning.dataset import PrimitiveDataset
+from learning.dataset import PrimitiveDataset, choose_n_components
 from learning.generators import Generator, make_generator
 
 
@@ -36,7 +35,8 @@ class PrimitiveSource:
         if isinstance(generator, (str, Path)):
             generator = Generator.load(generator)
         if generator is None:
-            generator = make_generator("interp").fit(library.step_lengths, library.data["x"])
+            x = library.data["x"]
+            generator = make_generator("interp", n_components=choose_n_components(x)).fit(library.step_lengths, x)
         n_params = generator.P_train.shape[1]
         if n_params != library.par.n_free:
             raise ValueError(f"{generator.kind} generator predicts {n_params} parameters, the library "

@@ -1,0 +1,137 @@
+"""``crunner push-eval``: push recovery while walking, per controller (the [gym] benchmark).
+
+Protocol (fixed, all arguments have these defaults):
+
+- controllers: ``none`` (nominal steps), ``heuristic`` (eq. (17)), ``mpc``
+  (eq. (15)-(16) + eq. (17)), ``mpc+rl`` (the MPC plus the shipped residual
+  policy, when ``--policy`` exists);
+- ``CRunner-v0`` at 0.175 m/s, pushes of 0.1 s on the trunk, impulses 0, 10,
+  ..., 60 N s, forward (+) and backward (-);
+- gait phases 0.1, 0.4, 0.7 of the step (single support is 0 - 0.75);
+- N seeded trials per cell (``--trials``, default 2): trial i pushes during
+  step 5 + i, so each meets a different state of the walk;
+- a trial succeeds if the robot has not fallen 4 s after the push.
+
+Prints, per controller, the success rate at every signed impulse and the
+largest impulse (per direction) recovered with at least 90 % success (every
+smaller impulse too); writes a PNG plot of success rate versus impulse.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "learning" / "data" / "residual" / "policy.zip"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controllers", nargs="+", default=["none", "heuristic", "mpc", "mpc+rl"])
+    p.add_argument("--impulse-max", type=float, default=60.0, help="largest impulse [N s]")
+    p.add_argument("--impulse-step", type=float, default=10.0, help="impulse increment [N s]")
+    p.add_argument("--phases", type=float, nargs="+", default=[0.1, 0.4, 0.7], help="gait phases in [0, 1)")
+    p.add_argument("--trials", type=int, default=2, help="seeded trials per cell")
+    p.add_argument("--duration", type=float, default=0.1, help="push duration [s]")
+    p.add_argument("--speed", type=float, default=0.175, help="target speed [m/s]")
+    p.add_argument("--policy", default=str(DEFAULT_POLICY), help="residual policy for mpc+rl")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes")
+    p.add_argument("--out", default="out/push_eval", help="folder for the plot")
+
+
+def _key(impulse: float) -> str:
+    return f"{float(impulse) + 0.0:+.1f}"     # + 0.0: no "-0.0"
+
+
+def _trial(job: tuple) -> tuple:
+    """One push trial; returns (controller, impulse, phase, trial, recovered)."""
+    import gymnasium as gym
+    import numpy as np
+
+    import crunner_gym  # noqa: F401
+    from crunner_gym.envs.push import Push
+
+    controller, impulse, phase, i, duration, speed, policy_path = job
+    planner = "mpc" if controller == "mpc+rl" else controller
+    env = gym.make("CRunner-v0", step_planner=planner, target_speed_mps=speed)
+    model = None
+    if controller == "mpc+rl":
+        from learning.residual import load_policy
+        model = load_policy(policy_path)
+    step_s = env.unwrapped.walker.primitive_for(0.0).duration_s
+    t_push = (5 + i + phase) * step_s
+    pushes = [Push.from_impulse(impulse, duration, t_push)] if impulse != 0.0 else []
+    obs, _ = env.reset(seed=i, options={"pushes": pushes})
+    fell = False
+    while env.unwrapped.sim.time < t_push + 4.0:
+        action = np.zeros(1, dtype=np.float32) if model is None else model.predict(obs, deterministic=True)[0]
+        obs, _, fell, truncated, _ = env.step(action)
+        if fell or truncated:
+            break
+    env.close()
+    return controller, impulse, phase, i, not fell
+
+
+def run(args: argparse.Namespace) -> dict:
+    import multiprocessing as mp
+
+    import numpy as np
+    from tqdm import tqdm
+
+    controllers = list(args.controllers)
+    unknown = set(controllers) - {"none", "heuristic", "mpc", "mpc+rl"}
+    if unknown:
+        raise SystemExit(f"unknown controllers {sorted(unknown)}")
+    skipped = {}
+    if "mpc+rl" in controllers and not Path(args.policy).exists():
+        controllers.remove("mpc+rl")
+        skipped["mpc+rl"] = f"no policy at {args.policy}"
+    if not (args.impulse_max >= 0 and args.impulse_step > 0 and args.trials > 0 and args.workers > 0):
+        raise SystemExit("--impulse-max >= 0, --impulse-step > 0, --trials > 0, --workers > 0 required")
+    if not all(0.0 <= ph < 1.0 for ph in args.phases):
+        raise SystemExit("--phases must lie in [0, 1)")
+    mags = np.arange(0.0, args.impulse_max + 1e-9, args.impulse_step)
+    impulses = sorted({float(s * m) + 0.0 for m in mags for s in (1.0, -1.0)})
+    jobs = [(c, imp, ph, i, args.duration, args.speed, args.policy)
+            for c in controllers for imp in impulses for ph in args.phases for i in range(args.trials)]
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(args.workers) as pool:
+        results = list(tqdm(pool.imap_unordered(_trial, jobs), total=len(jobs), desc="push trials"))
+    table = {}
+    for c in controllers:
+        rates = {}
+        for imp in impulses:
+            ok = [r[4] for r in results if r[0] == c and r[1] == imp]
+            rates[_key(imp)] = float(np.mean(ok))
+        largest = {}
+        for sign, name in ((1.0, "forward"), (-1.0, "backward")):
+            best = 0.0
+            for m in mags:
+                if rates[_key(sign * m)] < 0.9:
+                    break
+                best = float(m)
+            largest[name] = best
+        table[c] = {"success_rate": rates, "largest_90pct_Ns": largest}
+    plot = _plot(table, impulses, Path(args.out))
+    return {"protocol": {"impulses_Ns": impulses, "phases": args.phases, "trials": args.trials,
+                         "duration_s": args.duration, "speed_mps": args.speed},
+            "controllers": table, "skipped": skipped, "plot": plot}
+
+
+def _plot(table: dict, impulses: list, out: Path) -> str:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for c, row in table.items():
+        ax.plot(impulses, [row["success_rate"][_key(i)] for i in impulses], "o-", label=c)
+    ax.set_xlabel("push impulse [N s] (+ forward)")
+    ax.set_ylabel("success rate")
+    ax.set_ylim(-0.05, 1.05)
+    ax.legend()
+    ax.set_title("push recovery while walking at 0.175 m/s")
+    path = out / "push_recovery.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return str(path)
