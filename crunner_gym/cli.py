@@ -30,8 +30,6 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "seesaw": ("crunner_gym.experiments.seesaw", "experiment 2: walking over the unmodelled see-saw"),
     "push-eval": ("crunner_gym.experiments.push_eval", "push recovery while walking: success rate vs impulse per controller"),
     "walk": ("crunner_gym.experiments.walk", "experiment 1: flat walking, cost of transport, Fig. 5-8"),
-    "train": ("crunner_gym.experiments.train", "train the PPO residual on step placement over the planner"),
-    "evaluate": ("crunner_gym.experiments.evaluate", "a residual policy versus the zero action (the planner alone) on the same seeds"),
     "stand": ("crunner_gym.experiments.stand", "balance in double and single support, then pushes, through the SEA inner loop"),
 }
 

@@ -35,6 +35,7 @@ import dataclasses
 import io
 import json
 import multiprocessing as mp
+import queue as queue_module
 import time
 from pathlib import Path
 
@@ -155,7 +156,13 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
     with ctx.Pool(workers) as pool:
         pending = pool.map_async(_solve_chunk, [(c, robot_map, ocp_map, queue) for c in chunks])
         for _ in ks:
-            status, k, payload = queue.get()
+            while True:
+                try:
+                    status, k, payload = queue.get(timeout=1.0)
+                    break
+                except queue_module.Empty:
+                    if pending.ready():
+                        pending.get()          # re-raises a worker's unexpected error
             (results if status == "ok" else infeasible)[k] = payload
             if bar is not None:
                 bar.update(1)

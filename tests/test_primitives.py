@@ -247,3 +247,12 @@ def test_projector_ties_hold_for_any_parameters():
     for nu, (start, end) in enumerate([(1.0, 0.0), (0.0, 0.0), (0.0, 0.0)]):
         assert abs((a.basis(par.ssp_s, nu) @ alpha)[0] - start) < 1e-9
         assert abs((a.basis(T, nu) @ alpha)[0] - end) < 1e-9
+
+
+@pytest.mark.slow
+def test_rigid_compare_replays_both_libraries(capsys):
+    """`crunner rigid-compare` end to end, briefly (the 6-12 s figures are in the closing note)."""
+    assert cli_main(["rigid-compare", "--rigid-library", str(RIGID_LIBRARY), "--duration", "0.3", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["sea"]["actuation"] == "sea" and res["rigid"]["actuation"] == "rigid"
+    assert all(r["walked"] for r in res["sea"]["runs"])        # 0.3 s: every SEA primitive stays up

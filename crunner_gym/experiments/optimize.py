@@ -11,7 +11,8 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--max-step", type=float, default=0.40, help="largest step length on the grid [m]")
+    parser.add_argument("--max-step", type=float, default=0.45,
+                        help="largest step length on the grid [m] (the shipped library: 0.45; 0.5 is infeasible)")
     parser.add_argument("--spacing", type=float, default=0.05, help="grid spacing of the step length [m]")
     parser.add_argument("--workers", type=int, default=1, help="parallel solver processes (each warm-starts its chunk)")
     parser.add_argument("--output", default=None, help="library file (default: the shipped one)")

@@ -24,13 +24,16 @@ def run(args: argparse.Namespace) -> dict:
     from optimization.library import DEFAULT_LIBRARY
     from optimization.primitive import PrimitiveLibrary
 
-    lib = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
-    if args.sample is None:
+    try:
+        lib = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
+        prim = None if args.sample is None else lib.primitive(args.sample)
+    except ValueError as exc:          # LibraryFormatError, ConfigError, unknown step length
+        raise SystemExit(f"crunner primitives: {exc}") from None
+    if prim is None:
         return {"library": str(lib.path), "format_version": lib.meta["version"],
                 "duration_s": lib.par.duration_s, "entries": lib.entries()}
     if not args.dt > 0:
         raise SystemExit(f"--dt must be > 0, got {args.dt}")
-    prim = lib.primitive(args.sample)
     n = int(np.floor(prim.duration_s / args.dt + 1e-9))
     s = prim.evaluate(np.arange(n + 1) * args.dt)
     keys = ("t", "q", "dq", "ddq", "tau", "theta", "dtheta", "tau_m", "wrench")
