@@ -8,3 +8,6 @@ adjustment:                   # eq. (17): swing-foot landing shifted by b0 dx_Co
   b0: 0.5                     # [tuned] [m/m]
   b1: 0.3                     # [tuned] [s] ~ sqrt(h / g), the capture-point time constant
   max_m: 0.10                 # [tuned] bound on the shift
+reach:                        # a foot planned down that feels no contact reaches lower (unmodelled step down)
+  speed_mps: 0.3              # [tuned]
+  max_m: 0.12                 # [tuned] more than the see-saw's 0.10 m

@@ -26,10 +26,11 @@ class Seesaw:
     hinge_from_rear_m: float = 0.70  # behind the plank's middle: it rests tilted back until loaded ahead
     plank_mass_kg: float = 6.0
     width_m: float = 0.5
+    hinge_damping_Nms_per_rad: float = 60.0   # friction in the hinge: the plank tips and returns slowly
 
     def __post_init__(self) -> None:
         for name in ("height_m", "block_length_m", "plank_length_m", "plank_thickness_m",
-                     "plank_mass_kg", "width_m"):
+                     "plank_mass_kg", "width_m", "hinge_damping_Nms_per_rad"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"seesaw {name} must be > 0, got {getattr(self, name)}")
         if not 0.5 * self.plank_length_m < self.hinge_from_rear_m < self.plank_length_m:
@@ -62,7 +63,7 @@ class Seesaw:
                 f'pos="{block_x:.6g} 0 {0.25 * h:.6g}" {GROUND} rgba="0.6 0.45 0.3 1"/>'
                 f'<body name="seesaw_plank" pos="{hinge_x:.6g} 0 {axis_z:.6g}">'
                 f'<joint name="seesaw_hinge" type="hinge" axis="0 1 0" range="{-rest_tilt:.6g} {tip_range:.6g}" '
-                f'damping="5"/>'
+                f'damping="{self.hinge_damping_Nms_per_rad:.6g}"/>'
                 f'<geom name="seesaw_plank" type="box" size="{0.5 * L:.6g} {w:.6g} {0.5 * t:.6g}" '
                 f'pos="{0.5 * L - self.hinge_from_rear_m:.6g} 0 0" mass="{self.plank_mass_kg:.6g}" '
                 f'{MOVABLE_TERRAIN} rgba="0.75 0.55 0.35 1"/></body>')

@@ -72,9 +72,12 @@ def test_step_length_change_is_c2_and_lands_on_the_new_primitive():
 def test_touchdown_offset_moves_the_anchor_smoothly():
     pg = PatternGenerator(AnalyticStep)
     pg.start(0.0, 0.2, RIGHT, 0.0)
-    refs = _run(pg, 1.6, touchdown=0.25)        # the foot landed 5 cm further than planned
+    refs = _run(pg, 1.6, touchdown=(0.25, 0.05))   # landed 5 cm further and 5 cm higher than planned
     x = np.array([r.y[0] for r in refs])
-    assert np.max(np.abs(np.diff(x))) < 2e-3
+    z = np.array([r.y[1] for r in refs])
+    assert np.max(np.abs(np.diff(x))) < 2e-3 and np.max(np.abs(np.diff(z))) < 2e-3
     assert x[1500] == pytest.approx(0.25 + AnalyticStep(0.2).sample(0.7).y[0])
+    assert z[1500] == pytest.approx(0.05 + AnalyticStep(0.2).sample(0.7).y[1])
+    assert pg.anchor_x_m == 0.25 and pg.anchor_z_m == 0.05
     with pytest.raises(ValueError, match="finite"):
         pg.request(np.nan)

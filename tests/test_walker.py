@@ -32,7 +32,7 @@ def _walk(library, seconds, planner="mpc", speed=0.175, residual=0.0, source=Non
         sim.step(info.tau_m)
         assert not sim.non_foot_contact(), f"fell at t = {sim.time:.2f} s"
         if info.touchdown:
-            landings.append(walker._landed_x - walker.pattern.anchor_x_m)
+            landings.append(walker._landed[0] - walker.pattern.anchor_x_m)
         for t in (4.0, seconds - 1e-3):
             if t not in x_at and sim.time >= t:
                 x_at[t] = sim.com()[0]

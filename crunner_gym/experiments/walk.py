@@ -60,6 +60,7 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
     dt = sim.model.opt.timestep
     max_s = max_s if max_s is not None else warmup_s + 3.0 * distance_m / cfg.target_speed_mps
     rows, fell, x_warm, t_warm, infeasible = [], False, None, None, 0
+    figures_log: dict = {}
     x_start = sim.com()[0]
     wall0 = time.perf_counter()
     while sim.time < max_s:
@@ -78,7 +79,10 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
             rows.append(np.concatenate([[sim.time], r.y, sim.y(), sim.spring_torque(), sim.motor_torque_applied,
                                         sim.com(), [sim.foot_pose(0)[0], sim.foot_pose(1)[0]],
                                         meter.powers(sim.dq(), sim.spring_torque(), sim.dtheta(),
-                                                     sim.motor_torque_applied)]))
+                                                     sim.motor_torque_applied), walker.reference_com(r)[0]]))
+            if info.touchdown and walker.plan is not None and walker.plan.success and sim.time > warmup_s \
+                    and "plan" not in figures_log:
+                figures_log["plan"] = (sim.time, walker.plan, planner)
         if sim.com()[0] - x_start >= distance_m:
             break
     wall = time.perf_counter() - wall0
@@ -98,10 +102,10 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
                     "planner_calls": len(times), "planner_failures": walker.planner_failures,
                     "limit_violations": sim.limit_counts.as_dict(), "qp_infeasible_ticks": infeasible,
                     "primitive_clamps": source.clamped, "rtf": sim.time / wall})
-    return figures, (np.array(rows) if log else None)
+    return figures, ((np.array(rows), figures_log.get("plan")) if log else None)
 
 
-def plot(rows, out: Path) -> list[str]:
+def plot(rows, plan, out: Path) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -111,7 +115,7 @@ def plot(rows, out: Path) -> list[str]:
     t = rows[:, 0]
     y_ref, y = rows[:, 1:10], rows[:, 10:19]
     tau, tau_m = rows[:, 19:25], rows[:, 25:31]
-    com, feet, power = rows[:, 31:33], rows[:, 33:35], rows[:, 35:38]
+    com, feet, power, com_ref = rows[:, 31:33], rows[:, 33:35], rows[:, 35:38], rows[:, 38:40]
     mid = len(t) // 2
     two = slice(mid, min(len(t), mid + 1600))          # two steps at 1 kHz
     one = slice(mid, min(len(t), mid + 800))
@@ -140,7 +144,8 @@ def plot(rows, out: Path) -> list[str]:
     paths.append(out / "fig6_power.png")
     fig.savefig(paths[-1], dpi=100)
     fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(t, com[:, 0], label="CoM measured")
+    ax.plot(t, com[:, 0], "b", label="CoM measured")
+    ax.plot(t, com_ref[:, 0], "b--", label="CoM planned")
     ax.plot(t, feet[:, 0], "r", lw=0.8, label="right foot")
     ax.plot(t, feet[:, 1], "g", lw=0.8, label="left foot")
     ax.set_xlabel("t [s]")
@@ -149,13 +154,31 @@ def plot(rows, out: Path) -> list[str]:
     ax.set_title("Fig. 7: CoM and feet")
     paths.append(out / "fig7_com_feet.png")
     fig.savefig(paths[-1], dpi=100)
+    if plan is not None:
+        t_plan, p, planner = plan
+        ts = np.linspace(0.0, planner.config.horizon_s, 201)
+        fig, ax = plt.subplots(figsize=(8, 4))
+        ax.plot(t_plan + ts, p.com_x(ts), "b", label="planned CoM (MPC, eq. 15-16)")
+        alpha = planner.load_weights(ts)
+        for j, x in enumerate(p.footholds_m):
+            on = ts[alpha[:, j] > 0]
+            if len(on):
+                lo, hi = planner.contact.cop_min_m, planner.contact.cop_max_m
+                ax.fill_between([t_plan + on[0], t_plan + on[-1]], x + lo, x + hi, alpha=0.3,
+                                color="rb"[j % 2], label="CoP window, foot" if j < 2 else None)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("x [m]")
+        ax.legend()
+        ax.set_title(f"Fig. 8: MPC plan at the touchdown at t = {t_plan:.2f} s")
+        paths.append(out / "fig8_mpc_plan.png")
+        fig.savefig(paths[-1], dpi=100)
     plt.close("all")
     return [str(p) for p in paths]
 
 
 def run(args: argparse.Namespace) -> dict:
-    figures, rows = walk(args.speed, args.distance, args.planner, args.generator, args.warmup_s, args.max_s,
-                         log=not args.no_plots)
-    if rows is not None and len(rows) > 10:
-        figures["plots"] = plot(rows, Path(args.out))
+    figures, logged = walk(args.speed, args.distance, args.planner, args.generator, args.warmup_s, args.max_s,
+                           log=not args.no_plots)
+    if logged is not None and len(logged[0]) > 10:
+        figures["plots"] = plot(*logged, Path(args.out))
     return figures

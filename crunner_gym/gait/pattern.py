@@ -12,9 +12,10 @@ the primitive of the new one, so the reference stays C2.
 
 Where the swing foot actually lands (the planner's proposal, the
 swing-foot adjustment of eq. (17), an RL residual, a push) can differ from
-the primitive's k; the next step is anchored at the foot's measured
-position, and the anchor moves there smoothly with the same blend weight,
-so the reference has no jump.
+the primitive's k, and the floor need not be where the plan assumes it (an
+unmodelled step): the next step is anchored at the foot's measured position
+(x and height z), and the anchor moves there smoothly with the same blend
+weight, so the reference has no jump.
 """
 
 from __future__ import annotations
@@ -84,10 +85,11 @@ class PatternGenerator:
         self.primitive_for = primitive_for
         self._step = None
 
-    def start(self, t_s: float, k_m: float, stance: int, stance_x_m: float) -> None:
+    def start(self, t_s: float, k_m: float, stance: int, stance_x_m: float, stance_z_m: float = 0.0) -> None:
         """Begin walking at time ``t_s`` with a step of length ``k_m`` (the previous one too)."""
         self.step_index = 0
-        self._begin(t_s, self.primitive_for(k_m), self.primitive_for(k_m), stance, stance_x_m, stance_x_m)
+        anchor = np.array([stance_x_m, stance_z_m], dtype=float)
+        self._begin(t_s, self.primitive_for(k_m), self.primitive_for(k_m), stance, anchor, anchor)
         self._next_k = k_m
 
     def request(self, k_m: float) -> None:
@@ -103,7 +105,12 @@ class PatternGenerator:
     @property
     def anchor_x_m(self) -> float:
         """World x of the current stance sole point as the reference places it."""
-        return self._anchor_to
+        return float(self._anchor_to[0])
+
+    @property
+    def anchor_z_m(self) -> float:
+        """Height of the current stance sole point as the reference places it."""
+        return float(self._anchor_to[1])
 
     @property
     def next_k(self) -> float:
@@ -116,14 +123,16 @@ class PatternGenerator:
         self._anchor_from, self._anchor_to = anchor_from, anchor_to
         self._beta = BlendWeight(0.0, new.t_ssp_s)
 
-    def advance(self, t_s: float, touchdown_x_m: float | None = None) -> bool:
-        """Start the next step if the current one is over at ``t_s``. ``touchdown_x_m``:
-        the measured sole x of the foot that becomes the stance foot (default: planned).
-        Returns True when a new step began."""
+    def advance(self, t_s: float, touchdown_xz_m=None) -> bool:
+        """Start the next step if the current one is over at ``t_s``. ``touchdown_xz_m``:
+        the measured sole point (x, z) of the foot that becomes the stance foot (default:
+        where it was planned). Returns True when a new step began."""
         if t_s < self._t0 + self._new.duration_s - 1e-9:
             return False
-        planned = self._anchor_to + self._new.step_length_m
-        landed = planned if touchdown_x_m is None else float(touchdown_x_m)
+        planned = self._anchor_to + [self._new.step_length_m, 0.0]
+        landed = planned if touchdown_xz_m is None else np.asarray(touchdown_xz_m, dtype=float)
+        if landed.shape != (2,) or not np.all(np.isfinite(landed)):
+            raise ValueError(f"touchdown must be a finite (x, z) pair, got {touchdown_xz_m!r}")
         self.step_index += 1
         self._begin(self._t0 + self._new.duration_s, self._new, self.primitive_for(self._next_k),
                     1 - self.stance, planned, landed)
@@ -145,9 +154,9 @@ class PatternGenerator:
                 _, dtau, ddtau = blend(b, (a.tau, a.dtau, a.ddtau), (n.tau, n.dtau, n.ddtau))
         # anchor: from the planned to the measured stance position, with the blend weight
         shift = self._anchor_to - self._anchor_from
-        y[0] += self._anchor_to - b[0] * shift
-        dy[0] -= b[1] * shift
-        ddy[0] -= b[2] * shift
+        y[:2] += self._anchor_to - b[0] * shift
+        dy[:2] -= b[1] * shift
+        ddy[:2] -= b[2] * shift
         single = t_step < self._new.t_ssp_s
         balancing = (True, not single)            # [stance, swing]
         if self.stance == LEFT:

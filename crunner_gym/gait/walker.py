@@ -39,12 +39,21 @@ class Adjustment:
 
 
 @dataclass(frozen=True)
+class Reach:
+    """A foot that is planned down but feels no contact keeps reaching for the floor."""
+
+    speed_mps: float = positive()   # its target descends at this speed below the planned sole
+    max_m: float = positive()       # by at most this much
+
+
+@dataclass(frozen=True)
 class WalkingConfig:
     target_speed_mps: float
     step_planner: Literal["mpc", "heuristic", "none"]
     start_step_length_m: float
     max_step_change_m: float = positive()
     adjustment: Adjustment
+    reach: Reach
 
 
 def load_walking(path: str | Path = DEFAULT_WALKING_YAML) -> WalkingConfig:
@@ -101,8 +110,11 @@ class Walker:
         self.residual_m = 0.0
         self.plan = None
         self.planner_times_s, self.planner_failures = [], 0
-        self._landed_x = None
+        self._landed = None        # measured sole (x, z) of the foot that touched down last
         self._in_dsp = False
+        self._felt = True          # the foot planned down has felt the floor
+        self._t_touchdown = 0.0
+        self._shift = 0.0          # landing shift of the current swing foot [m]
         self._balancing = None
         self._gains = None
 
@@ -116,40 +128,56 @@ class Walker:
     def tick(self) -> TickInfo:
         sim, pattern = self.sim, self.pattern
         t = sim.time
-        if pattern.advance(t, self._landed_x):
-            self._landed_x = None
+        if pattern.advance(t, self._landed):
+            self._landed = None
         ref = pattern.sample(t)
         swing = 1 - ref.stance
         in_dsp = all(ref.balancing)
         touchdown = in_dsp and not self._in_dsp
         self._in_dsp = in_dsp
-        if touchdown:
-            self._landed_x = float(sim.foot_pose(swing)[0])
-            self._on_touchdown(ref)
-        if ref.balancing != self._balancing:       # contact state changed: gains of eq. (25)-(29)
-            self._balancing = ref.balancing
-            self._gains = compliance_gains(self.controller.balancer, self.inner.model, ref.y,
-                                           ref.balancing, sim.stiffness)
         offset = np.zeros((2, 3))
-        shift = 0.0
+        balancing = ref.balancing
+        if touchdown:
+            self._landed = sim.foot_pose(swing)[:2]
+            self._t_touchdown, self._felt = t, False
+            self._on_touchdown(ref)
+        if in_dsp and not self._felt:
+            # planned down: balance on it once it feels the floor; until then it reaches lower
+            # (an unmodelled step down), landing shift kept, the other foot carrying the robot
+            if sim.in_contact()[swing]:
+                self._felt = True
+                self._landed = sim.foot_pose(swing)[:2]
+            else:
+                r = self.config.reach
+                balancing = (True, False) if swing == 1 else (False, True)
+                offset[swing] = [self._shift, -min(r.speed_mps * (t - self._t_touchdown), r.max_m), 0.0]
+        if balancing != self._balancing:       # contact state changed: gains of eq. (25)-(29)
+            self._balancing = balancing
+            self._gains = compliance_gains(self.controller.balancer, self.inner.model, ref.y,
+                                           balancing, sim.stiffness)
         if not in_dsp:
-            shift = self._landing_shift(ref)
+            self._shift = self._landing_shift(ref)
             prim_t_ssp = pattern.primitive_for(pattern.current_k).t_ssp_s
             s = min(1.0, ref.phase * pattern.primitive_for(pattern.current_k).duration_s / prim_t_ssp)
-            offset[swing, 0] = (3 * s ** 2 - 2 * s ** 3) * shift   # from 0 at lift-off to the full shift
-        bref = Reference(ref.y, ref.dy, ref.ddy, ref.wrenches, ref.balancing, foot_offset=offset)
+            offset[swing, 0] = (3 * s ** 2 - 2 * s ** 3) * self._shift   # 0 at lift-off to the full shift
+        wrenches = ref.wrenches if balancing == ref.balancing else np.where(
+            np.array(balancing)[:, None], ref.wrenches, 0.0)
+        bref = Reference(ref.y, ref.dy, ref.ddy, wrenches, balancing, foot_offset=offset)
         tau_m, out = self.inner.compute(bref, self._gains, ref.dtau, ref.ddtau)
-        return TickInfo(ref, tau_m, out.tau, out.W_bal, out.feasible, shift, touchdown)
+        return TickInfo(ref, tau_m, out.tau, out.W_bal, out.feasible, self._shift, touchdown)
+
+    def reference_com(self, ref: WalkReference) -> tuple[np.ndarray, float]:
+        """The reference's CoM [x, z] [m] and horizontal CoM velocity [m/s] (link model)."""
+        c = pin.centerOfMass(self.inner.model, self._pin_data, ref.y, ref.dy)
+        return c[[0, 2]], float(self._pin_data.vcom[0][0])
 
     def _landing_shift(self, ref: WalkReference) -> float:
         """Eq. (17) (off for ``none``) plus the residual, bounded by ``adjustment.max_m``."""
         a = self.config.adjustment
         shift = self.residual_m
         if self.config.step_planner != "none":
-            c_d = pin.centerOfMass(self.inner.model, self._pin_data, ref.y, ref.dy)
-            dx = self.sim.com()[0] - c_d[0]
-            dv = self.sim.com_velocity()[0] - self._pin_data.vcom[0][0]
-            shift += a.b0 * dx + a.b1 * dv
+            c_d, v_d = self.reference_com(ref)
+            shift += a.b0 * (self.sim.com()[0] - c_d[0]) + a.b1 * (self.sim.com_velocity()[0] - v_d)
         return float(np.clip(shift, -a.max_m, a.max_m))
 
     def _nominal_next(self, k_now: float) -> float:
@@ -175,11 +203,11 @@ class Walker:
             return
         sim, target = self.sim, self.config.target_speed_mps
         com, vcom = sim.com(), sim.com_velocity()
-        measured = self.planner.plan(com[0], vcom[0], com[1], float(sim.foot_pose(ref.stance)[0]),
-                                     self._landed_x, target, warm_start=self.plan)
-        c_ref = pin.centerOfMass(self.inner.model, self._pin_data, ref.y, ref.dy)
+        measured = self.planner.plan(com[0], vcom[0], com[1] - self._landed[1], float(sim.foot_pose(ref.stance)[0]),
+                                     float(self._landed[0]), target, warm_start=self.plan)
+        c_ref, v_ref = self.reference_com(ref)
         stance_ref = self.pattern.anchor_x_m
-        reference = self.planner.plan(c_ref[0], self._pin_data.vcom[0][0], c_ref[2], stance_ref,
+        reference = self.planner.plan(c_ref[0], v_ref, c_ref[1] - self.pattern.anchor_z_m, stance_ref,
                                       stance_ref + self.pattern.current_k, target, warm_start=self.plan)
         self.planner_times_s.append(measured.solve_time_s + reference.solve_time_s)
         self.plan = measured
