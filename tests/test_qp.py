@@ -112,3 +112,21 @@ def test_bad_input_raises(G, w, W_des, msg):
 def test_bad_weights_raise():
     with pytest.raises(ValueError, match="positive"):
         WrenchQP(CONTACT, (1e-4, 0.0, 1e-2), S_DIAG, EPS)
+
+
+def test_requests_far_outside_balance_never_raise():
+    """Demands of several body weights (a robot falling) end in a flagged, admissible wrench."""
+    qp, rng = _qp(), np.random.default_rng(7)
+    for _ in range(300):
+        n = int(rng.integers(1, 3))
+        G, _, W_des = _instance(rng, n)
+        w = rng.normal(0.0, 3000.0, 3)
+        res = qp.solve(G, w, W_des)
+        assert np.all(np.isfinite(res.W))
+        assert all(CONTACT.satisfied(Wi, tol=1e-6) for Wi in res.W)
+
+
+def test_plainest_admissible_wrench_satisfies_eq6():
+    W = _qp()._plain_admissible(np.array([[30.0, -50.0, 9.0], [0.0, 400.0, -80.0]]))
+    assert all(CONTACT.satisfied(Wi) for Wi in W)
+    np.testing.assert_allclose(W[:, 1], [CONTACT.f_min_N, 400.0])

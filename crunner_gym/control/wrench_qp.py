@@ -17,7 +17,9 @@ closest to w in the task-weighted norm,
     min (G W - w)^T S (G W - w) + eps (W - W^d)^T Q (W - W^d)   s.t.   A_i W_i <= b_i,
 
 and the result says ``feasible = False``. The fallback always satisfies eq.
-(6) (it exists whenever f_min >= 0: W_i = [0, f_min, 0] is admissible).
+(6): should DAQP fail on it (far outside balance its Hessian is ill-conditioned),
+a cold solve with a regularized Hessian follows, and last the plainest
+admissible wrench (planned normal force, CoP mid-foot, no friction).
 
 Solved with DAQP through persistent workspaces (one pair per number of
 balancing feet), so that each tick updates the data in place and the active
@@ -37,15 +39,15 @@ _EQ, _INEQ = 5, 0           # DAQP constraint senses
 _DAQP_OPTIMAL = 1           # exit flag of a solved problem (no soft constraints are used)
 
 
-class WrenchQPError(RuntimeError):
-    """The QP solver failed on the fallback problem, which is always feasible (a solver bug)."""
-
-
 @dataclass(frozen=True)
 class WrenchQPResult:
     W: np.ndarray          # (n, 3) foot wrenches [N, N, N m], each satisfying eq. (6)
     feasible: bool         # False: eq. (21) could not be met with eq. (6); W is the fallback
     residual: np.ndarray   # (3,) G W - w [N, N, N m]; ~0 when feasible
+
+
+class WrenchQPError(RuntimeError):
+    """DAQP could not even set up the problem (raised at construction, never per tick)."""
 
 
 class _Workspace:
@@ -138,5 +140,20 @@ class WrenchQP:
         f_fb = -(GS @ w) - self._eps * (Q @ wd)
         x, flag = self._fallback[n].solve(d["H_fb"], f_fb, d["Ain"], d["bin"], d["bl_fb"])
         if flag != _DAQP_OPTIMAL or not np.isfinite(x).all():
-            raise WrenchQPError(f"DAQP failed on the always-feasible fallback (exit flag {flag})")
+            # far outside balance the fallback's Hessian is ill-conditioned (G^T S G is rank 3 of
+            # 3n, eps small) and the warm-started solve can report infeasibility: a cold solve
+            # with a well-conditioned Hessian, and if even that fails, the plainest admissible
+            # wrench (the planned normal force at the middle of the CoP range, no friction)
+            H = d["H_fb"] + 1e-3 * np.trace(d["H_fb"]) / (3 * n) * np.eye(3 * n)
+            x, _, flag, _ = daqp.solve(H, f_fb, d["Ain"], d["bin"], d["bl_fb"],
+                                       np.full(len(d["bin"]), _INEQ, dtype=np.int32))
+            if flag != _DAQP_OPTIMAL or not np.isfinite(x).all():
+                x = self._plain_admissible(W_des).reshape(-1)
         return WrenchQPResult(x.reshape(n, 3), False, G @ x - w)
+
+    def _plain_admissible(self, W_des: np.ndarray) -> np.ndarray:
+        """[0, f_z, -p_mid f_z] per foot, f_z the planned normal force (at least f_min): satisfies eq. (6)."""
+        c = self.contact
+        f_z = np.maximum(W_des[:, 1], max(c.f_min_N, 1e-9))
+        p_mid = 0.5 * (c.cop_min_m + c.cop_max_m)
+        return np.stack([np.zeros_like(f_z), f_z, -p_mid * f_z], axis=1)

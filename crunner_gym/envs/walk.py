@@ -39,8 +39,7 @@ Starting State
 
 Episode End
     Terminated on a fall: any robot part other than a foot touching floor or
-    terrain, the base below ``fall_height_m``, or the balancer's force QP failing
-    (its fallback solve, ill-conditioned in states far outside balance). Truncated by the
+    terrain, or the base below ``fall_height_m``. Truncated by the
     ``TimeLimit`` (``max_episode_steps``).
 
 Arguments
@@ -64,7 +63,6 @@ import numpy as np
 import gymnasium as gym
 from gymnasium import spaces
 
-from crunner_gym.control.wrench_qp import WrenchQPError
 from crunner_gym.envs.push import Push, PushSchedule, RandomPushes
 from crunner_gym.envs.randomize import Randomization
 from crunner_gym.gait.walker import PLANNERS, Walker, load_walking
@@ -185,11 +183,7 @@ class CRunnerEnv(gym.Env):
         dt = sim.model.opt.timestep
         for _ in range(self.ticks_per_step):
             self.pushes.apply(sim.data, sim.time)
-            try:
-                info = self.walker.tick()
-            except WrenchQPError:   # seen far outside balance (a CoM wrench demand of ~4.5 body weights)
-                fell = True
-                break
+            info = self.walker.tick()
             self._last_info = info
             sim.step(info.tau_m)
             effort += float(info.tau_m @ info.tau_m) * dt
