@@ -46,16 +46,18 @@ def trial(seed: int, args) -> dict:
     walker.reset()
     goal = seesaw.x_end_m + args.beyond
     fell = False
+    hinge = sim.model.joint("seesaw_hinge").qposadr[0]
+    max_tilt = -np.inf
     while sim.time < args.max_s and sim.com()[0] < goal:
         info = walker.tick()
         sim.step(info.tau_m)
+        max_tilt = max(max_tilt, float(sim.data.qpos[hinge]))
         if sim.non_foot_contact() or sim.base_pose()[1] < 0.55:
             fell = True
             break
-    hinge = sim.model.joint("seesaw_hinge")
     return {"seed": seed, "seesaw_start_m": seesaw.x_start_m, "crossed": (not fell) and sim.com()[0] >= goal,
             "fell": fell, "time_s": sim.time, "com_x_m": float(sim.com()[0]),
-            "seesaw_tipped": bool(sim.data.qpos[hinge.qposadr[0]] > 0.5 * seesaw.tipped_angle_rad)}
+            "seesaw_max_tilt_rad": max_tilt, "seesaw_tipped": max_tilt > 0.5 * seesaw.tipped_angle_rad}
 
 
 def run(args: argparse.Namespace) -> dict:

@@ -1,0 +1,40 @@
+"""The paper's experiments as commands: their JSON contracts and a seeded see-saw crossing."""
+
+import json
+
+import pytest
+
+from crunner_gym.cli import main
+
+pytestmark = pytest.mark.slow
+
+
+def _run(capsys, *argv):
+    assert main(list(argv)) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_walk_contract(capsys, tmp_path):
+    res = _run(capsys, "walk", "--json", "--distance", "1.5", "--warmup-s", "3", "--out", str(tmp_path))
+    for key in ("distance_m", "mean_speed_mps", "fell", "cot_link", "cot_mech", "cot_electric",
+                "planner_ms_median", "planner_ms_max", "limit_violations"):
+        assert key in res
+    assert not res["fell"] and res["distance_m"] >= 1.5
+    assert res["mean_speed_mps"] == pytest.approx(0.175, rel=0.15)
+    assert 0 < res["cot_link"] < res["cot_electric"] and res["cot_mech"] < res["cot_electric"]
+    assert len(res["plots"]) == 4 and all((tmp_path / p.split("/")[-1]).exists() for p in res["plots"])
+
+
+def test_seesaw_is_crossed(capsys):
+    res = _run(capsys, "seesaw", "--json", "--seeds", "1")
+    assert res["trials"] == 1 and res["crossed"] == 1
+    assert res["per_trial"][0]["seesaw_tipped"]      # the plank did tip under the robot
+
+
+def test_push_eval_contract(capsys, tmp_path):
+    res = _run(capsys, "push-eval", "--json", "--controllers", "mpc", "--impulse-max", "10",
+               "--impulse-step", "10", "--phases", "0.4", "--trials", "1", "--workers", "1", "--out", str(tmp_path))
+    row = res["controllers"]["mpc"]
+    assert set(row["success_rate"]) == {"-10.0", "+0.0", "+10.0"}
+    assert row["success_rate"]["+0.0"] == 1.0
+    assert set(row["largest_90pct_Ns"]) == {"forward", "backward"}
