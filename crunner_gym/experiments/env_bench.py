@@ -15,6 +15,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=200, help="env steps timed")
     p.add_argument("--control-rate", type=float, default=None, help="control_rate_hz of the env")
     p.add_argument("--soak", type=int, default=0, help="run a soak of this many env steps instead")
+    p.add_argument("--max-episode-steps", type=int, default=None, help="TimeLimit of the soak's episodes")
     p.add_argument("--seed", type=int, default=0)
 
 
@@ -49,6 +50,8 @@ def run(args: argparse.Namespace) -> dict:
         raise SystemExit("--steps must be > 0 and --soak >= 0")
     kwargs = {} if args.control_rate is None else {"control_rate_hz": args.control_rate}
     if args.soak:
+        if args.max_episode_steps is not None:
+            kwargs["max_episode_steps"] = args.max_episode_steps
         env = gym.make(args.env, pushes=RandomPushes(interval_s=2.0), **kwargs)
         rss0, nonfinite, errors, resets, falls = _rss_mb(), 0, 0, 0, 0
         rng = np.random.default_rng(args.seed)
