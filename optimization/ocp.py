@@ -291,7 +291,7 @@ class WalkingOCP:
                   -k + 2 * k * smooth, g.lift_m * 64 * (u * (1 - u)) ** 3, 0 * t,
                   np.clip((T - t) / (T - ssp), 0.0, 1.0)]
         E, Ea = self.par.basis_stack(t)
-        n, na, N = self.par.spline.n_ctrl, self.par.alpha_spline.n_ctrl, len(t)
+        n, N = self.par.spline.n_ctrl, len(t)
         A = np.zeros((7 * N, self.par.n_full))
         for ch in range(6):
             A[ch * N:(ch + 1) * N, ch * n:(ch + 1) * n] = E[:, 0, :]

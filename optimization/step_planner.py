@@ -61,7 +61,7 @@ import daqp
 import numpy as np
 
 from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
-from crunner_gym.control.contact import ContactModel
+from crunner_gym.control.contact import ContactMargins
 from crunner_gym.robot.params import Foot
 from optimization.splines import UniformBSpline
 
@@ -70,19 +70,6 @@ DEFAULT_PLANNER_YAML = CONFIG_DIR / "planner.yaml"
 _INF = 1e30                 # DAQP's "no bound"
 _DAQP_OPTIMAL = 1
 _FEASIBILITY_TOL = 1e-6     # [N, N m] constraint check after the solve
-
-
-@dataclass(frozen=True)
-class PlannerContact:
-    """Planning margins of eq. (6)."""
-
-    cop_fraction: float = positive()       # share of the CoP range usable (paper: 0.6)
-    friction_fraction: float = positive()  # share of the friction coefficient usable
-
-    def __post_init__(self) -> None:
-        for name in ("cop_fraction", "friction_fraction"):
-            if getattr(self, name) > 1.0:
-                raise ValueError(f"{name} must be <= 1, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -104,7 +91,7 @@ class PlannerConfig:
     ssp_s: float = positive()
     dsp_s: float = positive()
     step_length_max_m: float = positive()
-    contact: PlannerContact
+    contact: ContactMargins             # eq. (6) at the planning level (paper: 60 % of the CoP range)
     weights: PlannerWeights
 
     def __post_init__(self) -> None:
@@ -157,7 +144,7 @@ class StepPlanner:
             raise ValueError(f"mass_kg must be finite and > 0, got {mass_kg}")
         self.config, self.mass_kg = config, float(mass_kg)
         c = config
-        self.contact = ContactModel.from_foot(foot, c.contact.cop_fraction, c.contact.friction_fraction)
+        self.contact = c.contact.model(foot)
         self.spline = UniformBSpline(0.0, c.horizon_s, c.n_free_params + 2 - c.spline_degree, c.spline_degree)
         n_grid = int(round(c.horizon_s / c.grid_dt_s))
         self.t_grid = np.linspace(0.0, c.horizon_s, n_grid + 1)

@@ -142,7 +142,7 @@ def test_bad_input_names_the_problem(planner, robot):
     ("grid_dt_s", 0.3, "multiple of grid_dt_s"),
     ("n_free_params", 0, "planner.n_free_params: must be > 0"),
     ("ssp_s", 2.0, "more than one step"),
-    ("contact", {"cop_fraction": 1.5, "friction_fraction": 0.6}, "cop_fraction must be <= 1"),
+    ("contact", {"cop_fraction": 1.5, "friction_fraction": 0.6}, "cop_fraction must be in \\(0, 1\\]"),
     ("weights", {"a0": 1.0, "a1": 1.0, "a2": 1.0}, "planner.weights.step_regularization: missing key"),
 ])
 def test_bad_config_names_the_key(key, value, message):

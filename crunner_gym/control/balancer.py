@@ -42,7 +42,6 @@ import numpy as np
 import pinocchio as pin
 
 from crunner_gym.control import stiffness
-from crunner_gym.control.contact import ContactModel
 from crunner_gym.control.params import BalancerConfig, ControllerConfig
 from crunner_gym.control.wrench_qp import WrenchQP
 from crunner_gym.robot.params import RobotParams
@@ -133,7 +132,7 @@ class Balancer:
         self.weight_N = -self.mass_kg * float(model.gravity.linear[2])      # m g [N]
         self.soles = tuple(frame_id(model, name) for name in SOLE_FRAMES)
         c = config.contact
-        self.contact = ContactModel.from_foot(robot.foot, c.cop_fraction, c.friction_fraction, c.f_min_N)
+        self.contact = c.model(robot.foot)
         qp = self.config.qp
         self.qp = WrenchQP(self.contact, qp.wrench_weights, qp.fallback_task_weights, qp.fallback_regularization)
         self._m_g0 = np.array([0.0, self.weight_N, 0.0])                   # m g_0 of eq. (19)

@@ -19,7 +19,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from crunner_gym.config import nonnegative, positive
 from crunner_gym.robot.params import Foot
+
+
+@dataclass(frozen=True)
+class ContactMargins:
+    """The margins of one level (a config block): fractions of the foot's CoP range and
+    friction cone, and the minimum normal force of a foot in contact."""
+
+    cop_fraction: float = positive()        # (0, 1]; 1 = the full foot
+    friction_fraction: float = positive()   # (0, 1]
+    f_min_N: float = nonnegative(default=0.0)
+
+    def __post_init__(self) -> None:
+        for name in ("cop_fraction", "friction_fraction"):
+            if getattr(self, name) > 1.0:
+                raise ValueError(f"{name} must be in (0, 1], got {getattr(self, name)}")
+
+    def model(self, foot: Foot) -> "ContactModel":
+        """The contact model of ``foot`` at these margins."""
+        return ContactModel.from_foot(foot, self.cop_fraction, self.friction_fraction, self.f_min_N)
 
 
 @dataclass(frozen=True)

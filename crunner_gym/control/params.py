@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Literal
 
 from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
+from crunner_gym.control.contact import ContactMargins
 
 
 def _positive_triple(name: str, values: tuple[float, float, float]) -> None:
@@ -26,20 +27,6 @@ class SeaGains:
     K_P: float = positive()      # [1/s]
     K_VI: float = nonnegative()  # [N m/rad]
     K_VP: float = positive()     # [N m s/rad]
-
-
-@dataclass(frozen=True)
-class ContactMargins:
-    """Eq. (6) at the control level: fractions of the foot's CoP range and friction cone."""
-
-    cop_fraction: float = positive()       # (0, 1]; 1 = full foot
-    friction_fraction: float = positive()  # (0, 1]
-    f_min_N: float = nonnegative()         # minimum normal force of a balancing foot
-
-    def __post_init__(self) -> None:
-        for name in ("cop_fraction", "friction_fraction"):
-            if getattr(self, name) > 1.0:
-                raise ValueError(f"{name} must be in (0, 1], got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,6 @@ def _rate(fn, steps: int, repeats: int) -> float:
 
 def run(args: argparse.Namespace) -> dict:
     import mujoco
-    import numpy as np
 
     from crunner_gym.control.statics import preload_standing
     from crunner_gym.robot.sim import CRunnerSim
