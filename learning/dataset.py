@@ -22,8 +22,8 @@ the shipped library (10 entries, k = 0 ... 0.45 m, so at most 9 components),
 ====  ===================  ====================  ======================
 n     residual variance    worst cost change     worst violation
 ====  ===================  ====================  ======================
-6     9.8e-4               +14 %                 24 % of a limit
-7     6.0e-5               +0.46 %               1.9 %
+6     9.8e-4               +14 %                 78 % of a limit
+7     6.0e-5               +0.46 %               9.0 %
 8     1.9e-5               +0.04 %               0
 9     0                    0                     0
 ====  ===================  ====================  ======================
@@ -31,6 +31,13 @@ n     residual variance    worst cost change     worst violation
 The motor torque of eq. (10) contains the fourth derivative of the joint
 trajectories, so small parameter errors cost much; 1 - 1e-6 keeps all 9
 components here: the PCA decorrelates the outputs but drops nothing.
+
+The optima are not smooth functions of k: where a constraint becomes active
+the solver's continuation changes branch (the second principal component falls
+from +8.2 to -0.4 between k = 0.30 and 0.35 m), so a regressor sees a few
+kinks and jumps in 10 points. That decided the models' kernels and
+architectures (:mod:`learning.generators`) and is where every model, the
+linear baseline included, misses the held-out optimum most (:mod:`learning.evaluation`).
 """
 
 from __future__ import annotations

@@ -1,0 +1,107 @@
+"""`crunner learn`: retrain the learned primitive generators, or evaluate them (paper sec. IV, ref. [4]).
+
+``crunner learn`` fits the ``gp`` and ``nn`` generators (:mod:`learning.generators`) on
+the primitive library (:mod:`learning.dataset`) and saves them to ``learning/data/gp``
+and ``learning/data/nn``. ``crunner learn --evaluate --json`` scores ``gp``, ``nn`` and
+the ``interp`` baseline on held-out step lengths against their re-optimized optima
+(:mod:`learning.evaluation`; cached in ``learning/data/heldout.npz``,
+``--recompute-heldout`` re-solves them, minutes of IPOPT).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+LEARNED = ("gp", "nn")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--evaluate", action="store_true",
+                        help="evaluate the saved generators on the held-out step lengths instead of training")
+    parser.add_argument("--recompute-heldout", action="store_true",
+                        help="with --evaluate: re-optimize the held-out primitives and rewrite their cache")
+    parser.add_argument("--library", default=None, help="primitive library (default: the shipped one)")
+    parser.add_argument("--models", default=None, help="model folder (default learning/data)")
+    parser.add_argument("--heldout", default=None, help="held-out cache (default learning/data/heldout.npz)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> dict:
+    from pathlib import Path
+
+    from learning.evaluation import DATA_DIR, HELDOUT_PATH
+    from optimization.library import DEFAULT_LIBRARY
+    from optimization.primitive import PrimitiveLibrary
+
+    if args.recompute_heldout and not args.evaluate:
+        raise SystemExit("--recompute-heldout needs --evaluate")
+    library = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
+    models = Path(args.models) if args.models else DATA_DIR
+    if args.evaluate:
+        return _evaluate(args, library, models, Path(args.heldout) if args.heldout else HELDOUT_PATH)
+    return _train(args, library, models)
+
+
+def _train(args, library, models) -> dict:
+    import time
+
+    import numpy as np
+    from tqdm import tqdm
+
+    from learning.dataset import PrimitiveDataset, choose_n_components
+    from learning.generators import make_generator
+
+    data = PrimitiveDataset.from_library(library)
+    n = choose_n_components(data.x)
+    kinds = tqdm(LEARNED, desc="training", unit="model", disable=args.no_progress)
+    out = {"library": str(library.path), "library_fingerprint": data.fingerprint,
+           "n_entries": len(data.step_length_m), "n_params": int(data.x.shape[1]), "n_components": n}
+    scale = np.where(data.x.std(axis=0) > 1e-12, data.x.std(axis=0), 1.0)
+    for kind in kinds:
+        kinds.set_postfix_str(kind)
+        t0 = time.perf_counter()
+        gen = make_generator(kind, n_components=n).fit(data.step_length_m, data.x)
+        fit_s = time.perf_counter() - t0
+        folder = gen.save(models / kind, info={"library_fingerprint": data.fingerprint})
+        err = np.max(np.abs(gen.predict(data.step_length_m) - data.x) / scale)
+        out[kind] = {"folder": str(folder), "fit_s": fit_s, "explained_variance": gen.explained_variance,
+                     "train_max_err_std": float(err), "train_tol_std": gen.train_tol_std,
+                     "size_bytes": gen.size_bytes(folder)}
+    return out
+
+
+def _evaluate(args, library, models, heldout_path) -> dict:
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from learning.dataset import PrimitiveDataset, choose_n_components
+    from learning.evaluation import StaleHeldOutError, evaluate, load_heldout, save_heldout, solve_heldout
+    from learning.generators import Generator, make_generator
+    from optimization.ocp import WalkingOCP
+
+    t0 = time.perf_counter()
+    data = PrimitiveDataset.from_library(library)
+    if args.recompute_heldout:
+        save_heldout(solve_heldout(library, progress=not args.no_progress), library, heldout_path)
+    try:
+        heldout = load_heldout(library, heldout_path)
+    except StaleHeldOutError as exc:
+        raise SystemExit(str(exc)) from None
+    ocp = WalkingOCP(library.robot_params, library.ocp_config)
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind in LEARNED:
+            gen = Generator.load(models / kind)
+            if gen.info.get("library_fingerprint") != data.fingerprint:
+                raise SystemExit(f"{models / kind} was trained on another library; retrain with `crunner learn`")
+            results[kind] = evaluate(gen, library, heldout, ocp, models / kind)
+        gen = make_generator("interp", n_components=choose_n_components(data.x)).fit(data.step_length_m, data.x)
+        results["interp"] = evaluate(gen, library, heldout, ocp, gen.save(Path(tmp) / "interp"))
+    # issue 6: cost within 2 % of the optimum and no constraint violated by more than 5 % of its limit
+    meets = {m: r["cost_increase_pct"] <= 2.0 and r["max_violation_pct"] <= 5.0 for m, r in results.items()}
+    return {"library": str(library.path), "heldout": str(heldout_path),
+            "heldout_step_length_m": heldout["step_length_m"], "heldout_cost": heldout["cost"],
+            "heldout_backoff": heldout["backoff"],
+            **results, "meets_acceptance": meets, "accepted": any(meets[m] for m in LEARNED),
+            "wall_s": time.perf_counter() - t0}

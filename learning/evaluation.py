@@ -1,0 +1,194 @@
+"""Held-out evaluation of the learned primitive generators (paper sec. IV, ref. [4]).
+
+Held-out set: the midpoints between neighbouring library step lengths, which
+no generator sees in training. Each is re-optimized with the walking OCP
+(:class:`optimization.ocp.WalkingOCP`), warm-started from either library
+neighbour; the feasible solution of lower cost is the reference optimum. The
+optima are cached in ``learning/data/heldout.npz`` together with the
+fingerprint of the library they belong to (:mod:`learning.dataset`). Where the
+OCP had to re-solve with a wider margin (its ``backoff`` retries; the cache
+keeps the backoff of each optimum), the reference is conservative and a
+prediction that satisfies the true bounds can cost less than it: a negative
+cost increase.
+
+Metrics, per model, over the held-out step lengths (the OCP's fine check grid,
+``check_refinement`` times the solve grid):
+
+* ``param_rmse``: RMS of x_pred - x_opt over all free parameters (mixed units:
+  spline control points in m and rad, alpha dimensionless);
+* ``joint_rmse_rad``: RMS of q_pred(t) - q_opt(t) over the six joints;
+* ``cost_increase_pct``: worst 100 (Gamma_pred / Gamma_opt - 1), Gamma of
+  eq. (5) as :meth:`WalkingOCP.check` evaluates it;
+* ``max_violation_pct``: worst violation of any constraint relative to its
+  limit (:func:`violation_fractions`);
+* ``predict_ms``: median wall time of one ``predict(k)``; ``size_bytes``: the
+  saved model folder.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from crunner_gym.io import atomic_write
+from learning.dataset import PrimitiveDataset
+from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP, constraint_bounds, constraint_values
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+HELDOUT_PATH = DATA_DIR / "heldout.npz"
+HELDOUT_FORMAT = "crunner-heldout-primitives-1"
+HELDOUT_ARRAYS = ("step_length_m", "x", "cost", "max_violation", "backoff", "solve_time_s", "warm_start")
+UNLOADED_FRACTION = 0.01   # contact rows: the normal force is floored at 1 % of the weight
+
+
+class StaleHeldOutError(ValueError):
+    """The held-out cache is missing, unreadable or belongs to another library."""
+
+
+def violation_fractions(ocp: WalkingOCP, controls: np.ndarray, t: np.ndarray | None = None) -> dict:
+    """Largest violation of each constraint group relative to its limit (0: satisfied), on the
+    fine grid by default, with the OCP's own constraint rows and true bounds
+    (:func:`optimization.ocp.constraint_values`, :func:`~optimization.ocp.constraint_bounds`).
+
+    Scale of each row (what "its limit" means): box bounds (joint range, |tau|, |tau_m|,
+    |theta-dot|, eq. (7)) half their range, i.e. the limit itself for symmetric bounds; the
+    swing-foot height the clearance (20 mm); the contact rows of eq. (6) at the foot's own
+    normal force f_z: friction mu f_z (so |f_x| / (mu f_z) - 1), CoP half the admissible CoP
+    range times f_z (the CoP excursion over that half range), the normal-force row m g. f_z
+    is floored at :data:`UNLOADED_FRACTION` of the weight, where a foot lifts off or touches
+    down and the CoP is undefined."""
+    t = ocp.t_check if t is None else t
+    b = ocp.true_bounds
+    out = ocp.evaluate(controls, t)
+    vals = constraint_values(out, b.contact.A)
+    bounds = constraint_bounds(b, ocp.cfg, t)
+    weight_N = ocp.robot.model.total_mass * ocp.robot.model.gravity
+    c = b.contact
+    half_cop_m = 0.5 * (c.cop_max_m - c.cop_min_m)
+    fractions = {}
+    for g in GROUPS:
+        v = np.array(vals[g], dtype=float).reshape(len(vals[g]), -1)
+        lo, hi = bounds[g]
+        if g.startswith("contact"):
+            f_z = np.array(out["W"][GROUPS.index(g) - GROUPS.index("contact_r_N")][1].c[0], float)
+            load = np.maximum(f_z, UNLOADED_FRACTION * weight_N)
+            scale = np.vstack([np.full_like(load, weight_N), c.mu * load, c.mu * load,
+                               half_cop_m * load, half_cop_m * load])
+        elif g == "swing_z_m":
+            scale = np.full_like(v, b.clearance_m)
+        else:
+            scale = 0.5 * (hi - lo)
+        excess = np.maximum(lo - v, v - hi) / scale
+        fractions[g] = float("inf") if np.isnan(v).any() else max(0.0, float(np.max(excess)))
+    return fractions
+
+
+def heldout_step_lengths(library_step_lengths_m: np.ndarray) -> np.ndarray:
+    """Midpoints [m] between neighbouring library step lengths."""
+    k = np.sort(np.asarray(library_step_lengths_m, float))
+    return 0.5 * (k[:-1] + k[1:])
+
+
+def solve_heldout(library, progress: bool = True) -> dict:
+    """Re-optimize every held-out step length, warm-started from each library neighbour; the
+    feasible optimum of lower cost. Arrays: step_length_m, x, cost, max_violation,
+    backoff (fraction of the bounds of the last solve, :class:`~optimization.ocp.StepSolution`),
+    solve_time_s, warm_start (library k [m] of the winning start); unsolved points skipped."""
+    ocp = WalkingOCP(library.robot_params, library.ocp_config)
+    ks, X = library.step_lengths, library.data["x"]
+    targets = heldout_step_lengths(ks)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=2 * len(targets), desc="held-out optima", unit="solve")
+    rows = []
+    for i, k in enumerate(targets):
+        best = None
+        for j in (i, i + 1):
+            t0 = time.perf_counter()
+            try:
+                sol = ocp.solve(k, X[j])
+                if best is None or sol.cost < best[0].cost:
+                    best = (sol, ks[j], time.perf_counter() - t0)
+            except InfeasibleStepError:
+                pass
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(f"k={k:.3f} best={'none' if best is None else f'{best[0].cost:.0f}'}")
+        if best is not None:
+            rows.append(best)
+    if bar is not None:
+        bar.close()
+    if not rows:
+        raise RuntimeError(f"no held-out step length in {targets} m could be re-optimized")
+    return {"step_length_m": np.array([r[0].step_length_m for r in rows]),
+            "x": np.array([r[0].x for r in rows]).reshape(len(rows), -1),
+            "cost": np.array([r[0].cost for r in rows]),
+            "max_violation": np.array([r[0].max_violation for r in rows]),
+            "backoff": np.array([r[0].backoff for r in rows]),
+            "solve_time_s": np.array([r[2] for r in rows]),
+            "warm_start": np.array([r[1] for r in rows])}
+
+
+def save_heldout(arrays: dict, library, path: str | Path = HELDOUT_PATH) -> Path:
+    meta = {"format": HELDOUT_FORMAT, "library_fingerprint": PrimitiveDataset.from_library(library).fingerprint,
+            "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "units": {"step_length_m": "m", "cost": "N^2 m^2 s", "solve_time_s": "s", "warm_start": "m"}}
+    buf = io.BytesIO()
+    np.savez(buf, metadata=np.array(json.dumps(meta)), **arrays)
+    return atomic_write(path, lambda f: f.write(buf.getvalue()), binary=True)
+
+
+def load_heldout(library, path: str | Path = HELDOUT_PATH) -> dict:
+    """The cached held-out optima; :class:`StaleHeldOutError` if they are not this library's."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+        meta = json.loads(str(data.pop("metadata")))
+    except (OSError, ValueError, KeyError) as exc:
+        raise StaleHeldOutError(f"{path}: no readable held-out cache ({exc}); rerun with --recompute-heldout") from exc
+    missing = [a for a in HELDOUT_ARRAYS if a not in data]
+    if missing:
+        raise StaleHeldOutError(f"{path} lacks {missing}; rerun with --recompute-heldout")
+    fp = PrimitiveDataset.from_library(library).fingerprint
+    if meta.get("format") != HELDOUT_FORMAT or meta.get("library_fingerprint") != fp:
+        raise StaleHeldOutError(f"{path} was computed for library {meta.get('library_fingerprint')}, "
+                                f"not {library.path} ({fp}); rerun with --recompute-heldout")
+    return data
+
+
+def evaluate(generator, library, heldout: dict, ocp: WalkingOCP, model_folder: str | Path,
+             repeats: int = 50) -> dict:
+    """The metrics of the module docstring for one fitted generator (saved in ``model_folder``)
+    on the held-out optima; also the mean cost increase and the per-step and per-group figures."""
+    t = ocp.t_check
+    ks, X_opt, cost_opt = heldout["step_length_m"], heldout["x"], heldout["cost"]
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        generator.predict(float(ks[len(ks) // 2]))
+        times.append(time.perf_counter() - t0)
+    X_pred = generator.predict(ks).reshape(len(ks), -1)
+    dq, cost_pct, viol = [], [], []
+    for k, x_pred, x_opt, c_opt in zip(ks, X_pred, X_opt, cost_opt):
+        pred, opt = library.primitive_from_parameters(k, x_pred), library.primitive_from_parameters(k, x_opt)
+        dq.append(pred.evaluate(t)["q"] - opt.evaluate(t)["q"])
+        _, figs = ocp.check(pred.controls)
+        cost_pct.append(100.0 * (figs["cost"] / c_opt - 1.0))
+        viol.append(violation_fractions(ocp, pred.controls))
+    worst = {g: 100.0 * max(v[g] for v in viol) for g in GROUPS}
+    return {"param_rmse": float(np.sqrt(np.mean((X_pred - X_opt) ** 2))),
+            "joint_rmse_rad": float(np.sqrt(np.mean(np.square(dq)))),
+            "cost_increase_pct": float(max(cost_pct)),
+            "max_violation_pct": float(max(worst.values())),
+            "predict_ms": 1e3 * float(np.median(times)),
+            "size_bytes": generator.size_bytes(model_folder),
+            "cost_increase_pct_mean": float(np.mean(cost_pct)),
+            "per_step": {"step_length_m": ks, "cost_increase_pct": cost_pct,
+                         "max_violation_pct": [100.0 * max(v.values()) for v in viol]},
+            "violation_pct_by_group": worst}

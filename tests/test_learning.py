@@ -1,0 +1,106 @@
+"""The shipped learned generators (learning/data) on the shipped library (paper sec. IV, ref. [4]).
+
+Tolerances: training points reproduced within each model's stated ``train_tol_std``
+(largest error in units of each parameter's standard deviation over the library);
+save/load and retraining with the fixed seed reproduce predictions exactly / to 1e-9.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from crunner_gym.cli import main
+from learning.dataset import PrimitiveDataset, choose_n_components
+from learning.evaluation import DATA_DIR, load_heldout
+from learning.generators import Generator, OutOfRangeError
+from learning.source import PrimitiveSource
+from optimization.primitive import PrimitiveLibrary
+
+LEARNED = ("gp", "nn")
+OFF_GRID_M = np.array([0.0125, 0.175, 0.4375])
+
+
+@pytest.fixture(scope="module")
+def lib():
+    return PrimitiveLibrary()
+
+
+@pytest.fixture(scope="module")
+def data(lib):
+    return PrimitiveDataset.from_library(lib)
+
+
+@pytest.mark.parametrize("kind", LEARNED)
+def test_shipped_generator_reproduces_the_library_within_its_tolerance(kind, data):
+    gen = Generator.load(DATA_DIR / kind)
+    assert gen.info["library_fingerprint"] == data.fingerprint, "trained on another library: run `crunner learn`"
+    assert gen.n_components == choose_n_components(data.x)
+    np.testing.assert_array_equal(gen.k_train, data.step_length_m)
+    err = np.abs(gen.predict(data.step_length_m) - data.x) / data.x.std(axis=0)
+    assert err.max() <= gen.train_tol_std, f"{kind}: {err.max():.2e} std"
+
+
+@pytest.mark.parametrize("kind", LEARNED)
+def test_save_load_round_trip_is_exact(kind, tmp_path):
+    gen = Generator.load(DATA_DIR / kind)
+    again = Generator.load(gen.save(tmp_path / kind))
+    np.testing.assert_array_equal(again.predict(OFF_GRID_M), gen.predict(OFF_GRID_M))
+    assert again.info == gen.info and again.k_range == gen.k_range
+
+
+def test_out_of_range_step_length_is_a_clear_error_and_the_source_clamps(lib):
+    gen = Generator.load(DATA_DIR / "gp")
+    lo, hi = gen.k_range
+    with pytest.raises(OutOfRangeError, match=r"outside the trained range \[0.0000, 0.4500\] m"):
+        gen.predict(hi + 0.01)
+    source = PrimitiveSource(lib, generator=DATA_DIR / "gp")       # a saved folder serves directly
+    prim = source(hi + 0.01)
+    assert source.clamped == 1 and prim.step_length_m == pytest.approx(hi)
+    mid = source(0.5 * (lo + hi) + 0.0123)
+    assert mid.step_length_m == pytest.approx(0.5 * (lo + hi) + 0.012)  # 1 mm resolution
+    assert source.clamped == 1
+
+
+def test_a_generator_of_another_library_is_refused(lib, tmp_path):
+    gen = Generator.load(DATA_DIR / "gp")
+    gen.save(tmp_path / "gp", info={"library_fingerprint": "0000000000000000"})
+    with pytest.raises(ValueError, match="trained on library 0000000000000000"):
+        PrimitiveSource(lib, generator=tmp_path / "gp")
+
+
+def test_violation_fractions_are_zero_on_the_shipped_optima(lib):
+    from learning.evaluation import violation_fractions
+    from optimization.ocp import WalkingOCP
+
+    ocp = WalkingOCP(lib.robot_params, lib.ocp_config)
+    for controls in lib.data["controls"]:
+        fractions = violation_fractions(ocp, controls)
+        assert set(fractions) == set(ocp.check(controls)[0])
+        assert max(fractions.values()) < 1e-6
+
+
+@pytest.mark.slow
+def test_learn_retrains_the_shipped_generators(tmp_path, capsys):
+    assert main(["learn", "--models", str(tmp_path), "--no-progress", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    for kind in LEARNED:
+        assert res[kind]["train_max_err_std"] <= res[kind]["train_tol_std"]
+        shipped, retrained = Generator.load(DATA_DIR / kind), Generator.load(tmp_path / kind)
+        np.testing.assert_allclose(retrained.predict(OFF_GRID_M), shipped.predict(OFF_GRID_M), rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_evaluate_on_the_cached_heldout_set_prints_the_contract(lib, capsys):
+    heldout = load_heldout(lib)
+    assert not np.isin(np.round(heldout["step_length_m"], 9), np.round(lib.step_lengths, 9)).any()
+    assert main(["learn", "--evaluate", "--no-progress", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    for model in ("gp", "nn", "interp"):
+        r = res[model]
+        assert set(r) >= {"param_rmse", "joint_rmse_rad", "cost_increase_pct", "max_violation_pct",
+                          "predict_ms", "size_bytes"}
+        assert np.isfinite([r["param_rmse"], r["joint_rmse_rad"], r["cost_increase_pct"],
+                            r["max_violation_pct"]]).all()
+        assert r["size_bytes"] > 0 and r["predict_ms"] > 0
+    np.testing.assert_allclose(res["heldout_step_length_m"], heldout["step_length_m"])
