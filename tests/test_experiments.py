@@ -38,3 +38,11 @@ def test_push_eval_contract(capsys, tmp_path):
     assert set(row["success_rate"]) == {"-10.0", "+0.0", "+10.0"}
     assert row["success_rate"]["+0.0"] == 1.0
     assert set(row["largest_90pct_Ns"]) == {"forward", "backward"}
+
+
+def test_video_is_written_headless(capsys, tmp_path):
+    res = _run(capsys, "video", "--json", "--seconds", "0.4", "--width", "160", "--height", "120",
+               "--out", str(tmp_path / "walk.mp4"))
+    assert res["frames"] == 10 and not res["fell"]
+    assert (tmp_path / "walk.mp4").stat().st_size > 1000
+    assert [p.name for p in tmp_path.iterdir()] == ["walk.mp4"]     # no temp file left
