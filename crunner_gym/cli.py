@@ -32,6 +32,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "video": ("crunner_gym.experiments.video", "an mp4 of the robot walking in an env, rendered headless"),
     "walk": ("crunner_gym.experiments.walk", "experiment 1: flat walking, cost of transport, Fig. 5-8"),
     "learn": ("crunner_gym.experiments.learn", "retrain the GP and NN primitive generators, or --evaluate them on held-out steps"),
+    "train": ("crunner_gym.experiments.train", "train the PPO residual on step placement over the planner"),
+    "evaluate": ("crunner_gym.experiments.evaluate", "a residual policy versus the zero action (the planner alone) on the same seeds"),
     "stand": ("crunner_gym.experiments.stand", "balance in double and single support, then pushes, through the SEA inner loop"),
 }
 
