@@ -16,6 +16,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--control-rate", type=float, default=None, help="control_rate_hz of the env")
     p.add_argument("--soak", type=int, default=0, help="run a soak of this many env steps instead")
     p.add_argument("--max-episode-steps", type=int, default=None, help="TimeLimit of the soak's episodes")
+    p.add_argument("--random-actions", action="store_true",
+                   help="soak with uniform random residuals (default: zero, the model-based system)")
     p.add_argument("--seed", type=int, default=0)
 
 
@@ -53,15 +55,16 @@ def run(args: argparse.Namespace) -> dict:
         if args.max_episode_steps is not None:
             kwargs["max_episode_steps"] = args.max_episode_steps
         env = gym.make(args.env, pushes=RandomPushes(interval_s=2.0), **kwargs)
-        rss0, nonfinite, errors, resets, falls = _rss_mb(), 0, 0, 0, 0
+        rss0, nonfinite, errors, resets, falls = _rss_mb(), 0, [], 0, 0
         rng = np.random.default_rng(args.seed)
         env.reset(seed=args.seed)
         t0 = time.perf_counter()
         for _ in range(args.soak):
+            action = rng.uniform(-1, 1, 1) if args.random_actions else np.zeros(1)
             try:
-                obs, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 1).astype(np.float32))
-            except Exception:   # counted, the soak goes on from a fresh episode
-                errors += 1
+                obs, _, term, trunc, _ = env.step(action.astype(np.float32))
+            except Exception as exc:   # recorded, the soak goes on from a fresh episode
+                errors.append(repr(exc)[:200])
                 term, trunc, obs = True, False, np.zeros(1)
             nonfinite += int(not np.all(np.isfinite(obs)))
             falls += int(term)
@@ -69,8 +72,9 @@ def run(args: argparse.Namespace) -> dict:
                 resets += 1
                 env.reset()
         return {"env": args.env, "soak_steps": args.soak, "wall_s": time.perf_counter() - t0,
-                "rss_start_mb": rss0, "rss_end_mb": _rss_mb(), "nonfinite_obs": nonfinite, "errors": errors,
-                "resets": resets, "falls": falls}
+                "rss_start_mb": rss0, "rss_end_mb": _rss_mb(), "nonfinite_obs": nonfinite, "errors": len(errors),
+                "error_messages": errors[:5], "resets": resets, "falls": falls,
+                "actions": "random" if args.random_actions else "zero"}
     env = gym.make(args.env, **kwargs)
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
     sps, rtf = _rate(env, args.steps, args.seed, lambda: zero)
