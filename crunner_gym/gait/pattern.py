@@ -99,6 +99,11 @@ class PatternGenerator:
         self._next_k = float(k_m)
 
     @property
+    def current(self):
+        """The primitive of the current step (the blend's target)."""
+        return self._new
+
+    @property
     def current_k(self) -> float:
         return self._new.step_length_m
 

@@ -157,8 +157,7 @@ class Walker:
                                            balancing, sim.stiffness)
         if not in_dsp:
             self._shift = self._landing_shift(ref)
-            prim_t_ssp = pattern.primitive_for(pattern.current_k).t_ssp_s
-            s = min(1.0, ref.phase * pattern.primitive_for(pattern.current_k).duration_s / prim_t_ssp)
+            s = min(1.0, ref.phase * pattern.current.duration_s / pattern.current.t_ssp_s)
             offset[swing, 0] = (3 * s ** 2 - 2 * s ** 3) * self._shift   # 0 at lift-off to the full shift
         wrenches = ref.wrenches if balancing == ref.balancing else np.where(
             np.array(balancing)[:, None], ref.wrenches, 0.0)
@@ -182,7 +181,7 @@ class Walker:
 
     def _nominal_next(self, k_now: float) -> float:
         c = self.config
-        k_target = c.target_speed_mps * self.primitive_for(k_now).duration_s
+        k_target = c.target_speed_mps * self.pattern.current.duration_s
         return float(np.clip(k_target, k_now - c.max_step_change_m, k_now + c.max_step_change_m))
 
     def _on_touchdown(self, ref: WalkReference) -> None:
