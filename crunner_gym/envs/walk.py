@@ -187,7 +187,7 @@ class CRunnerEnv(gym.Env):
             self._last_info = info
             sim.step(info.tau_m)
             effort += float(info.tau_m @ info.tau_m) * dt
-            if sim.non_foot_contact() or sim.base_pose()[1] < self.fall_height_m:
+            if sim.fallen(self.fall_height_m):
                 fell = True
                 break
         terms = {"reward_progress": w["progress"] * (sim.com()[0] - x0),

@@ -56,7 +56,7 @@ def _walk(lib, k: float, duration_s: float, planner: str) -> dict:
     for i in range(n):
         info = walker.tick()
         sim.step(info.tau_m)
-        if sim.non_foot_contact() or sim.base_pose()[1] < 0.5 or not np.all(np.isfinite(sim.y())):
+        if sim.fallen(0.5) or not np.all(np.isfinite(sim.y())):
             fell_at = sim.time
             break
     t = sim.time

@@ -52,7 +52,7 @@ def trial(seed: int, args) -> dict:
         info = walker.tick()
         sim.step(info.tau_m)
         max_tilt = max(max_tilt, float(sim.data.qpos[hinge]))
-        if sim.non_foot_contact() or sim.base_pose()[1] < 0.55:
+        if sim.fallen():
             fell = True
             break
     return {"seed": seed, "seesaw_start_m": seesaw.x_start_m, "crossed": (not fell) and sim.com()[0] >= goal,

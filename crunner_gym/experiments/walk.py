@@ -67,7 +67,7 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
         info = walker.tick()
         sim.step(info.tau_m)
         infeasible += int(not info.qp_feasible)
-        if sim.non_foot_contact() or sim.base_pose()[1] < 0.55:
+        if sim.fallen():
             fell = True
             break
         if sim.time >= warmup_s:
@@ -105,6 +105,16 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
     return figures, ((np.array(rows), figures_log.get("plan")) if log else None)
 
 
+def _save(fig, ax, xlabel: str, ylabel: str, title: str, path: Path, paths: list) -> None:
+    """Label, legend, title, write the PNG, remember its path."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend()
+    ax.set_title(title)
+    fig.savefig(path, dpi=100)
+    paths.append(path)
+
+
 def plot(rows, plan, out: Path) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
@@ -137,23 +147,13 @@ def plot(rows, plan, out: Path) -> list[str]:
     for k, name in enumerate(("link q-dot' tau (>0 per joint)", "motor theta-dot' tau_m (>0 per joint)",
                               "electric P_in")):
         ax.plot(t[one], power[one, k], label=name)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("power [W]")
-    ax.legend()
-    ax.set_title("Fig. 6: power over one step")
-    paths.append(out / "fig6_power.png")
-    fig.savefig(paths[-1], dpi=100)
+    _save(fig, ax, "t [s]", "power [W]", "Fig. 6: power over one step", out / "fig6_power.png", paths)
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, com[:, 0], "b", label="CoM measured")
     ax.plot(t, com_ref[:, 0], "b--", label="CoM planned")
     ax.plot(t, feet[:, 0], "r", lw=0.8, label="right foot")
     ax.plot(t, feet[:, 1], "g", lw=0.8, label="left foot")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("x [m]")
-    ax.legend()
-    ax.set_title("Fig. 7: CoM and feet")
-    paths.append(out / "fig7_com_feet.png")
-    fig.savefig(paths[-1], dpi=100)
+    _save(fig, ax, "t [s]", "x [m]", "Fig. 7: CoM and feet", out / "fig7_com_feet.png", paths)
     if plan is not None:
         t_plan, p, planner = plan
         ts = np.linspace(0.0, planner.config.horizon_s, 201)
@@ -166,12 +166,8 @@ def plot(rows, plan, out: Path) -> list[str]:
                 lo, hi = planner.contact.cop_min_m, planner.contact.cop_max_m
                 ax.fill_between([t_plan + on[0], t_plan + on[-1]], x + lo, x + hi, alpha=0.3,
                                 color="rb"[j % 2], label="CoP window, foot" if j < 2 else None)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("x [m]")
-        ax.legend()
-        ax.set_title(f"Fig. 8: MPC plan at the touchdown at t = {t_plan:.2f} s")
-        paths.append(out / "fig8_mpc_plan.png")
-        fig.savefig(paths[-1], dpi=100)
+        _save(fig, ax, "t [s]", "x [m]", f"Fig. 8: MPC plan at the touchdown at t = {t_plan:.2f} s",
+              out / "fig8_mpc_plan.png", paths)
     plt.close("all")
     return [str(p) for p in paths]
 

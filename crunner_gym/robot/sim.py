@@ -38,6 +38,9 @@ def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
     return idx
 
 
+FALL_BASE_HEIGHT_M = 0.55   # [m] hip axis height below which the walking robot counts as fallen
+
+
 @dataclass
 class LimitCounts:
     """Control ticks at which an actuator limit was met (eq. (7), link torque)."""
@@ -237,6 +240,10 @@ class CRunnerSim:
         """Any robot part other than a foot touching the floor or terrain (a fall)."""
         con = self.data.contact[: self.data.ncon]
         return bool(np.any(np.isin(con.geom1, self._body_geom) | np.isin(con.geom2, self._body_geom)))
+
+    def fallen(self, base_height_min_m: float = FALL_BASE_HEIGHT_M) -> bool:
+        """A fall: a non-foot contact, or the base (hip axis) below ``base_height_min_m``."""
+        return self.non_foot_contact() or float(self.data.qpos[self.base_qpos[1]]) < base_height_min_m
 
     def motor_power(self) -> np.ndarray:
         """Motor mechanical power theta_dot * tau_m [W] per joint."""
