@@ -16,7 +16,9 @@ margins:
   friction_fraction: 0.8      # [estimate] planning friction cone 80 % of the foot's mu
   motor_speed_fraction: 0.6   # [paper] only 60 % of the motor speed limit
   solve_backoff: 0.98         # the solve uses this fraction of every bound, so the fine grid stays inside
-  backoff_retries: 2          # fine-grid violation: re-solve with the margin doubled (0.96, then 0.92)
+  backoff_retries: 3          # fine-grid violation: re-solve with a wider margin (0.97, 0.955, 0.9325)
+  backoff_growth: 1.5         # each re-solve multiplies the margin 1 - backoff by this (doubling cost the
+                              # 0.175 m entry 5 % against its 0.98 neighbours)
 swing:
   clearance_m: 0.02           # [paper] lift the swing foot by at least 20 mm during the forward swing
   clearance_window: [0.15, 0.85]   # part of the single support (fractions) that counts as forward swing

@@ -17,27 +17,33 @@ variance. The threshold is set by what truncation does to the primitives, not
 to the variance: reconstructing every library entry from n components and
 re-checking it on the OCP's fine grid (eq. (5) cost, constraints relative to
 their limits as in :func:`learning.evaluation.violation_fractions`) gave, on
-the shipped library (10 entries, k = 0 ... 0.45 m, so at most 9 components),
+the shipped library (21 entries, k = 0 ... 0.45 m, so at most 20 components),
 
 ====  ===================  ====================  ======================
 n     residual variance    worst cost change     worst violation
 ====  ===================  ====================  ======================
-6     9.8e-4               +14 %                 78 % of a limit
-7     6.0e-5               +0.46 %               9.0 %
-8     1.9e-5               +0.04 %               0
-9     0                    0                     0
+13    3.4e-5               +0.52 %               4.2 % of a limit
+16    3.0e-6               +0.18 %               2.0 %
+19    1.5e-7               +0.12 %               0.8 %
+20    0                    0                     0
 ====  ===================  ====================  ======================
 
 The motor torque of eq. (10) contains the fourth derivative of the joint
-trajectories, so small parameter errors cost much; 1 - 1e-6 keeps all 9
+trajectories, so small parameter errors cost much; 1 - 1e-9 keeps all 20
 components here: the PCA decorrelates the outputs but drops nothing.
 
-The optima are not smooth functions of k: where a constraint becomes active
-the solver's continuation changes branch (the second principal component falls
-from +8.2 to -0.4 between k = 0.30 and 0.35 m), so a regressor sees a few
-kinks and jumps in 10 points. That decided the models' kernels and
-architectures (:mod:`learning.generators`) and is where every model, the
-linear baseline included, misses the held-out optimum most (:mod:`learning.evaluation`).
+Branches: the optima are not smooth functions of k. Where a constraint becomes
+active they bend, and between k = 0.3375 and 0.34375 m they jump to another
+branch: the ascending and the descending continuation of ``crunner optimize
+--bidirectional`` both land on one branch below and another above, and two
+rounds of ``--refine-breaks`` narrowed the jump from 0.325 - 0.35 m to that
+interval (the standardized parameter change across it is 18 times the median
+neighbour change). A regressor through a jump mixes two gaits that are each
+feasible into one that is not (on the 0.025 m grid, linear interpolation
+across the jump violated the CoP bound by 31 % at its midpoint).
+:func:`optimization.library.find_breaks` locates such jumps and the
+generators fit one model per piece between them
+(:meth:`learning.generators.Generator.fit`).
 """
 
 from __future__ import annotations
@@ -48,8 +54,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from learning.generators import explained_variance_ratio
+from optimization.library import find_breaks
 
-MIN_EXPLAINED = 1.0 - 1e-6     # fraction of the standardized parameter variance kept by the PCA
+MIN_EXPLAINED = 1.0 - 1e-9     # fraction of the standardized parameter variance kept by the PCA
 
 
 @dataclass(frozen=True)
@@ -65,6 +72,11 @@ class PrimitiveDataset:
         return cls(library.step_lengths, np.array(library.data["x"], dtype=float))
 
     @property
+    def breaks_m(self) -> np.ndarray:
+        """Where the optima change branch (:func:`find_breaks`) [m]."""
+        return find_breaks(self.step_length_m, self.x)
+
+    @property
     def fingerprint(self) -> str:
         """A short hash of k and x: ties trained models and held-out caches to this library."""
         h = hashlib.sha256(np.ascontiguousarray(self.step_length_m, dtype=float).tobytes())
@@ -76,3 +88,4 @@ def choose_n_components(x: np.ndarray, min_explained: float = MIN_EXPLAINED) -> 
     """The fewest principal components explaining ``min_explained`` of the standardized variance."""
     ratio = explained_variance_ratio(x)
     return int(min(np.searchsorted(np.cumsum(ratio), min_explained - 1e-15) + 1, len(ratio)))
+

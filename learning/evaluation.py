@@ -162,6 +162,31 @@ def load_heldout(library, path: str | Path = HELDOUT_PATH) -> dict:
     return data
 
 
+def leave_one_out(make_generator, library, ocp: WalkingOCP) -> dict:
+    """Model selection on the library alone: every entry but the two ends predicted by
+    ``make_generator()`` fitted on the others (with the library's breaks,
+    :func:`optimization.library.find_breaks`; an entry whose removal would leave a piece with
+    one point is skipped), re-checked on the fine grid: cost increase over the entry's own
+    optimum [%] and the worst violation relative to its limit [%] (:func:`violation_fractions`)."""
+    data = PrimitiveDataset.from_library(library)
+    k, X, cost = data.step_length_m, data.x, library.data["cost"]
+    rows = []
+    for i in range(1, len(k) - 1):
+        keep = np.arange(len(k)) != i
+        try:
+            gen = make_generator().fit(k[keep], X[keep], data.breaks_m)
+        except ValueError:          # a piece of one entry
+            continue
+        prim = library.primitive_from_parameters(k[i], gen.predict(k[i]))
+        _, figs = ocp.check(prim.controls)
+        rows.append((k[i], 100.0 * (figs["cost"] / cost[i] - 1.0),
+                     100.0 * max(violation_fractions(ocp, prim.controls).values())))
+    ks, dc, viol = (np.array(c) for c in zip(*rows))
+    return {"cost_increase_pct": float(dc.max()), "max_violation_pct": float(viol.max()),
+            "cost_increase_pct_median": float(np.median(dc)),
+            "per_step": {"step_length_m": ks, "cost_increase_pct": dc, "max_violation_pct": viol}}
+
+
 def evaluate(generator, library, heldout: dict, ocp: WalkingOCP, model_folder: str | Path,
              repeats: int = 50) -> dict:
     """The metrics of the module docstring for one fitted generator (saved in ``model_folder``)

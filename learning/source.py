@@ -28,15 +28,17 @@ class PrimitiveSource:
     def __init__(self, library, generator: Generator | str | Path | None = None, resolution_m: float = 1e-3,
                  cache_size: int = 64):
         """``library``: an optimization.primitive.PrimitiveLibrary; ``generator`` (a Generator or
-        a saved generator folder) defaults to linear interpolation of the library's free parameters."""
+        a saved generator folder) defaults to linear interpolation of the library's free parameters
+        between its branch breaks (:func:`optimization.library.find_breaks`)."""
         if not resolution_m > 0:
             raise ValueError(f"resolution_m must be > 0, got {resolution_m}")
         self.library = library
         if isinstance(generator, (str, Path)):
             generator = Generator.load(generator)
         if generator is None:
-            x = library.data["x"]
-            generator = make_generator("interp", n_components=choose_n_components(x)).fit(library.step_lengths, x)
+            data = PrimitiveDataset.from_library(library)
+            generator = make_generator("interp", n_components=choose_n_components(data.x)).fit(
+                data.step_length_m, data.x, data.breaks_m)
         n_params = generator.P_train.shape[1]
         if n_params != library.par.n_free:
             raise ValueError(f"{generator.kind} generator predicts {n_params} parameters, the library "

@@ -23,10 +23,15 @@ array              shape            meaning
 ``backoff``        (M,)             fraction of the bounds used in the last solve
 =================  ===============  ==============================================
 
-:func:`generate` solves the grid in contiguous chunks, one per worker process,
-each warm-starting every step from its neighbour below; it writes the file
-atomically (temp file in the same folder, then ``os.replace``) and only when at
-least one step solved.
+:func:`generate` solves the grid by continuation: in contiguous chunks, one per
+worker process, each warm-starting every step from its neighbour below; or, with
+``bidirectional=True``, in two whole sweeps at once (one ascending, one
+descending) keeping the cheaper solution at every step length, so an entry is
+not stuck on a locally optimal branch that only continuation from one side
+reaches (the metadata's ``sweep`` names the winner per entry); optionally it
+then refines the intervals where the optima jump to another branch
+(:func:`find_breaks`). It writes the file atomically (temp file in the same folder, then ``os.replace``) and only
+when at least one step solved.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ from crunner_gym.robot.params import DEFAULT_ROBOT_YAML
 FORMAT = "crunner-primitives"
 FORMAT_VERSION = 1
 DEFAULT_LIBRARY = Path(__file__).resolve().parent / "data" / "primitives.npz"
+BREAK_FACTOR = 3.0   # a jump: a neighbour change this many times the median change (find_breaks)
 ARRAYS = ("step_length_m", "x", "controls", "cost", "max_violation", "margins", "peaks",
           "iterations", "solve_time_s", "backoff")
 
@@ -89,6 +95,21 @@ def read_library(path: str | Path = DEFAULT_LIBRARY) -> tuple[dict, dict]:
     return meta, data
 
 
+def find_breaks(k_m: np.ndarray, x: np.ndarray, factor: float = BREAK_FACTOR) -> np.ndarray:
+    """Midpoints [m] of the neighbour intervals where the optima jump to another branch: the
+    change of the parameters x (each standardized over the library) between neighbours, per
+    metre of k, exceeds ``factor`` times its median. Intervals at either end are never breaks
+    (a piece of the library between breaks keeps at least two entries)."""
+    order = np.argsort(k_m)
+    k, x = np.asarray(k_m, float)[order], np.asarray(x, float)[order]
+    std = x.std(axis=0)
+    z = (x - x.mean(axis=0)) / np.where(std > 1e-12, std, 1.0)
+    rate = np.linalg.norm(np.diff(z, axis=0), axis=1) / np.diff(k)
+    jumps = np.flatnonzero(rate > factor * np.median(rate))
+    jumps = jumps[(jumps >= 1) & (jumps <= len(k) - 3)]
+    return 0.5 * (k[jumps] + k[jumps + 1])
+
+
 def write_library(path: str | Path, meta: dict, arrays: dict) -> Path:
     """Write a library file atomically (temp file + os.replace)."""
     buf = io.BytesIO()
@@ -106,19 +127,45 @@ def _metadata(ocp, robot_map: dict, ocp_map: dict) -> dict:
             "duration_s": ocp.cfg.duration_s, "ssp_s": ocp.cfg.timing.ssp_s}
 
 
-def _solve_chunk(args) -> None:
-    """Worker: solve step lengths in ascending order, each warm-started from the previous."""
-    chunk, robot_map, ocp_map, queue = args
+def _solve_chain(args) -> None:
+    """Worker: solve step lengths in the chain's order, each warm-started from the previous
+    (the first from ``x0``, or the OCP's simple guess when None)."""
+    chain, x0, label, robot_map, ocp_map, queue = args
     ocp = _make_ocp(robot_map, ocp_map)
     from optimization.ocp import InfeasibleStepError
-    x0 = None
-    for k in chunk:
+    for k in chain:
         try:
             sol = ocp.solve(k, x0)
             x0 = sol.x
-            queue.put(("ok", k, dataclasses.asdict(sol)))
+            queue.put(("ok", k, label, dataclasses.asdict(sol)))
         except InfeasibleStepError as exc:
-            queue.put(("infeasible", k, str(exc)))
+            queue.put(("infeasible", k, label, str(exc)))
+
+
+def _run_chains(chains, robot_map: dict, ocp_map: dict, results: dict, failures: dict, bar) -> None:
+    """Solve ``chains`` [(label, step lengths, warm start or None)], one process each; keep the
+    cheaper solution per step length in ``results`` ({k: (label, solution dict)})."""
+    ctx = mp.get_context("spawn")
+    queue = ctx.Manager().Queue()
+    with ctx.Pool(len(chains)) as pool:
+        pending = pool.map_async(_solve_chain, [(ks, x0, label, robot_map, ocp_map, queue)
+                                                for label, ks, x0 in chains])
+        for _ in range(sum(len(ks) for _, ks, _ in chains)):
+            while True:
+                try:
+                    status, k, label, payload = queue.get(timeout=1.0)
+                    break
+                except queue_module.Empty:
+                    if pending.ready():
+                        pending.get()          # re-raises a worker's unexpected error
+            if status == "ok" and (k not in results or payload["cost"] < results[k][1]["cost"]):
+                results[k] = (label, payload)
+            elif status != "ok":
+                failures.setdefault(k, []).append(f"{label}: {payload}")
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(f"k={k:.4f} {label} {status}")
+        pending.get()
 
 
 def _make_ocp(robot_map: dict, ocp_map: dict):
@@ -130,8 +177,14 @@ def _make_ocp(robot_map: dict, ocp_map: dict):
 
 def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1, progress: bool = True,
              robot_yaml: str | Path = DEFAULT_ROBOT_YAML, ocp_yaml: str | Path | None = None,
-             ocp_overrides: dict | None = None) -> dict:
+             ocp_overrides: dict | None = None, bidirectional: bool = False, refine_breaks: int = 0) -> dict:
     """Solve the OCP for every step length [m] and write the library of the feasible ones.
+
+    ``bidirectional``: an ascending and a descending sweep over the whole grid in two
+    processes (``workers`` is then ignored), the cheaper solution per step length kept.
+    ``refine_breaks``: that many rounds of adding the midpoint of every interval where the
+    optima jump to another branch (:func:`find_breaks`), solved from both neighbours, so the
+    jump narrows (it does not go away: it is a change of branch, not a lack of samples).
 
     ``ocp_overrides``: top-level keys replacing those of the OCP YAML (e.g. ``{"actuation":
     "rigid"}``); the metadata stores the mapping actually used.
@@ -144,36 +197,38 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
     ks = sorted(float(k) for k in step_lengths)
     if not ks or ks[0] < 0.0:
         raise ValueError(f"step lengths must be a non-empty list of values >= 0 m, got {step_lengths}")
-    workers = max(1, min(int(workers), len(ks)))
-    chunks = [list(c) for c in np.array_split(ks, workers)]
-    ctx = mp.get_context("spawn")
-    queue = ctx.Manager().Queue()
-    results, infeasible = {}, {}
+    if bidirectional:
+        chains = [("up", ks, None), ("down", ks[::-1], None)]
+    else:
+        workers = max(1, min(int(workers), len(ks)))
+        chains = [("up", list(c), None) for c in np.array_split(ks, workers)]
+    results, failures = {}, {}
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=len(ks), desc="primitives", unit="step")
-    with ctx.Pool(workers) as pool:
-        pending = pool.map_async(_solve_chunk, [(c, robot_map, ocp_map, queue) for c in chunks])
-        for _ in ks:
-            while True:
-                try:
-                    status, k, payload = queue.get(timeout=1.0)
-                    break
-                except queue_module.Empty:
-                    if pending.ready():
-                        pending.get()          # re-raises a worker's unexpected error
-            (results if status == "ok" else infeasible)[k] = payload
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix_str(f"k={k:.3f} {status}")
-        pending.get()
+        bar = tqdm(total=sum(len(c) for _, c, _ in chains), desc="primitives", unit="solve")
+    _run_chains(chains, robot_map, ocp_map, results, failures, bar)
+    for _ in range(refine_breaks):
+        solved = sorted(results)
+        breaks = find_breaks(solved, [results[k][1]["x"] for k in solved]) if len(solved) > 3 else []
+        if not len(breaks):
+            break
+        chains = []
+        for b in breaks:
+            i = int(np.searchsorted(solved, b)) - 1
+            k = round(float(b), 9)           # a clean midpoint: 0.3375, not 0.33749999999999997
+            chains += [("refine-up", [k], results[solved[i]][1]["x"]),
+                       ("refine-down", [k], results[solved[i + 1]][1]["x"])]
+        if bar is not None:
+            bar.total += len(chains)
+        _run_chains(chains, robot_map, ocp_map, results, failures, bar)
     if bar is not None:
         bar.close()
+    infeasible = {k: "; ".join(msgs) for k, msgs in failures.items() if k not in results}
     if not results:
-        return {"written": None, "solved": [], "infeasible": infeasible}
+        return {"written": None, "solved": [], "infeasible": infeasible, "sweep": {}}
     meta = _metadata(ocp, robot_map, ocp_map)
-    sols = [results[k] for k in sorted(results)]
+    sols = [results[k][1] for k in sorted(results)]
     groups = meta["groups"]
     arrays = {"step_length_m": [s["step_length_m"] for s in sols], "x": [s["x"] for s in sols],
               "controls": [s["controls"] for s in sols], "cost": [s["cost"] for s in sols],
@@ -182,6 +237,8 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
               "peaks": [[s["peaks"][p] for p in meta["peaks"]] for s in sols],
               "iterations": [s["iterations"] for s in sols], "solve_time_s": [s["solve_time_s"] for s in sols],
               "backoff": [s["backoff"] for s in sols]}
-    meta["infeasible"] = {f"{k:.4f}": msg for k, msg in sorted(infeasible.items())}
+    meta["infeasible"] = {f"{k:.5f}": msg for k, msg in sorted(infeasible.items())}
+    meta["sweep"] = {f"{k:.5f}": results[k][0] for k in sorted(results)}
     written = write_library(path, meta, arrays)
-    return {"written": str(written), "solved": sorted(results), "infeasible": infeasible}
+    return {"written": str(written), "solved": sorted(results), "infeasible": infeasible,
+            "sweep": meta["sweep"]}

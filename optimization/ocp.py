@@ -19,7 +19,7 @@ construction of the parameterisation. Every bound is tightened by
 every constraint with the true bounds on a grid ``check_refinement`` times finer
 (NumPy, the same formulas). A violation there (between solve-grid points) makes
 :meth:`WalkingOCP.solve` re-solve from the solution with the margin 1 - backoff
-doubled, up to ``backoff_retries`` times, then raise :class:`InfeasibleStepError`
+multiplied by ``backoff_growth``, up to ``backoff_retries`` times, then raise :class:`InfeasibleStepError`
 when any constraint is still violated by more than ``check_tol``.
 IPOPT through casadi ``nlpsol`` (``expand=True``, exact Hessian); the step
 length and the backoff are NLP parameters, so one solver (built once, about a
@@ -73,12 +73,17 @@ class Margins:
     friction_fraction: float = positive()
     motor_speed_fraction: float = positive()
     solve_backoff: float = positive()
-    backoff_retries: int = nonnegative()   # re-solves, each doubling 1 - backoff, after fine-grid violations
+    backoff_retries: int = nonnegative()   # re-solves after fine-grid violations
+    # each re-solve multiplies the margin 1 - backoff by this; 2.0 (the default) is what
+    # libraries written before the key existed used
+    backoff_growth: float = positive(default=2.0)
 
     def __post_init__(self) -> None:
         for name in ("cop_fraction", "friction_fraction", "motor_speed_fraction", "solve_backoff"):
             if getattr(self, name) > 1.0:
                 raise ValueError(f"{name} must be <= 1, got {getattr(self, name)}")
+        if self.backoff_growth <= 1.0:
+            raise ValueError(f"backoff_growth must be > 1, got {self.backoff_growth}")
 
 
 @dataclass(frozen=True)
@@ -389,7 +394,7 @@ class WalkingOCP:
             violations = {g: -m for g, m in margins.items() if not m >= -tol}
             if not stats["success"] or not violations:
                 break
-            backoff = 1.0 - 2.0 * (1.0 - backoff)     # violated between grid points: tighten, re-solve
+            backoff = 1.0 - mg.backoff_growth * (1.0 - backoff)   # violated between grid points: tighten, re-solve
         if violations or not stats["success"]:
             raise InfeasibleStepError(k, violations, f"IPOPT: {stats['return_status']}")
         return StepSolution(k, x, controls, figs["cost"], iterations, elapsed, stats["return_status"],

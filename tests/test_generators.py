@@ -53,3 +53,36 @@ def test_corrupt_folder_is_reported(tmp_path):
         Generator.load(folder)
     with pytest.raises(CorruptModelError):
         Generator.load(tmp_path / "missing")
+
+
+def _two_branches(k):
+    """The family with a jump at k = 0.2: another branch above it."""
+    return _family(k) + np.where(np.atleast_1d(k) > 0.2, 1.0, 0.0)[:, None]
+
+
+@pytest.mark.parametrize("kind,kwargs", [("interp", {}), ("gp", {}), ("nn", {"epochs": 1500})])
+def test_pieces_between_breaks_do_not_mix_branches(tmp_path, kind, kwargs):
+    k_train = np.linspace(0.0, 0.4, 17)                        # 0.025 m spacing, a jump between 0.2 and 0.225
+    P = _two_branches(k_train)
+    gen = make_generator(kind, n_components=5, **kwargs).fit(k_train, P, breaks_m=[0.2125])
+    for k in (0.2, 0.2125, 0.225):
+        np.testing.assert_allclose(gen.predict(k), _two_branches(k)[0] if k != 0.2125 else _family(k)[0],
+                                   atol=0.05)                  # at the break: the piece below, extrapolated
+    plain = make_generator(kind, n_components=5, **kwargs).fit(k_train, P)
+    assert np.max(np.abs(plain.predict(0.2125) - _family(0.2125)[0])) > 0.2   # one model smears the jump
+    loaded = Generator.load(gen.save(tmp_path / kind))
+    np.testing.assert_array_equal(loaded.breaks_m, [0.2125])
+    np.testing.assert_array_equal(loaded.predict(k_train), gen.predict(k_train))
+
+
+def test_a_piece_needs_two_training_points():
+    with pytest.raises(ValueError, match="needs two training points"):
+        make_generator("interp").fit(K_TRAIN, _family(K_TRAIN), breaks_m=[0.01])
+
+
+def test_find_breaks_finds_the_jump_and_nothing_in_a_smooth_family():
+    from optimization.library import find_breaks
+
+    k = np.linspace(0.0, 0.4, 17)
+    np.testing.assert_allclose(find_breaks(k, _two_branches(k)), [0.2125])
+    assert find_breaks(k, _family(k)).size == 0

@@ -37,6 +37,7 @@ def test_shipped_generator_reproduces_the_library_within_its_tolerance(kind, dat
     assert gen.info["library_fingerprint"] == data.fingerprint, "trained on another library: run `crunner learn`"
     assert gen.n_components == choose_n_components(data.x)
     np.testing.assert_array_equal(gen.k_train, data.step_length_m)
+    np.testing.assert_array_equal(gen.breaks_m, data.breaks_m)      # one model per branch of the optima
     err = np.abs(gen.predict(data.step_length_m) - data.x) / data.x.std(axis=0)
     assert err.max() <= gen.train_tol_std, f"{kind}: {err.max():.2e} std"
 
@@ -104,3 +105,19 @@ def test_evaluate_on_the_cached_heldout_set_prints_the_contract(lib, capsys):
                             r["max_violation_pct"]]).all()
         assert r["size_bytes"] > 0 and r["predict_ms"] > 0
     np.testing.assert_allclose(res["heldout_step_length_m"], heldout["step_length_m"])
+
+
+@pytest.mark.slow
+def test_leave_one_out_of_the_library_by_interpolation(lib):
+    """Model selection without a held-out set: the interior entries, each predicted by linear
+    interpolation (between the library's breaks) from the others."""
+    from learning.evaluation import leave_one_out
+    from learning.generators import make_generator
+    from optimization.ocp import WalkingOCP
+
+    ocp = WalkingOCP(lib.robot_params, lib.ocp_config)
+    res = leave_one_out(lambda: make_generator("interp", n_components=choose_n_components(lib.data["x"])), lib, ocp)
+    ks = res["per_step"]["step_length_m"]
+    assert lib.step_lengths[0] not in ks and lib.step_lengths[-1] not in ks and len(ks) >= len(lib.step_lengths) - 4
+    assert abs(res["cost_increase_pct_median"]) < 0.5           # a left-out optimum is nearly recovered
+    assert np.all(np.isfinite(res["per_step"]["max_violation_pct"]))

@@ -256,3 +256,38 @@ def test_rigid_compare_replays_both_libraries(capsys):
     res = json.loads(capsys.readouterr().out)
     assert res["sea"]["actuation"] == "sea" and res["rigid"]["actuation"] == "rigid"
     assert all(r["walked"] for r in res["sea"]["runs"])        # 0.3 s: every SEA primitive stays up
+
+
+def test_break_refinement_bisects_the_jump_from_both_neighbours(tmp_path, monkeypatch):
+    """generate(refine_breaks=2) with the solver replaced by a two-branch family: each round
+    solves the midpoint of the jump warm-started from either side and keeps the cheaper."""
+    import optimization.library as library
+    from optimization.ocp import DEFAULT_OCP_YAML
+
+    ocp = library._make_ocp(library.load_yaml(library.DEFAULT_ROBOT_YAML), library.load_yaml(DEFAULT_OCP_YAML))
+    n_free, n_full = ocp.par.n_free, ocp.par.n_full
+    calls = []
+
+    def fake_run(chains, robot_map, ocp_map, results, failures, bar):
+        for label, ks, x0 in chains:
+            calls.append((label, list(ks), None if x0 is None else float(x0[0])))
+            for k in ks:
+                branch = 0.0 if x0 is None else x0[0] > 5.0           # a warm start stays on its branch
+                upper = k > 0.33 if x0 is None else branch
+                x = np.full(n_free, k + (10.0 if upper else 0.0))
+                cost = 1.0 + k + (0.01 if upper == (k < 0.33) else 0.0)   # the other branch: dearer
+                sol = {"step_length_m": k, "x": x, "controls": np.zeros(n_full), "cost": cost,
+                       "max_violation": 0.0, "margins": {g: 0.0 for g in GROUPS},
+                       "peaks": {p: 0.5 for p in ("tau", "tau_m", "dtheta")}, "iterations": 1,
+                       "solve_time_s": 0.0, "backoff": 0.98}
+                if k not in results or cost < results[k][1]["cost"]:
+                    results[k] = (label, sol)
+
+    monkeypatch.setattr(library, "_run_chains", fake_run)
+    out = library.generate(np.round(np.arange(0.0, 0.451, 0.05), 6), tmp_path / "lib.npz", progress=False,
+                           bidirectional=True, refine_breaks=2)
+    refined = [(label, ks) for label, ks, _ in calls if label.startswith("refine")]
+    assert refined == [("refine-up", [0.325]), ("refine-down", [0.325]),
+                       ("refine-up", [0.3375]), ("refine-down", [0.3375])]
+    assert out["sweep"]["0.32500"] == "refine-up" and out["sweep"]["0.33750"] == "refine-down"
+    assert read_library(tmp_path / "lib.npz")[1]["step_length_m"].size == 12

@@ -2,10 +2,14 @@
 
 ``crunner learn`` fits the ``gp`` and ``nn`` generators (:mod:`learning.generators`) on
 the primitive library (:mod:`learning.dataset`) and saves them to ``learning/data/gp``
-and ``learning/data/nn``. ``crunner learn --evaluate --json`` scores ``gp``, ``nn`` and
-the ``interp`` baseline on held-out step lengths against their re-optimized optima
+and ``learning/data/nn``. ``crunner learn --evaluate --json`` scores ``gp``, ``nn``, the
+``interp`` baseline (linear interpolation across the whole library) and
+``interp_piecewise`` (the same between the branch breaks the learned models are
+given, :func:`optimization.library.find_breaks`) on held-out step lengths against their re-optimized optima
 (:mod:`learning.evaluation`; cached in ``learning/data/heldout.npz``,
-``--recompute-heldout`` re-solves them, minutes of IPOPT).
+``--recompute-heldout`` re-solves them, minutes of IPOPT). ``crunner learn --loo``
+is the model selection that needs no held-out set: leave-one-out on the library
+(``--gp-nu`` compares GP kernels).
 """
 
 from __future__ import annotations
@@ -20,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="evaluate the saved generators on the held-out step lengths instead of training")
     parser.add_argument("--recompute-heldout", action="store_true",
                         help="with --evaluate: re-optimize the held-out primitives and rewrite their cache")
+    parser.add_argument("--loo", action="store_true",
+                        help="leave-one-out on the library (model selection, no held-out set) instead of training")
+    parser.add_argument("--gp-nu", type=float, default=1.5, help="Matern smoothness of the GP (0.5, 1.5, 2.5)")
     parser.add_argument("--library", default=None, help="primitive library (default: the shipped one)")
     parser.add_argument("--models", default=None, help="model folder (default learning/data)")
     parser.add_argument("--heldout", default=None, help="held-out cache (default learning/data/heldout.npz)")
@@ -35,11 +42,39 @@ def run(args: argparse.Namespace) -> dict:
 
     if args.recompute_heldout and not args.evaluate:
         raise SystemExit("--recompute-heldout needs --evaluate")
+    if args.loo and args.evaluate:
+        raise SystemExit("--loo and --evaluate are two different evaluations; choose one")
     library = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
     models = Path(args.models) if args.models else DATA_DIR
     if args.evaluate:
         return _evaluate(args, library, models, Path(args.heldout) if args.heldout else HELDOUT_PATH)
+    if args.loo:
+        return _leave_one_out(args, library)
     return _train(args, library, models)
+
+
+def _kwargs(kind: str, args) -> dict:
+    return {"nu": args.gp_nu} if kind == "gp" else {}
+
+
+def _leave_one_out(args, library) -> dict:
+    import time
+
+    from tqdm import tqdm
+
+    from learning.dataset import PrimitiveDataset, choose_n_components
+    from learning.evaluation import leave_one_out
+    from learning.generators import make_generator
+    from optimization.ocp import WalkingOCP
+
+    t0 = time.perf_counter()
+    n = choose_n_components(PrimitiveDataset.from_library(library).x)
+    ocp = WalkingOCP(library.robot_params, library.ocp_config)
+    out = {"library": str(library.path), "gp_nu": args.gp_nu}
+    for kind in tqdm(("interp", *LEARNED), desc="leave-one-out", unit="model", disable=args.no_progress):
+        out[kind] = leave_one_out(lambda: make_generator(kind, n_components=n, **_kwargs(kind, args)), library, ocp)
+    out["wall_s"] = time.perf_counter() - t0
+    return out
 
 
 def _train(args, library, models) -> dict:
@@ -55,12 +90,14 @@ def _train(args, library, models) -> dict:
     n = choose_n_components(data.x)
     kinds = tqdm(LEARNED, desc="training", unit="model", disable=args.no_progress)
     out = {"library": str(library.path), "library_fingerprint": data.fingerprint,
-           "n_entries": len(data.step_length_m), "n_params": int(data.x.shape[1]), "n_components": n}
+           "n_entries": len(data.step_length_m), "n_params": int(data.x.shape[1]), "n_components": n,
+           "breaks_m": data.breaks_m}
     scale = np.where(data.x.std(axis=0) > 1e-12, data.x.std(axis=0), 1.0)
     for kind in kinds:
         kinds.set_postfix_str(kind)
         t0 = time.perf_counter()
-        gen = make_generator(kind, n_components=n).fit(data.step_length_m, data.x)
+        gen = make_generator(kind, n_components=n, **_kwargs(kind, args)).fit(data.step_length_m, data.x,
+                                                                               data.breaks_m)
         fit_s = time.perf_counter() - t0
         folder = gen.save(models / kind, info={"library_fingerprint": data.fingerprint})
         err = np.max(np.abs(gen.predict(data.step_length_m) - data.x) / scale)
@@ -96,11 +133,13 @@ def _evaluate(args, library, models, heldout_path) -> dict:
             if gen.info.get("library_fingerprint") != data.fingerprint:
                 raise SystemExit(f"{models / kind} was trained on another library; retrain with `crunner learn`")
             results[kind] = evaluate(gen, library, heldout, ocp, models / kind)
-        gen = make_generator("interp", n_components=choose_n_components(data.x)).fit(data.step_length_m, data.x)
-        results["interp"] = evaluate(gen, library, heldout, ocp, gen.save(Path(tmp) / "interp"))
+        n = choose_n_components(data.x)
+        for name, breaks in (("interp", ()), ("interp_piecewise", data.breaks_m)):
+            gen = make_generator("interp", n_components=n).fit(data.step_length_m, data.x, breaks)
+            results[name] = evaluate(gen, library, heldout, ocp, gen.save(Path(tmp) / name))
     # issue 6: cost within 2 % of the optimum and no constraint violated by more than 5 % of its limit
     meets = {m: r["cost_increase_pct"] <= 2.0 and r["max_violation_pct"] <= 5.0 for m, r in results.items()}
-    return {"library": str(library.path), "heldout": str(heldout_path),
+    return {"library": str(library.path), "heldout": str(heldout_path), "breaks_m": data.breaks_m,
             "heldout_step_length_m": heldout["step_length_m"], "heldout_cost": heldout["cost"],
             "heldout_backoff": heldout["backoff"],
             **results, "meets_acceptance": meets, "accepted": any(meets[m] for m in LEARNED),

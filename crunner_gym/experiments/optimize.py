@@ -1,7 +1,11 @@
 """`crunner optimize`: regenerate the walking-primitive library (paper sec. IV).
 
-Solves the walking OCP on a grid of step lengths, in parallel over contiguous
-chunks of the grid (each warm-starting from its neighbour), and writes
+Solves the walking OCP on a grid of step lengths by continuation, in parallel
+over contiguous chunks of the grid (each warm-starting from its neighbour) or,
+with ``--bidirectional``, as an ascending and a descending sweep keeping the
+cheaper optimum per step length, then ``--refine-breaks`` rounds of bisecting the
+intervals where the optima jump to another branch (the shipped library:
+``crunner optimize --spacing 0.025 --bidirectional --refine-breaks 2``), and writes
 ``optimization/data/primitives.npz`` atomically.
 """
 
@@ -15,6 +19,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="largest step length on the grid [m] (the shipped library: 0.45; 0.5 is infeasible)")
     parser.add_argument("--spacing", type=float, default=0.05, help="grid spacing of the step length [m]")
     parser.add_argument("--workers", type=int, default=1, help="parallel solver processes (each warm-starts its chunk)")
+    parser.add_argument("--bidirectional", action="store_true",
+                        help="an ascending and a descending sweep (2 processes), the cheaper optimum per step length")
+    parser.add_argument("--refine-breaks", type=int, default=0,
+                        help="rounds of adding the midpoint of every interval where the optima change branch")
     parser.add_argument("--output", default=None, help="library file (default: the shipped one)")
     parser.add_argument("--ocp-config", default=None, help="OCP YAML (default configs/ocp.yaml)")
     parser.add_argument("--rigid", action="store_true",
@@ -27,13 +35,16 @@ def run(args: argparse.Namespace) -> dict:
 
     from optimization.library import DEFAULT_LIBRARY, generate
 
-    if not (args.spacing > 0 and args.max_step >= 0):
-        raise SystemExit(f"--spacing must be > 0 and --max-step >= 0, got {args.spacing}, {args.max_step}")
+    if not (args.spacing > 0 and args.max_step >= 0 and args.refine_breaks >= 0):
+        raise SystemExit(f"--spacing must be > 0, --max-step and --refine-breaks >= 0, got "
+                         f"{args.spacing}, {args.max_step}, {args.refine_breaks}")
     grid = np.round(np.arange(0.0, args.max_step + 0.5 * args.spacing, args.spacing), 6)
     if args.rigid and args.output is None:
         raise SystemExit("--rigid needs --output (the shipped library is the SEA one)")
     out = generate(grid, args.output or DEFAULT_LIBRARY, workers=args.workers, progress=not args.no_progress,
+                   bidirectional=args.bidirectional, refine_breaks=args.refine_breaks,
                    ocp_yaml=args.ocp_config, ocp_overrides={"actuation": "rigid"} if args.rigid else None)
     return {"written": out["written"], "solved_m": out["solved"],
             "largest_feasible_m": max(out["solved"]) if out["solved"] else None,
-            "infeasible": {f"{k:.3f}": v for k, v in out["infeasible"].items()}}
+            "infeasible": {f"{k:.3f}": v for k, v in out["infeasible"].items()},
+            "sweep": out["sweep"]}
