@@ -68,7 +68,7 @@ def test_walks_on_learned_primitives_between_the_library_steps(library, kind):
 
     folder = Path(__file__).resolve().parent.parent / "learning" / "data" / kind
     source = PrimitiveSource(library, generator=folder)
-    sim, walker, v, _ = _walk(library, 12.0, planner="mpc", speed=0.22, source=source)
-    k = walker.pattern.current_k                      # ~0.176 m: between the grid's 0.15 and 0.20
+    sim, walker, v, _ = _walk(library, 12.0, planner="mpc", speed=0.235, source=source)
+    k = walker.pattern.current_k                      # ~0.188 m: between the grid's 0.175 and 0.20
     assert np.min(np.abs(library.step_lengths - k)) > 0.01
-    assert v == pytest.approx(0.22, rel=0.10) and sim.limit_counts.motor_torque == 0
+    assert v == pytest.approx(0.235, rel=0.10) and sim.limit_counts.motor_torque == 0
