@@ -34,9 +34,9 @@ components here: the PCA decorrelates the outputs but drops nothing.
 
 Branches: the optima are not smooth functions of k. Where a constraint becomes
 active they bend, and between k = 0.3375 and 0.34375 m they jump to another
-branch: the ascending and the descending continuation of ``crunner optimize
---bidirectional`` both land on one branch below and another above, and two
-rounds of ``--refine-breaks`` narrowed the jump from 0.325 - 0.35 m to that
+branch: the ascending and the descending continuation of ``crunner optimize``
+both land on one branch below and another above, and two rounds of
+``--refine-breaks`` narrowed the jump from 0.325 - 0.35 m to that
 interval (the standardized parameter change across it is 18 times the median
 neighbour change). A regressor through a jump mixes two gaits that are each
 feasible into one that is not (on the 0.025 m grid, linear interpolation

@@ -43,7 +43,7 @@ class CorruptModelError(ValueError):
     """A saved generator folder is missing files or has inconsistent contents."""
 
 
-def standardize(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _standardize(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(mean, scale, standardized P); a constant parameter keeps scale 1."""
     mean, scale = P.mean(axis=0), P.std(axis=0)
     scale = np.where(scale > 1e-12, scale, 1.0)
@@ -52,7 +52,7 @@ def standardize(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def explained_variance_ratio(P: np.ndarray) -> np.ndarray:
     """Fraction of the standardized variance of the rows of ``P`` along each principal component."""
-    s = np.linalg.svd(standardize(np.asarray(P, float))[2], compute_uv=False)
+    s = np.linalg.svd(_standardize(np.asarray(P, float))[2], compute_uv=False)
     return s ** 2 / max(np.sum(s ** 2), 1e-300)
 
 
@@ -73,7 +73,7 @@ class _Pca:
 
     @classmethod
     def fit(cls, P: np.ndarray, n_components: int) -> tuple["_Pca", float]:
-        mean, scale, Z = standardize(P)
+        mean, scale, Z = _standardize(P)
         _, s, vt = np.linalg.svd(Z, full_matrices=False)
         n = min(n_components, len(s))
         explained = float(np.sum(s[:n] ** 2) / max(np.sum(s ** 2), 1e-300))
@@ -260,8 +260,9 @@ class GpGenerator(Generator):
     re-checked with the OCP; the entries next to a break are then extrapolations, what the
     held-out points in a break interval ask for). Worst cost increase / worst violation:
     Matern 1/2 +1.33 % / 16.8 %, Matern 3/2 +1.81 % / 8.7 %, Matern 5/2 +2.03 % / 14.2 %
-    (linear mean); without the linear mean Matern 1/2 +297 % / 548 % (it reverts to a
-    constant past a piece's end), Matern 3/2 +1.81 % / 18.2 %; the ``interp`` baseline
+    (linear mean, ``--gp-nu``); with the mean line taken out of the model, Matern 1/2
+    +297 % / 548 % (it reverts to a constant past a piece's end), Matern 3/2 +1.81 % /
+    18.2 %; the ``interp`` baseline
     +1.33 % / 7.8 %. On the first, 10-entry library without breaks, smooth kernels
     overshot across the jump (Matern 3/2 +39 %), which is what the pieces remove. The length
     scale is bounded below by ``LENGTH_SCALE_SPANS[0]`` times the piece's range."""

@@ -30,8 +30,8 @@ descending) keeping the cheaper solution at every step length, so an entry is
 not stuck on a locally optimal branch that only continuation from one side
 reaches (the metadata's ``sweep`` names the winner per entry); optionally it
 then refines the intervals where the optima jump to another branch
-(:func:`find_breaks`). It writes the file atomically (temp file in the same folder, then ``os.replace``) and only
-when at least one step solved.
+(:func:`find_breaks`). It writes the file atomically (temp file in the same
+folder, then ``os.replace``) and only when at least one step solved.
 """
 
 from __future__ import annotations
@@ -188,7 +188,8 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
 
     ``ocp_overrides``: top-level keys replacing those of the OCP YAML (e.g. ``{"actuation":
     "rigid"}``); the metadata stores the mapping actually used.
-    Returns {"written": path or None, "solved": [...], "infeasible": {k: message}}."""
+    Returns {"written": path or None, "solved": [...], "infeasible": {k: message},
+    "sweep": {k: the sweep or refinement whose solution was kept}}."""
     from optimization.ocp import DEFAULT_OCP_YAML
 
     robot_map = load_yaml(robot_yaml)

@@ -1,11 +1,11 @@
 """`crunner optimize`: regenerate the walking-primitive library (paper sec. IV).
 
-Solves the walking OCP on a grid of step lengths by continuation, in parallel
-over contiguous chunks of the grid (each warm-starting from its neighbour) or,
-with ``--bidirectional``, as an ascending and a descending sweep keeping the
-cheaper optimum per step length, then ``--refine-breaks`` rounds of bisecting the
-intervals where the optima jump to another branch (the shipped library:
-``crunner optimize --spacing 0.025 --bidirectional --refine-breaks 2``), and writes
+Solves the walking OCP on a grid of step lengths by continuation: an ascending
+and a descending sweep at once, keeping the cheaper optimum per step length (or,
+with ``--one-way``, ascending only, in parallel over contiguous chunks of the
+grid), then ``--refine-breaks`` rounds of bisecting the intervals where the
+optima jump to another branch. The defaults made the shipped library (about
+17 min on 2 cores). It writes
 ``optimization/data/primitives.npz`` atomically.
 """
 
@@ -17,11 +17,11 @@ import argparse
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-step", type=float, default=0.45,
                         help="largest step length on the grid [m] (the shipped library: 0.45; 0.5 is infeasible)")
-    parser.add_argument("--spacing", type=float, default=0.05, help="grid spacing of the step length [m]")
-    parser.add_argument("--workers", type=int, default=1, help="parallel solver processes (each warm-starts its chunk)")
-    parser.add_argument("--bidirectional", action="store_true",
-                        help="an ascending and a descending sweep (2 processes), the cheaper optimum per step length")
-    parser.add_argument("--refine-breaks", type=int, default=0,
+    parser.add_argument("--spacing", type=float, default=0.025, help="grid spacing of the step length [m]")
+    parser.add_argument("--one-way", action="store_true",
+                        help="ascending continuation only, in --workers chunks, instead of both directions")
+    parser.add_argument("--workers", type=int, default=1, help="with --one-way: parallel solver processes")
+    parser.add_argument("--refine-breaks", type=int, default=2,
                         help="rounds of adding the midpoint of every interval where the optima change branch")
     parser.add_argument("--output", default=None, help="library file (default: the shipped one)")
     parser.add_argument("--ocp-config", default=None, help="OCP YAML (default configs/ocp.yaml)")
@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> dict:
     if args.rigid and args.output is None:
         raise SystemExit("--rigid needs --output (the shipped library is the SEA one)")
     out = generate(grid, args.output or DEFAULT_LIBRARY, workers=args.workers, progress=not args.no_progress,
-                   bidirectional=args.bidirectional, refine_breaks=args.refine_breaks,
+                   bidirectional=not args.one_way, refine_breaks=args.refine_breaks,
                    ocp_yaml=args.ocp_config, ocp_overrides={"actuation": "rigid"} if args.rigid else None)
     return {"written": out["written"], "solved_m": out["solved"],
             "largest_feasible_m": max(out["solved"]) if out["solved"] else None,

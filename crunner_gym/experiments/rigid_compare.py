@@ -17,7 +17,9 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sea-library", default=None, help="SEA library (default: the shipped one)")
-    parser.add_argument("--rigid-library", required=True, help="rigid library (`crunner optimize --rigid --output ...`)")
+    parser.add_argument("--rigid-library", default=None,
+                        help="rigid library (default: the shipped optimization/data/primitives_rigid.npz, made by "
+                             "`crunner optimize --rigid --spacing 0.05 --one-way --refine-breaks 0 --output ...`)")
     parser.add_argument("--duration", type=float, default=6.0, help="walking time per run [s]")
     parser.add_argument("--planner", choices=("none", "heuristic"), default="none",
                         help="none: pure replay through the balancer; heuristic: with eq. (17)")
@@ -71,7 +73,8 @@ def run(args: argparse.Namespace) -> dict:
     from optimization.primitive import PrimitiveLibrary
 
     out = {}
-    for name, path in (("sea", args.sea_library or DEFAULT_LIBRARY), ("rigid", args.rigid_library)):
+    rigid = args.rigid_library or DEFAULT_LIBRARY.parent / "primitives_rigid.npz"
+    for name, path in (("sea", args.sea_library or DEFAULT_LIBRARY), ("rigid", rigid)):
         lib = PrimitiveLibrary(path)
         runs = [_walk(lib, float(k), args.duration, args.planner) for k in lib.step_lengths]
         ok = [r["planned_speed_m_s"] for r in runs if r["walked"]]
