@@ -88,4 +88,3 @@ def choose_n_components(x: np.ndarray, min_explained: float = MIN_EXPLAINED) -> 
     """The fewest principal components explaining ``min_explained`` of the standardized variance."""
     ratio = explained_variance_ratio(x)
     return int(min(np.searchsorted(np.cumsum(ratio), min_explained - 1e-15) + 1, len(ratio)))
-

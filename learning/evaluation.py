@@ -23,6 +23,9 @@ Metrics, per model, over the held-out step lengths (the OCP's fine check grid,
   limit (:func:`violation_fractions`);
 * ``predict_ms``: median wall time of one ``predict(k)``; ``size_bytes``: the
   saved model folder.
+
+:func:`leave_one_out` is the model selection on the library alone (no held-out
+set): each interior entry predicted from the others.
 """
 
 from __future__ import annotations

@@ -19,8 +19,9 @@ construction of the parameterisation. Every bound is tightened by
 every constraint with the true bounds on a grid ``check_refinement`` times finer
 (NumPy, the same formulas). A violation there (between solve-grid points) makes
 :meth:`WalkingOCP.solve` re-solve from the solution with the margin 1 - backoff
-multiplied by ``backoff_growth``, up to ``backoff_retries`` times, then raise :class:`InfeasibleStepError`
-when any constraint is still violated by more than ``check_tol``.
+multiplied by ``backoff_growth``, up to ``backoff_retries`` times, then raise
+:class:`InfeasibleStepError` when any constraint is still violated by more than
+``check_tol``.
 IPOPT through casadi ``nlpsol`` (``expand=True``, exact Hessian); the step
 length and the backoff are NLP parameters, so one solver (built once, about a
 minute and 4 GB) serves the whole library. ``actuation: rigid`` solves the same

@@ -38,6 +38,9 @@ def run(args: argparse.Namespace) -> dict:
     if not (args.spacing > 0 and args.max_step >= 0 and args.refine_breaks >= 0):
         raise SystemExit(f"--spacing must be > 0, --max-step and --refine-breaks >= 0, got "
                          f"{args.spacing}, {args.max_step}, {args.refine_breaks}")
+    if args.workers != 1 and not args.one_way:
+        raise SystemExit("--workers splits the one-way sweep; with both directions (the default) the two "
+                         "sweeps are the two processes: add --one-way or drop --workers")
     grid = np.round(np.arange(0.0, args.max_step + 0.5 * args.spacing, args.spacing), 6)
     if args.rigid and args.output is None:
         raise SystemExit("--rigid needs --output (the shipped library is the SEA one)")
