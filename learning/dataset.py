@@ -39,8 +39,8 @@ both land on one branch below and another above, and two rounds of
 ``--refine-breaks`` narrowed the jump from 0.325 - 0.35 m to that
 interval (the standardized parameter change across it is 18 times the median
 neighbour change). A regressor through a jump mixes two gaits that are each
-feasible into one that is not (on the 0.025 m grid, linear interpolation
-across the jump violated the CoP bound by 31 % at its midpoint).
+feasible into one that is not (linear interpolation across the jump violates
+a contact row of eq. (6) by 29 % at its midpoint, ``crunner learn --evaluate``).
 :func:`optimization.library.find_breaks` locates such jumps and the
 generators fit one model per piece between them
 (:meth:`learning.generators.Generator.fit`).
