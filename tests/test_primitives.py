@@ -291,3 +291,10 @@ def test_break_refinement_bisects_the_jump_from_both_neighbours(tmp_path, monkey
                        ("refine-up", [0.3375]), ("refine-down", [0.3375])]
     assert out["sweep"]["0.32500"] == "refine-up" and out["sweep"]["0.33750"] == "refine-down"
     assert read_library(tmp_path / "lib.npz")[1]["step_length_m"].size == 12
+
+
+def test_optimize_refuses_workers_without_one_way_and_negative_refinement():
+    with pytest.raises(SystemExit, match="--one-way"):
+        cli_main(["optimize", "--workers", "2", "--json"])
+    with pytest.raises(SystemExit, match="--refine-breaks >= 0"):
+        cli_main(["optimize", "--refine-breaks", "-1", "--json"])
