@@ -77,7 +77,7 @@ class CRunnerSim:
         self.foot_geom = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in FOOT_GEOMS])
         robot_geom = m.body_rootid[m.geom_bodyid] == self.trunk_body
         robot_geom[self.foot_geom] = False
-        self._body_geom = np.flatnonzero(robot_geom)   # robot geoms other than the feet
+        self._is_body_geom = robot_geom                  # per geom: a robot geom other than the feet
         self.sole_site = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) for s in SOLE_SITES])
         a = self.params.actuators
         self.stiffness = np.tile(a.stiffness_Nm_per_rad.as_tuple(), 2)           # K [N m/rad]
@@ -238,8 +238,8 @@ class CRunnerSim:
 
     def non_foot_contact(self) -> bool:
         """Any robot part other than a foot touching the floor or terrain (a fall)."""
-        con = self.data.contact[: self.data.ncon]
-        return bool(np.any(np.isin(con.geom1, self._body_geom) | np.isin(con.geom2, self._body_geom)))
+        n, con = self.data.ncon, self.data.contact
+        return n > 0 and bool(self._is_body_geom[con.geom1[:n]].any() or self._is_body_geom[con.geom2[:n]].any())
 
     def fallen(self, base_height_min_m: float = FALL_BASE_HEIGHT_M) -> bool:
         """A fall: a non-foot contact, or the base (hip axis) below ``base_height_min_m``."""
