@@ -218,5 +218,5 @@ def test_a_body_on_the_floor_is_a_fall_and_standing_feet_are_not():
     sim = CRunnerSim(load_robot())
     sim.set_state(np.array([0.0, 0.9, 0.0]), np.zeros(6))        # legs straight, feet just above the floor
     assert not sim.non_foot_contact() and not sim.fallen()
-    sim.set_state(np.array([0.0, 0.1, 1.5]), np.zeros(6))        # pitched over, trunk and thighs in the floor
+    sim.set_state(np.array([0.0, 0.5, 0.0]), np.zeros(6))        # base 0.5 m high, legs straight: shanks in the floor
     assert sim.data.ncon > 0 and sim.non_foot_contact() and sim.fallen()
