@@ -10,8 +10,9 @@ alone) and move away from it only where that pays. SB3's PPO initializes the
 policy head with a 0.01 gain, so the initial mean is ~0, and a small
 ``log_std_init`` keeps the exploration to millimetres (the walker falls under
 centimetres of landing noise); SAC starts from uniform random actions over the
-whole range and its entropy bonus keeps them wide. On a 1-D action with ~10 env steps per wall second the cost is the
-simulation, not the gradient steps, so PPO's few epochs per rollout are cheap.
+whole range and its entropy bonus keeps them wide. On a 1-D action with ~10 env
+steps per wall second the cost is the simulation, not the gradient steps, so
+PPO's few epochs per rollout are cheap.
 """
 
 from __future__ import annotations

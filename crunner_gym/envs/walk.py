@@ -65,7 +65,7 @@ from gymnasium import spaces
 
 from crunner_gym.envs.push import Push, PushSchedule, RandomPushes
 from crunner_gym.envs.randomize import Randomization
-from crunner_gym.gait.walker import PLANNERS, Walker, load_walking
+from crunner_gym.gait.walker import Walker, load_walking
 from crunner_gym.robot.params import load_robot
 from crunner_gym.robot.sim import CRunnerSim
 
@@ -82,8 +82,6 @@ class CRunnerEnv(gym.Env):
                  w_progress: float = 10.0, w_alive: float = 1.0, w_effort: float = 1e-6, w_fall: float = 50.0,
                  fall_height_m: float = 0.55, episode_s: float = 20.0,
                  render_mode: str | None = None, width: int = 480, height: int = 320):
-        if step_planner not in PLANNERS:
-            raise ValueError(f"step_planner must be one of {PLANNERS}, got {step_planner!r}")
         if terrain not in ("flat", "seesaw"):
             raise ValueError(f"terrain must be 'flat' or 'seesaw', got {terrain!r}")
         if render_mode not in (None, "rgb_array"):
@@ -107,7 +105,10 @@ class CRunnerEnv(gym.Env):
         if self.ticks_per_step < 1:
             raise ValueError(f"control_rate_hz {control_rate_hz} is above the physics rate {1 / dt} Hz")
         self.dt = self.ticks_per_step * dt
-        self._generator_path = generator
+        from learning.source import PrimitiveSource
+        from optimization.primitive import PrimitiveLibrary
+
+        self._source = PrimitiveSource(PrimitiveLibrary(), generator)    # kept across rebuilds (its cache)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, (OBS_SIZE,), dtype=np.float64)
         self._renderer = None
@@ -116,27 +117,13 @@ class CRunnerEnv(gym.Env):
     # ---- construction --------------------------------------------------------------------
     def _build(self, params) -> None:
         """(Re)build the plant and everything derived from it (controller model, gains, planner)."""
-        from learning.source import PrimitiveSource
-        from optimization.primitive import PrimitiveLibrary
-        from optimization.step_planner import StepPlanner, load_planner_config
-
         terrain_xml = ""
         if self.terrain == "seesaw":
             from crunner_gym.terrain import Seesaw
             terrain_xml = Seesaw().xml()
         self.sim = CRunnerSim(params, terrain_xml)
-        if not hasattr(self, "_source"):
-            library = PrimitiveLibrary()
-            gen = None
-            if self._generator_path is not None:
-                from learning.generators import Generator
-                gen = Generator.load(self._generator_path)
-            self._source = PrimitiveSource(library, gen)
-        walking = load_walking()
-        from dataclasses import replace
-        walking = replace(walking, step_planner=self.step_planner, target_speed_mps=self.target_speed_mps)
-        planner = StepPlanner(load_planner_config(), self.sim.total_mass_kg, params.foot)
-        self.walker = Walker(self.sim, self._source, walking, planner=planner)
+        walking = load_walking(target_speed_mps=self.target_speed_mps, step_planner=self.step_planner)
+        self.walker = Walker(self.sim, self._source, walking)
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

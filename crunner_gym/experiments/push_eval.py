@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "learning" / "data" / "residual" / "policy.zip"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -33,7 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trials", type=int, default=2, help="seeded trials per cell")
     p.add_argument("--duration", type=float, default=0.1, help="push duration [s]")
     p.add_argument("--speed", type=float, default=0.175, help="target speed [m/s]")
-    p.add_argument("--policy", default=str(DEFAULT_POLICY), help="residual policy for mpc+rl")
+    p.add_argument("--policy", default=None, help="residual policy for mpc+rl (default: the shipped one)")
     p.add_argument("--workers", type=int, default=2, help="parallel processes")
     p.add_argument("--out", default="out/push_eval", help="folder for the plot")
 
@@ -55,7 +54,7 @@ def _trial(job: tuple) -> tuple:
     env = gym.make("CRunner-v0", step_planner=planner, target_speed_mps=speed)
     model = None
     if controller == "mpc+rl":
-        from learning.residual import load_policy
+        from learning.residual import act, load_policy
         model = load_policy(policy_path)
     step_s = env.unwrapped.walker.primitive_for(0.0).duration_s
     t_push = (5 + i + phase) * step_s
@@ -63,7 +62,7 @@ def _trial(job: tuple) -> tuple:
     obs, _ = env.reset(seed=i, options={"pushes": pushes})
     fell = False
     while env.unwrapped.sim.time < t_push + 4.0:
-        action = np.zeros(1, dtype=np.float32) if model is None else model.predict(obs, deterministic=True)[0]
+        action = np.zeros(1, dtype=np.float32) if model is None else act(model, obs)
         obs, _, fell, truncated, _ = env.step(action)
         if fell or truncated:
             break
@@ -81,17 +80,20 @@ def run(args: argparse.Namespace) -> dict:
     unknown = set(controllers) - {"none", "heuristic", "mpc", "mpc+rl"}
     if unknown:
         raise SystemExit(f"unknown controllers {sorted(unknown)}")
+    from learning.residual import SHIPPED_POLICY
+
+    policy = str(args.policy or SHIPPED_POLICY)
     skipped = {}
-    if "mpc+rl" in controllers and not Path(args.policy).exists():
+    if "mpc+rl" in controllers and not Path(policy).exists():
         controllers.remove("mpc+rl")
-        skipped["mpc+rl"] = f"no policy at {args.policy}"
+        skipped["mpc+rl"] = f"no policy at {policy}"
     if not (args.impulse_max >= 0 and args.impulse_step > 0 and args.trials > 0 and args.workers > 0):
         raise SystemExit("--impulse-max >= 0, --impulse-step > 0, --trials > 0, --workers > 0 required")
     if not all(0.0 <= ph < 1.0 for ph in args.phases):
         raise SystemExit("--phases must lie in [0, 1)")
     mags = np.arange(0.0, args.impulse_max + 1e-9, args.impulse_step)
     impulses = sorted({float(s * m) + 0.0 for m in mags for s in (1.0, -1.0)})
-    jobs = [(c, imp, ph, i, args.duration, args.speed, args.policy)
+    jobs = [(c, imp, ph, i, args.duration, args.speed, policy)
             for c in controllers for imp in impulses for ph in args.phases for i in range(args.trials)]
     ctx = mp.get_context("spawn")
     with ctx.Pool(args.workers) as pool:

@@ -24,8 +24,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def trial(seed: int, args) -> dict:
-    import dataclasses
-
     import numpy as np
 
     from crunner_gym.gait.walker import Walker, load_walking
@@ -33,16 +31,12 @@ def trial(seed: int, args) -> dict:
     from crunner_gym.terrain import Seesaw
     from learning.source import PrimitiveSource
     from optimization.primitive import PrimitiveLibrary
-    from optimization.step_planner import StepPlanner, load_planner_config
 
     rng = np.random.default_rng(seed)
     seesaw = Seesaw(x_start_m=float(rng.uniform(args.start_min, args.start_max)))
     sim = CRunnerSim(terrain_xml=seesaw.xml())
-    cfg = load_walking()
-    cfg = dataclasses.replace(cfg, **{k: v for k, v in (("target_speed_mps", args.speed),
-                                                          ("step_planner", args.planner)) if v is not None})
-    planner = StepPlanner(load_planner_config(), sim.total_mass_kg, sim.params.foot)
-    walker = Walker(sim, PrimitiveSource(PrimitiveLibrary()), cfg, planner=planner)
+    cfg = load_walking(target_speed_mps=args.speed, step_planner=args.planner)
+    walker = Walker(sim, PrimitiveSource(PrimitiveLibrary()), cfg)
     walker.reset()
     goal = seesaw.x_end_m + args.beyond
     fell = False

@@ -22,6 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict:
     import torch
 
+    from pathlib import Path
+
+    from crunner_gym.io import write_text_atomic
     from learning.residual import DEFAULT_OUT, train
 
     torch.set_num_threads(1)    # a tiny MLP: threads only contend with the simulation
@@ -34,6 +37,5 @@ def run(args: argparse.Namespace) -> dict:
     figures["command"] = (f"crunner train --env {args.env} --steps {args.steps} --seed {args.seed} "
                           f"--n-envs {args.n_envs} --checkpoint-steps {args.checkpoint_steps}"
                           + ("" if args.out is None else f" --out {shlex.quote(str(args.out))}"))
-    with open(f"{out}/train.json", "w") as f:
-        json.dump(figures, f, indent=1)
+    write_text_atomic(json.dumps(figures, indent=1), Path(out) / "train.json")
     return figures

@@ -31,8 +31,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, log=False):
     """Walk; returns (figures, log arrays or None)."""
-    import dataclasses
-
     import numpy as np
 
     from crunner_gym.gait.walker import Walker, load_walking
@@ -40,21 +38,13 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
     from crunner_gym.robot.sim import CRunnerSim
     from learning.source import PrimitiveSource
     from optimization.primitive import PrimitiveLibrary
-    from optimization.step_planner import StepPlanner, load_planner_config
 
-    cfg = load_walking()
-    cfg = dataclasses.replace(cfg, **{k: v for k, v in (("target_speed_mps", speed_mps),
-                                                          ("step_planner", planner_name)) if v is not None})
+    cfg = load_walking(target_speed_mps=speed_mps, step_planner=planner_name)
     if not cfg.target_speed_mps > 0 or not distance_m > 0:
         raise SystemExit("--speed and --distance must be > 0")
     sim = CRunnerSim()
-    gen = None
-    if generator_path is not None:
-        from learning.generators import Generator
-        gen = Generator.load(generator_path)
-    source = PrimitiveSource(PrimitiveLibrary(), gen)
-    planner = StepPlanner(load_planner_config(), sim.total_mass_kg, sim.params.foot)
-    walker = Walker(sim, source, cfg, planner=planner)
+    source = PrimitiveSource(PrimitiveLibrary(), generator_path)
+    walker = Walker(sim, source, cfg)
     walker.reset()
     meter = EnergyMeter(sim.params.electrical)
     dt = sim.model.opt.timestep
@@ -70,19 +60,21 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
         if sim.fallen():
             fell = True
             break
+        powers = None
         if sim.time >= warmup_s:
             if x_warm is None:
                 x_warm, t_warm = sim.com()[0], sim.time
-            meter.add(dt, sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied)
+            powers = meter.add(dt, sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied)
         if log:
             r = info.reference
+            if powers is None:
+                powers = meter.powers(sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied)
             rows.append(np.concatenate([[sim.time], r.y, sim.y(), sim.spring_torque(), sim.motor_torque_applied,
                                         sim.com(), [sim.foot_pose(0)[0], sim.foot_pose(1)[0]],
-                                        meter.powers(sim.dq(), sim.spring_torque(), sim.dtheta(),
-                                                     sim.motor_torque_applied), walker.reference_com(r)[0]]))
+                                        powers, walker.reference_com(r)[0]]))
             if info.touchdown and walker.plan is not None and walker.plan.success and sim.time > warmup_s \
                     and "plan" not in figures_log:
-                figures_log["plan"] = (sim.time, walker.plan, planner)
+                figures_log["plan"] = (sim.time, walker.plan, walker.planner)
         if sim.com()[0] - x_start >= distance_m:
             break
     wall = time.perf_counter() - wall0

@@ -11,7 +11,7 @@ eq. (17), ``none``: without).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
@@ -56,8 +56,15 @@ class WalkingConfig:
     reach: Reach
 
 
-def load_walking(path: str | Path = DEFAULT_WALKING_YAML) -> WalkingConfig:
-    return load(WalkingConfig, path, "walking")
+def load_walking(path: str | Path = DEFAULT_WALKING_YAML, target_speed_mps: float | None = None,
+                 step_planner: str | None = None) -> WalkingConfig:
+    """``configs/walking.yaml`` (or ``path``), with the target speed [m/s] and the step planner
+    replaced where given (None keeps the file's)."""
+    cfg = load(WalkingConfig, path, "walking")
+    if step_planner is not None and step_planner not in PLANNERS:
+        raise ValueError(f"step_planner must be one of {PLANNERS}, got {step_planner!r}")
+    overrides = {"target_speed_mps": target_speed_mps, "step_planner": step_planner}
+    return replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
 
 
 @dataclass
@@ -79,11 +86,13 @@ class Walker:
     def __init__(self, sim: CRunnerSim, primitive_for, config: WalkingConfig | None = None,
                  controller: ControllerConfig | None = None, planner=None):
         """``primitive_for(k)``: step length -> primitive (a learning.source.PrimitiveSource);
-        ``planner``: an optimization.step_planner.StepPlanner, required for ``mpc``."""
+        ``planner``: an optimization.step_planner.StepPlanner for ``mpc`` (default: one from
+        ``configs/planner.yaml`` for this robot's mass and feet)."""
         self.sim = sim
         self.config = config if config is not None else load_walking()
         if self.config.step_planner == "mpc" and planner is None:
-            raise ValueError("step_planner 'mpc' needs a StepPlanner")
+            from optimization.step_planner import StepPlanner, load_planner_config
+            planner = StepPlanner(load_planner_config(), sim.total_mass_kg, sim.params.foot)
         self.controller = controller if controller is not None else load_controller()
         self.primitive_for = primitive_for
         self.planner = planner
