@@ -7,7 +7,7 @@ ankle at the origin, flat. The next step is the same primitive with the legs
 swapped (q_r <-> q_l, wrenches swapped) and shifted by k in x.
 
 :meth:`Primitive.evaluate` returns, at times t in [0, T] [s]: y, dy, ddy (9: base
-x, z, pitch and q), q, dq, ddq, tau (link torque, eq. (2)/(9)), dtau, theta, dtheta
+x, z, pitch and q), q, dq, ddq, tau (link torque, eq. (2)/(9)), dtau, ddtau, theta, dtheta
 (motor side, eq. (3)), tau_m (motor torque, eq. (10)) and the per-foot wrench
 W = [f_x, f_z, tau_y] (right, left; floor on foot, world axes, moment about +y at
 the sole point below the ankle). Exact: the same formulas as the OCP, with
@@ -52,10 +52,8 @@ class Primitive:
         i = t_s / self.TABLE_DT_S
         j = int(round(i))
         s, idx = (self._table, j) if abs(i - j) < 1e-6 and 0 <= j < len(self._table["t"]) else (self.evaluate(t_s), 0)
-        tau, tau_m, ddq = s["tau"][idx], s["tau_m"][idx], s["ddq"][idx]
-        ddtau = self.robot.stiffness * ((tau_m - tau) / self.robot.motor_inertia - ddq)   # eq. (10) solved for tau-ddot
         return StepSample(s["y"][idx].copy(), s["dy"][idx].copy(), s["ddy"][idx].copy(), s["wrench"][idx].copy(),
-                          tau.copy(), s["dtau"][idx].copy(), ddtau)
+                          s["tau"][idx].copy(), s["dtau"][idx].copy(), s["ddtau"][idx].copy())
 
     def evaluate(self, t) -> dict:
         """All quantities at times ``t`` [s] (scalar or array within [0, T]); arrays (len(t), ...)."""
@@ -66,10 +64,11 @@ class Primitive:
         y = np.array([[v.deriv(k) for v in out["y"]] for k in range(3)], dtype=float).transpose(0, 2, 1)
         W = np.array([[w.c[0] for w in Wf] for Wf in out["W"]], dtype=float).transpose(2, 0, 1)
         tr = lambda v: np.array(v, dtype=float).T  # noqa: E731
+        tau, tau_m, ddq = tr([v.c[0] for v in out["tau"]]), tr(out["tau_m"]), y[2][:, 3:]
+        ddtau = self.robot.stiffness * ((tau_m - tau) / self.robot.motor_inertia - ddq)   # eq. (10) solved for tau-ddot
         return {"t": t, "y": y[0], "dy": y[1], "ddy": y[2], "q": y[0][:, 3:], "dq": y[1][:, 3:],
-                "ddq": y[2][:, 3:], "tau": tr([v.c[0] for v in out["tau"]]),
-                "dtau": tr([v.deriv(1) for v in out["tau"]]), "theta": tr(out["theta"]),
-                "dtheta": tr(out["dtheta"]), "tau_m": tr(out["tau_m"]), "wrench": W}
+                "ddq": ddq, "tau": tau, "dtau": tr([v.deriv(1) for v in out["tau"]]), "ddtau": ddtau,
+                "theta": tr(out["theta"]), "dtheta": tr(out["dtheta"]), "tau_m": tau_m, "wrench": W}
 
 
 class PrimitiveLibrary:

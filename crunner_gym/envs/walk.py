@@ -50,7 +50,9 @@ Arguments
     ``terrain`` ("flat", "seesaw"), ``generator`` (folder of a learned
     primitive generator, or None for interpolation in the library), reward
     weights ``w_progress``, ``w_alive``, ``w_effort``, ``w_fall``,
-    ``render_mode`` ("rgb_array"), ``width``, ``height``. ``reset(options=
+    ``render_mode`` ("rgb_array", headless through EGL: ``import crunner_gym``
+    sets ``MUJOCO_GL=egl`` unless set, which takes effect only if mujoco is
+    not imported before it), ``width``, ``height``. ``reset(options=
     {"pushes": [Push, ...]})`` schedules pushes for that episode.
 
 Version History
