@@ -176,14 +176,18 @@ def leave_one_out(make_generator, library, ocp: WalkingOCP) -> dict:
     rows = []
     for i in range(1, len(k) - 1):
         keep = np.arange(len(k)) != i
+        gen = make_generator()
         try:
-            gen = make_generator().fit(k[keep], X[keep], data.breaks_m)
+            gen.fit(k[keep], X[keep], data.breaks_m)
         except ValueError:          # a piece of one entry
             continue
         prim = library.primitive_from_parameters(k[i], gen.predict(k[i]))
         _, figs = ocp.check(prim.controls)
         rows.append((k[i], 100.0 * (figs["cost"] / cost[i] - 1.0),
                      100.0 * max(violation_fractions(ocp, prim.controls).values())))
+    if not rows:
+        raise ValueError(f"leave-one-out: no interior entry of the {len(k)} can be left out "
+                         f"(every piece between the breaks {data.breaks_m.tolist()} m needs two more)")
     ks, dc, viol = (np.array(c) for c in zip(*rows))
     return {"cost_increase_pct": float(dc.max()), "max_violation_pct": float(viol.max()),
             "cost_increase_pct_median": float(np.median(dc)),

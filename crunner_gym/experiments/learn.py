@@ -26,7 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --evaluate: re-optimize the held-out primitives and rewrite their cache")
     parser.add_argument("--loo", action="store_true",
                         help="leave-one-out on the library (model selection, no held-out set) instead of training")
-    parser.add_argument("--gp-nu", type=float, default=1.5, help="Matern smoothness of the GP (0.5, 1.5, 2.5)")
+    parser.add_argument("--gp-nu", type=float, default=1.5, choices=(0.5, 1.5, 2.5),
+                        help="Matern smoothness of the GP")
     parser.add_argument("--library", default=None, help="primitive library (default: the shipped one)")
     parser.add_argument("--models", default=None, help="model folder (default learning/data)")
     parser.add_argument("--heldout", default=None, help="held-out cache (default learning/data/heldout.npz)")
