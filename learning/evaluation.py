@@ -39,7 +39,7 @@ import numpy as np
 
 from crunner_gym.io import atomic_write
 from learning.dataset import PrimitiveDataset
-from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP, constraint_bounds, constraint_values
+from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 HELDOUT_PATH = DATA_DIR / "heldout.npz"
@@ -66,9 +66,7 @@ def violation_fractions(ocp: WalkingOCP, controls: np.ndarray, t: np.ndarray | N
     down and the CoP is undefined."""
     t = ocp.t_check if t is None else t
     b = ocp.true_bounds
-    out = ocp.evaluate(controls, t)
-    vals = constraint_values(out, b.contact.A)
-    bounds = constraint_bounds(b, ocp.cfg, t)
+    out, vals, bounds = ocp.constrained(controls, t)
     weight_N = ocp.robot.model.total_mass * ocp.robot.model.gravity
     c = b.contact
     half_cop_m = 0.5 * (c.cop_max_m - c.cop_min_m)

@@ -262,13 +262,18 @@ class WalkingOCP:
         """The step (see :func:`optimization.step.walking_step`) at times ``t`` [s], NumPy."""
         return walking_step(self.robot, *self.par.jets(controls, t))
 
+    def constrained(self, controls: np.ndarray, t: np.ndarray) -> tuple[dict, dict, dict]:
+        """(step evaluation, constrained values, their true (lower, upper) bounds) at ``t`` [s],
+        keyed by GROUPS (:func:`constraint_values`, :func:`constraint_bounds`)."""
+        out = self.evaluate(controls, t)
+        return (out, constraint_values(out, self.true_bounds.contact.A),
+                constraint_bounds(self.true_bounds, self.cfg, t))
+
     def check(self, controls: np.ndarray, t: np.ndarray | None = None) -> tuple[dict, dict]:
         """Smallest slack per constraint group with the true bounds (negative = violated) and
         Gamma, on the fine grid by default."""
         t = self.t_check if t is None else t
-        out = self.evaluate(controls, t)
-        vals = constraint_values(out, self.true_bounds.contact.A)
-        bounds = constraint_bounds(self.true_bounds, self.cfg, t)
+        out, vals, bounds = self.constrained(controls, t)
         margins = {}
         for g in GROUPS:
             v = np.array(vals[g], dtype=float).reshape(len(vals[g]), -1)
