@@ -11,3 +11,5 @@ adjustment:                   # eq. (17): swing-foot landing shifted by b0 dx_Co
 reach:                        # a foot planned down that feels no contact reaches lower (unmodelled step down)
   speed_mps: 0.3              # [tuned]
   max_m: 0.12                 # [tuned] more than the see-saw's 0.10 m
+fall:                         # the one fall criterion (rollouts, envs, every command)
+  base_height_min_m: 0.55     # [tuned] hip axis below this: fallen (standing ~0.8 m, walking 0.75-0.8 m)

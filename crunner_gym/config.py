@@ -16,7 +16,10 @@ from typing import Any, TypeVar
 
 import yaml
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+# the folder holding crunner_gym/, configs/, optimization/ and learning/ (the repository, or
+# site-packages for a wheel): the shipped configuration and data are found from it
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+CONFIG_DIR = PACKAGE_ROOT / "configs"
 
 T = TypeVar("T")
 
@@ -128,3 +131,27 @@ def load_yaml(path: str | Path) -> dict:
 def load(cls: type[T], path: str | Path, key: str) -> T:
     """Load dataclass ``cls`` from a YAML file."""
     return from_mapping(cls, load_yaml(path), key)
+
+
+def with_overrides(config: T, overrides: Any, key: str) -> T:
+    """``config`` (a frozen config dataclass) with the fields in ``overrides`` changed, validated
+    like a file: the one way to change a loaded configuration. ``overrides`` is a nested mapping
+    of the fields to change (``{"adjustment": {"max_m": 0.2}}``), an instance of the same class
+    (taken whole), or None (no change); an unknown key or a bad value is a :class:`ConfigError`
+    naming ``key`` and the dotted field."""
+    if overrides is None:
+        return config
+    if isinstance(overrides, type(config)):
+        return overrides
+    if not isinstance(overrides, dict):
+        raise ConfigError(f"{key}: expected a mapping of fields to change or a {type(config).__name__}, "
+                          f"got {type(overrides).__name__}")
+
+    def merge(base: dict, changes: dict) -> dict:
+        out = dict(base)
+        for name, value in changes.items():
+            out[name] = merge(base[name], value) if isinstance(base.get(name), dict) and isinstance(value, dict) \
+                else value
+        return out
+
+    return from_mapping(type(config), merge(dataclasses.asdict(config), overrides), key)

@@ -22,9 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crunner_gym.robot.params import Electrical
+from crunner_gym.robot.params import GRAVITY_M_S2, Electrical
 
-GRAVITY_M_S2 = 9.81
 
 
 @dataclass

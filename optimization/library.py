@@ -1,27 +1,6 @@
-"""The primitive library over step length (paper sec. IV, VIII): generation and file format.
+"""Generation of the primitive library over step length (paper sec. IV, VIII).
 
-File format (``optimization/data/primitives.npz``, read with ``allow_pickle=False``),
-version :data:`FORMAT_VERSION`; M entries sorted by step length:
-
-=================  ===============  ==============================================
-array              shape            meaning
-=================  ===============  ==============================================
-``metadata``       () str           JSON: format, version, robot and OCP configs
-                                    (the YAML mappings), parameterisation sizes,
-                                    constraint group names, units, creation time
-``step_length_m``  (M,)             step task k [m] (walking speed k / T)
-``x``              (M, n_free)      free OCP parameters
-``controls``       (M, n_full)      full spline control vector
-                                    (:meth:`StepParameterization.full`)
-``cost``           (M,)             Gamma of eq. (5) on the fine grid [N^2 m^2 s]
-``max_violation``  (M,)             largest fine-grid constraint violation
-``margins``        (M, n_groups)    smallest fine-grid slack per constraint group
-                                    (``metadata.groups``; its unit in the name)
-``peaks``          (M, 3)           peak |tau|, |tau_m|, |theta-dot| / their limits
-``iterations``     (M,)             IPOPT iterations
-``solve_time_s``   (M,)             IPOPT wall time [s], all attempts
-``backoff``        (M,)             fraction of the bounds used in the last solve
-=================  ===============  ==============================================
+The file format is :mod:`crunner_gym.primitives.library`'s.
 
 :func:`generate` solves the grid by continuation: in contiguous chunks, one per
 worker process, each warm-starting every step from its neighbour below; or, with
@@ -37,88 +16,21 @@ folder, then ``os.replace``) and only when at least one step solved.
 from __future__ import annotations
 
 import dataclasses
-import io
-import json
 import multiprocessing as mp
 import queue as queue_module
 import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from crunner_gym.config import load_yaml
-from crunner_gym.io import atomic_write
-from crunner_gym.robot.params import DEFAULT_ROBOT_YAML
-
-FORMAT = "crunner-primitives"
-FORMAT_VERSION = 1
-DEFAULT_LIBRARY = Path(__file__).resolve().parent / "data" / "primitives.npz"
-BREAK_FACTOR = 3.0   # a jump: a neighbour change this many times the median change (find_breaks)
-ARRAYS = ("step_length_m", "x", "controls", "cost", "max_violation", "margins", "peaks",
-          "iterations", "solve_time_s", "backoff")
-
-
-class LibraryFormatError(ValueError):
-    """A primitive library file is missing, unreadable or not of this format/version."""
-
-
-def read_library(path: str | Path = DEFAULT_LIBRARY) -> tuple[dict, dict]:
-    """(metadata, arrays) of a library file; :class:`LibraryFormatError` naming the problem."""
-    path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise LibraryFormatError(f"{path}: no primitive library (run `crunner optimize`)") from None
-    except Exception as exc:   # zipfile.BadZipFile, ValueError (pickled arrays), OSError
-        raise LibraryFormatError(f"{path}: not a readable npz file ({exc})") from exc
-    if "metadata" not in data:
-        raise LibraryFormatError(f"{path}: no 'metadata' entry")
-    try:
-        meta = json.loads(str(data.pop("metadata")))
-    except json.JSONDecodeError as exc:
-        raise LibraryFormatError(f"{path}: metadata is not JSON ({exc})") from exc
-    if meta.get("format") != FORMAT or meta.get("version") != FORMAT_VERSION:
-        raise LibraryFormatError(f"{path}: format {meta.get('format')!r} version {meta.get('version')!r}, "
-                                 f"expected {FORMAT!r} version {FORMAT_VERSION}")
-    missing = [a for a in ARRAYS if a not in data]
-    if missing:
-        raise LibraryFormatError(f"{path}: missing arrays {missing}")
-    M = len(data["step_length_m"])
-    bad = [a for a in ARRAYS if data[a].shape[:1] != (M,)]
-    if bad or M == 0:
-        raise LibraryFormatError(f"{path}: arrays {bad} do not have one row per entry ({M} entries)")
-    if data["x"].shape[1] != meta["n_free"] or data["controls"].shape[1] != meta["n_full"]:
-        raise LibraryFormatError(f"{path}: parameter arrays do not match the metadata sizes")
-    if not all(np.all(np.isfinite(data[a])) for a in ("step_length_m", "x", "controls", "cost")):
-        raise LibraryFormatError(f"{path}: non-finite parameters or costs")
-    return meta, data
-
-
-def find_breaks(k_m: np.ndarray, x: np.ndarray, factor: float = BREAK_FACTOR) -> np.ndarray:
-    """Midpoints [m] of the neighbour intervals where the optima jump to another branch: the
-    change of the parameters x (each standardized over the library) between neighbours, per
-    metre of k, exceeds ``factor`` times its median. Intervals at either end are never breaks
-    (a piece of the library between breaks keeps at least two entries)."""
-    order = np.argsort(k_m)
-    k, x = np.asarray(k_m, float)[order], np.asarray(x, float)[order]
-    std = x.std(axis=0)
-    z = (x - x.mean(axis=0)) / np.where(std > 1e-12, std, 1.0)
-    rate = np.linalg.norm(np.diff(z, axis=0), axis=1) / np.diff(k)
-    jumps = np.flatnonzero(rate > factor * np.median(rate))
-    jumps = jumps[(jumps >= 1) & (jumps <= len(k) - 3)]
-    return 0.5 * (k[jumps] + k[jumps + 1])
-
-
-def write_library(path: str | Path, meta: dict, arrays: dict) -> Path:
-    """Write a library file atomically (temp file + os.replace)."""
-    buf = io.BytesIO()
-    np.savez(buf, metadata=np.array(json.dumps(meta)), **{k: np.asarray(arrays[k]) for k in ARRAYS})
-    return atomic_write(path, lambda f: f.write(buf.getvalue()), binary=True)
-
+from crunner_gym.config import from_mapping, load_yaml
+from crunner_gym.primitives.library import DEFAULT_LIBRARY, FORMAT, FORMAT_VERSION, find_breaks, write_library
+from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig
+from crunner_gym.robot.params import DEFAULT_ROBOT_YAML, RobotParams
+from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
 
 def _metadata(ocp, robot_map: dict, ocp_map: dict) -> dict:
-    from optimization.ocp import GROUPS
     return {"format": FORMAT, "version": FORMAT_VERSION, "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "robot": robot_map, "ocp": ocp_map,
             "n_free": ocp.par.n_free, "n_full": ocp.par.n_full, "groups": list(GROUPS),
@@ -132,7 +44,6 @@ def _solve_chain(args) -> None:
     (the first from ``x0``, or the OCP's simple guess when None)."""
     chain, x0, label, robot_map, ocp_map, queue = args
     ocp = _make_ocp(robot_map, ocp_map)
-    from optimization.ocp import InfeasibleStepError
     for k in chain:
         try:
             sol = ocp.solve(k, x0)
@@ -169,9 +80,6 @@ def _run_chains(chains, robot_map: dict, ocp_map: dict, results: dict, failures:
 
 
 def _make_ocp(robot_map: dict, ocp_map: dict):
-    from crunner_gym.config import from_mapping
-    from crunner_gym.robot.params import RobotParams
-    from optimization.ocp import OcpConfig, WalkingOCP
     return WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, ocp_map, "ocp"))
 
 
@@ -190,7 +98,6 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
     "rigid"}``); the metadata stores the mapping actually used.
     Returns {"written": path or None, "solved": [...], "infeasible": {k: message},
     "sweep": {k: the sweep or refinement whose solution was kept}}."""
-    from optimization.ocp import DEFAULT_OCP_YAML
 
     robot_map = load_yaml(robot_yaml)
     ocp_map = {**load_yaml(ocp_yaml or DEFAULT_OCP_YAML), **(ocp_overrides or {})}
@@ -206,7 +113,6 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
     results, failures = {}, {}
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=sum(len(c) for _, c, _ in chains), desc="primitives", unit="solve")
     _run_chains(chains, robot_map, ocp_map, results, failures, bar)
     for _ in range(refine_breaks):

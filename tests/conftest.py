@@ -4,3 +4,13 @@
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pytest  # noqa: E402
+
+from crunner_gym.primitives.library import PrimitiveLibrary  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def library() -> PrimitiveLibrary:
+    """The shipped primitive library (read once per test session)."""
+    return PrimitiveLibrary()

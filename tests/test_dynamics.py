@@ -8,8 +8,9 @@ from crunner_gym.robot.mjcf import SOLE_SITES
 from crunner_gym.robot.params import load_robot
 from crunner_gym.robot.pinocchio_model import build_link_model, frame_id, planar_jacobian
 from crunner_gym.robot.posture import leg_ik as leg_ik_numpy
-from optimization.dynamics import PlanarModel, casadi_functions, leg_ik
-from optimization.jet import Jet
+from crunner_gym.primitives.dynamics import PlanarModel, leg_ik
+from optimization.casadi_model import casadi_functions
+from crunner_gym.primitives.jet import Jet
 
 ca = pytest.importorskip("casadi")
 

@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 
 import crunner_gym  # noqa: F401  (registers the ids)
 from crunner_gym.envs import ENV_IDS
-from crunner_gym.envs.push import Push
+from crunner_gym.pushes import Push
 
 pytestmark = pytest.mark.slow
 

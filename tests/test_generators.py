@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from learning.generators import CorruptModelError, Generator, OutOfRangeError, make_generator
+from crunner_gym.primitives.generators import CorruptModelError, Generator, OutOfRangeError, make_generator
 
 
 def _family(k):

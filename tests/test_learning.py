@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from crunner_gym.cli import main
-from learning.dataset import PrimitiveDataset, choose_n_components
+from crunner_gym.primitives.generators import choose_n_components
+from learning.dataset import PrimitiveDataset
 from learning.evaluation import DATA_DIR, load_heldout
-from learning.generators import Generator, OutOfRangeError
-from learning.source import PrimitiveSource
-from optimization.primitive import PrimitiveLibrary
+from crunner_gym.primitives.generators import Generator, OutOfRangeError
+from crunner_gym.primitives.source import PrimitiveSource
+from crunner_gym.primitives.library import PrimitiveLibrary
 
 LEARNED = ("gp", "nn")
 OFF_GRID_M = np.array([0.0125, 0.175, 0.4375])
@@ -112,7 +113,7 @@ def test_leave_one_out_of_the_library_by_interpolation(lib):
     """Model selection without a held-out set: the interior entries, each predicted by linear
     interpolation (between the library's breaks) from the others."""
     from learning.evaluation import leave_one_out
-    from learning.generators import make_generator
+    from crunner_gym.primitives.generators import make_generator
     from optimization.ocp import WalkingOCP
 
     ocp = WalkingOCP(lib.robot_params, lib.ocp_config)

@@ -15,18 +15,18 @@ import pytest
 
 from crunner_gym.cli import main as cli_main
 from crunner_gym.robot.sim import CRunnerSim
-from optimization.library import DEFAULT_LIBRARY, LibraryFormatError, generate, read_library
+from crunner_gym.primitives.library import DEFAULT_LIBRARY, LibraryFormatError, PrimitiveLibrary, read_library
+from crunner_gym.primitives.reference import mirror
+from optimization.library import generate
 from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
-from optimization.primitive import PrimitiveLibrary
-from crunner_gym.gait.pattern import mirror
 
 
 RIGID_LIBRARY = DEFAULT_LIBRARY.with_name("primitives_rigid.npz")   # the rigid comparison, issue item 6
 
 
 @pytest.fixture(scope="module")
-def lib():
-    return PrimitiveLibrary()
+def lib(library):
+    return library
 
 
 @pytest.fixture(scope="module")
@@ -142,7 +142,7 @@ def test_sample_protocol_matches_evaluate(lib):
 
 def test_primitive_evaluation_needs_no_casadi():
     code = ("import sys; sys.modules['casadi'] = None\n"
-            "from optimization.primitive import PrimitiveLibrary\n"
+            "from crunner_gym.primitives.library import PrimitiveLibrary\n"
             "lib = PrimitiveLibrary(); p = lib.primitive(lib.step_lengths[-1])\n"
             "print(p.evaluate([0.0, 0.3])['tau_m'].shape)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
@@ -212,8 +212,8 @@ def test_resolving_a_shipped_primitive_reproduces_it(lib, ocp):
 
 def test_single_support_closed_form_equals_least_squares_at_alpha_one():
     """walking_step(alpha=None), used by the OCP in single support, against eq. (9) with alpha = 1."""
-    from optimization.jet import Jet
-    from optimization.step import walking_step
+    from crunner_gym.primitives.jet import Jet
+    from crunner_gym.primitives.step import walking_step
     ocp = WalkingOCP()
     t = np.linspace(0.0, ocp.cfg.timing.ssp_s, 25)
     x = ocp.initial_guess(0.2)
@@ -262,7 +262,7 @@ def test_break_refinement_bisects_the_jump_from_both_neighbours(tmp_path, monkey
     """generate(refine_breaks=2) with the solver replaced by a two-branch family: each round
     solves the midpoint of the jump warm-started from either side and keeps the cheaper."""
     import optimization.library as library
-    from optimization.ocp import DEFAULT_OCP_YAML
+    from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML
 
     ocp = library._make_ocp(library.load_yaml(library.DEFAULT_ROBOT_YAML), library.load_yaml(DEFAULT_OCP_YAML))
     n_free, n_full = ocp.par.n_free, ocp.par.n_full

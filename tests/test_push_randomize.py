@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from crunner_gym.envs.push import Push, PushSchedule, RandomPushes
+from crunner_gym.pushes import Push, PushSchedule, RandomPushes
 from crunner_gym.envs.randomize import Randomization
 from crunner_gym.robot.params import load_robot
 from crunner_gym.robot.sim import CRunnerSim

@@ -11,7 +11,8 @@ from crunner_gym.config import ConfigError, from_mapping, load_yaml
 from crunner_gym.control.contact import ContactModel
 from crunner_gym.experiments.plan_bench import sample_touchdown_states
 from crunner_gym.robot.params import load_robot
-from optimization.step_planner import (DEFAULT_PLANNER_YAML, GRAVITY_M_S2, PlannerConfig, StepPlanner,
+from crunner_gym.robot.params import GRAVITY_M_S2
+from crunner_gym.planning.mpc import (DEFAULT_PLANNER_YAML, PlannerConfig, FootstepMpc,
                                        load_planner_config)
 
 
@@ -22,7 +23,7 @@ def robot():
 
 @pytest.fixture(scope="module")
 def planner(robot):
-    return StepPlanner(load_planner_config(), robot.total_mass_kg, robot.foot)
+    return FootstepMpc(load_planner_config(), robot.total_mass_kg, robot.foot)
 
 
 def _violations(planner, plan, t, contact):
@@ -135,7 +136,7 @@ def test_bad_input_names_the_problem(planner, robot):
     with pytest.raises(ValueError, match="com_z_m"):
         planner.plan(**{**ok, "com_z_m": -0.1})
     with pytest.raises(ValueError, match="mass_kg"):
-        StepPlanner(planner.config, 0.0, robot.foot)
+        FootstepMpc(planner.config, 0.0, robot.foot)
 
 
 @pytest.mark.parametrize("key,value,message", [
@@ -154,7 +155,7 @@ def test_bad_config_names_the_key(key, value, message):
 
 def test_other_timing_is_configurable(robot):
     cfg = dataclasses.replace(load_planner_config(), ssp_s=0.5, dsp_s=0.3)
-    planner = StepPlanner(cfg, robot.total_mass_kg, robot.foot)
+    planner = FootstepMpc(cfg, robot.total_mass_kg, robot.foot)
     alpha = planner.load_weights(np.linspace(0.0, cfg.horizon_s, 401))
     np.testing.assert_allclose(alpha.sum(1), 1.0)
     plan = planner.plan(com_x_m=-0.07, com_vx_mps=0.3, com_z_m=0.85, stance_x_m=-0.14, touchdown_x_m=0.0,

@@ -44,42 +44,11 @@ import pinocchio as pin
 from crunner_gym.control import stiffness
 from crunner_gym.control.params import BalancerConfig, ControllerConfig
 from crunner_gym.control.wrench_qp import WrenchQP
+from crunner_gym.primitives.reference import Reference
 from crunner_gym.robot.params import RobotParams
 from crunner_gym.robot.pinocchio_model import frame_id, planar_jacobian
 
 SOLE_FRAMES = ("sole_r", "sole_l")
-
-
-@dataclass(frozen=True)
-class Reference:
-    """One sample of the desired trajectory (paper sec. VI: y, dy, ddy, wrenches, contact state)."""
-
-    y: np.ndarray          # (9,) desired [x_b, z_b, pitch, q] [m, m, rad, rad]
-    dy: np.ndarray         # (9,) its velocity
-    ddy: np.ndarray        # (9,) its acceleration
-    wrenches: np.ndarray   # (2, 3) planned foot wrenches W^d (right, left) [N, N, N m]
-    balancing: tuple[bool, bool]   # per foot: True = balancing mode, False = interaction mode
-    foot_offset: np.ndarray | None = None   # (2, 3) shift of an interaction foot's target sole pose
-                                            # from the kinematics of y (eq. (17) landing adjustment) [m, m, rad]
-
-    def __post_init__(self) -> None:
-        if self.foot_offset is None:
-            object.__setattr__(self, "foot_offset", np.zeros((2, 3)))
-        for name, shape in (("y", (9,)), ("dy", (9,)), ("ddy", (9,)), ("wrenches", (2, 3)),
-                            ("foot_offset", (2, 3))):
-            v = np.asarray(getattr(self, name), dtype=float)
-            if v.shape != shape or not np.isfinite(v).all():
-                raise ValueError(f"Reference.{name} must be finite with shape {shape}, got {v.shape}")
-            object.__setattr__(self, name, v)
-        if len(self.balancing) != 2 or not any(self.balancing):
-            raise ValueError(f"Reference.balancing needs two flags, at least one True; got {self.balancing}")
-        object.__setattr__(self, "balancing", tuple(bool(b) for b in self.balancing))
-
-    @classmethod
-    def hold(cls, y: np.ndarray, wrenches: np.ndarray,
-             balancing: tuple[bool, bool] = (True, True)) -> "Reference":
-        """A posture held at rest."""
-        return cls(y, np.zeros(9), np.zeros(9), wrenches, balancing)
 
 
 @dataclass(frozen=True)

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from crunner_gym.control.balancer import Balancer, BalancerOutput, ComplianceGains, Reference
+from crunner_gym.control.balancer import Balancer, BalancerOutput, ComplianceGains
 from crunner_gym.control.params import ControllerConfig
 from crunner_gym.control.sea import SeaCascade
+from crunner_gym.primitives.reference import Reference
 from crunner_gym.robot.pinocchio_model import build_link_model
 from crunner_gym.robot.sim import CRunnerSim
 
@@ -28,14 +29,14 @@ class InnerLoop:
         self.sea = SeaCascade(config.sea, sim.stiffness, sim.motor_inertia, a.motor_torque_max_Nm,
                               a.motor_speed_max_rad_s, p.simulation.timestep_s)
 
-    def compute(self, ref: Reference, gains: ComplianceGains, dtau_d: np.ndarray | None = None,
-                ddtau_d: np.ndarray | None = None) -> tuple[np.ndarray, BalancerOutput]:
+    def compute(self, ref: Reference, gains: ComplianceGains) -> tuple[np.ndarray, BalancerOutput]:
         """Motor torques tau_m (6,) [N m] for this tick, and the balancer's output.
 
-        ``dtau_d``, ``ddtau_d``: the planned link torque's derivatives (a primitive's), fed
+        ``ref.dtau``, ``ref.ddtau``: the planned link torque's derivatives (a primitive's), fed
         forward to the SEA cascade with the reference acceleration (eq. (30): theta_d-dot,
         theta_d-ddot); None at rest."""
-        s = self.sim
+        ref.validate()
+        s, dtau_d, ddtau_d = self.sim, ref.dtau, ref.ddtau
         q, dq = s.q(), s.dq()
         y = np.concatenate([s.base_pose(), q])
         dy = np.concatenate([s.base_velocity(), dq])

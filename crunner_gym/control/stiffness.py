@@ -40,10 +40,9 @@ import numpy as np
 import pinocchio as pin
 import scipy.optimize
 
-from crunner_gym.robot.params import RobotParams
+from crunner_gym.robot.params import GRAVITY_M_S2, RobotParams
 from crunner_gym.robot.pinocchio_model import frame_id, planar_jacobian
 
-GRAVITY_M_S2 = 9.81
 SIDES = ("r", "l")
 STANCE = ("r", "l", "both")
 

@@ -2,7 +2,7 @@
 
 from gymnasium.envs.registration import register, registry
 
-from crunner_gym.envs.push import RandomPushes
+from crunner_gym.pushes import RandomPushes
 
 ENV_IDS = ("CRunner-v0", "CRunnerPush-v0", "CRunnerSeesaw-v0")
 MAX_EPISODE_STEPS = 200      # 20 s at the default 10 Hz control rate

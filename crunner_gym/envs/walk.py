@@ -45,7 +45,7 @@ Episode End
 Arguments
     ``step_planner`` ("mpc", "heuristic", "none"), ``target_speed_mps``,
     ``control_rate_hz``, ``max_residual_m``, ``pushes`` (a
-    :class:`~crunner_gym.envs.push.RandomPushes` or None), ``randomization``
+    :class:`~crunner_gym.pushes.RandomPushes` or None), ``randomization``
     (a :class:`~crunner_gym.envs.randomize.Randomization` or None),
     ``terrain`` ("flat", "seesaw"), ``generator`` (folder of a learned
     primitive generator, or None for interpolation in the library), reward
@@ -65,7 +65,7 @@ import numpy as np
 import gymnasium as gym
 from gymnasium import spaces
 
-from crunner_gym.envs.push import Push, PushSchedule, RandomPushes
+from crunner_gym.pushes import Push, PushSchedule, RandomPushes
 from crunner_gym.envs.randomize import Randomization
 from crunner_gym.gait.walker import Walker, load_walking
 from crunner_gym.robot.params import load_robot
@@ -107,8 +107,8 @@ class CRunnerEnv(gym.Env):
         if self.ticks_per_step < 1:
             raise ValueError(f"control_rate_hz {control_rate_hz} is above the physics rate {1 / dt} Hz")
         self.dt = self.ticks_per_step * dt
-        from learning.source import PrimitiveSource
-        from optimization.primitive import PrimitiveLibrary
+        from crunner_gym.primitives.source import PrimitiveSource
+        from crunner_gym.primitives.library import PrimitiveLibrary
 
         self._source = PrimitiveSource(PrimitiveLibrary(), generator)    # kept across rebuilds (its cache)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
@@ -146,7 +146,7 @@ class CRunnerEnv(gym.Env):
         self.walker.reset()
         pushes = list((options or {}).get("pushes", []))
         if not all(isinstance(p, Push) for p in pushes):
-            raise ValueError("options['pushes'] must be a list of crunner_gym.envs.push.Push")
+            raise ValueError("options['pushes'] must be a list of crunner_gym.pushes.Push")
         if self.random_pushes is not None:
             pushes += self.random_pushes.sample(self.np_random, self.episode_s)
         self.pushes = PushSchedule(self.sim.trunk_body, pushes)

@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
     import crunner_gym  # noqa: F401
-    from crunner_gym.envs.push import RandomPushes
+    from crunner_gym.pushes import RandomPushes
 
     if args.steps <= 0 or args.soak < 0:
         raise SystemExit("--steps must be > 0 and --soak >= 0")

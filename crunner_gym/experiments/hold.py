@@ -27,6 +27,7 @@ def run(args: argparse.Namespace) -> dict:
     from crunner_gym.control.params import load_controller
     from crunner_gym.control.sea import SeaCascade
     from crunner_gym.control.statics import preload_standing
+    from crunner_gym.robot.params import GRAVITY_M_S2
     from crunner_gym.robot.sim import CRunnerSim
 
     if not args.seconds > 0:
@@ -58,7 +59,7 @@ def run(args: argparse.Namespace) -> dict:
         "max_joint_deviation_rad": max_dev,
         "foot_wrench_final": W,
         "load_share_right": float(W[0, 1] / W[:, 1].sum()),
-        "weight_N": sim.total_mass_kg * 9.81,
+        "weight_N": sim.total_mass_kg * GRAVITY_M_S2,
         "contact_margin_min": float(-worst_violation),   # > 0: measured wrenches strictly inside eq. (6)
         "limit_counts": sim.limit_counts.as_dict(),
         "rtf": args.seconds / wall,

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> dict:
 
     from learning.evaluation import DATA_DIR, HELDOUT_PATH
     from optimization.library import DEFAULT_LIBRARY
-    from optimization.primitive import PrimitiveLibrary
+    from crunner_gym.primitives.library import PrimitiveLibrary
 
     if args.recompute_heldout and not args.evaluate:
         raise SystemExit("--recompute-heldout needs --evaluate")
@@ -63,9 +63,10 @@ def _leave_one_out(args, library) -> dict:
 
     from tqdm import tqdm
 
-    from learning.dataset import PrimitiveDataset, choose_n_components
+    from crunner_gym.primitives.generators import choose_n_components
+    from learning.dataset import PrimitiveDataset
     from learning.evaluation import leave_one_out
-    from learning.generators import make_generator
+    from crunner_gym.primitives.generators import make_generator
     from optimization.ocp import WalkingOCP
 
     t0 = time.perf_counter()
@@ -84,8 +85,9 @@ def _train(args, library, models) -> dict:
     import numpy as np
     from tqdm import tqdm
 
-    from learning.dataset import PrimitiveDataset, choose_n_components
-    from learning.generators import make_generator
+    from crunner_gym.primitives.generators import choose_n_components
+    from learning.dataset import PrimitiveDataset
+    from crunner_gym.primitives.generators import make_generator
 
     data = PrimitiveDataset.from_library(library)
     n = choose_n_components(data.x)
@@ -113,9 +115,10 @@ def _evaluate(args, library, models, heldout_path) -> dict:
     import time
     from pathlib import Path
 
-    from learning.dataset import PrimitiveDataset, choose_n_components
+    from crunner_gym.primitives.generators import choose_n_components
+    from learning.dataset import PrimitiveDataset
     from learning.evaluation import StaleHeldOutError, evaluate, load_heldout, save_heldout, solve_heldout
-    from learning.generators import Generator, make_generator
+    from crunner_gym.primitives.generators import Generator, make_generator
     from optimization.ocp import WalkingOCP
 
     t0 = time.perf_counter()

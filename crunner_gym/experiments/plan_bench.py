@@ -19,7 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def sample_touchdown_states(n: int, seed: int) -> Iterator[dict]:
-    """Seeded plausible touchdown states as keyword arguments of ``StepPlanner.plan``."""
+    """Seeded plausible touchdown states as keyword arguments of ``FootstepMpc.plan``."""
     import numpy as np
 
     rng = np.random.default_rng(seed)
@@ -34,12 +34,12 @@ def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
     from crunner_gym.robot.params import load_robot
-    from optimization.step_planner import StepPlanner, load_planner_config
+    from crunner_gym.planning.mpc import FootstepMpc, load_planner_config
 
     if args.n <= 0:
         raise SystemExit("--n must be positive")
     robot = load_robot()
-    planner = StepPlanner(load_planner_config(), robot.total_mass_kg, robot.foot)
+    planner = FootstepMpc(load_planner_config(), robot.total_mass_kg, robot.foot)
     cold, warm, ok = [], [], []
     previous = None
     for state in sample_touchdown_states(args.n, args.seed):

@@ -22,7 +22,7 @@ def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
     from optimization.library import DEFAULT_LIBRARY
-    from optimization.primitive import PrimitiveLibrary
+    from crunner_gym.primitives.library import PrimitiveLibrary
 
     try:
         lib = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)

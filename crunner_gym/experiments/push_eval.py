@@ -47,7 +47,7 @@ def _trial(job: tuple) -> tuple:
     import numpy as np
 
     import crunner_gym  # noqa: F401
-    from crunner_gym.envs.push import Push
+    from crunner_gym.pushes import Push
 
     controller, impulse, phase, i, duration, speed, policy_path = job
     planner = "mpc" if controller == "mpc+rl" else controller

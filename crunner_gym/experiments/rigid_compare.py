@@ -26,51 +26,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _walk(lib, k: float, duration_s: float, planner: str) -> dict:
-    import numpy as np
+    from crunner_gym.primitives.source import LibraryEntries
+    from crunner_gym.rollout import Rollout
+    from crunner_gym.system import WalkingSystem
 
-    from crunner_gym.config import from_mapping, load_yaml
-    from crunner_gym.gait.walker import DEFAULT_WALKING_YAML, Walker, WalkingConfig
-    from crunner_gym.robot.sim import CRunnerSim
-
-    ks = lib.step_lengths
-    cache = {}
-
-    def primitive_for(k_req: float):
-        kk = float(ks[int(np.argmin(np.abs(ks - k_req)))])
-        if kk not in cache:
-            cache[kk] = lib.primitive(kk)
-        return cache[kk]
-
-    prim = primitive_for(k)
-    cfg = {**load_yaml(DEFAULT_WALKING_YAML), "step_planner": planner, "start_step_length_m": prim.step_length_m,
-           "target_speed_mps": prim.step_length_m / prim.duration_s, "max_step_change_m": 1e-9}   # hold k
-    sim = CRunnerSim(lib.robot_params)
-    walker = Walker(sim, primitive_for, from_mapping(WalkingConfig, cfg, "walking"))
-    walker.reset()
-    s = prim.evaluate(0.0)
-    y, dy = s["y"][0], s["dy"][0]
-    K = sim.stiffness
-    sim.set_state(y[:3], y[3:], theta=y[3:] + s["tau"][0] / K, dbase=dy[:3], dq=dy[3:],
-                  dtheta=dy[3:] + s["dtau"][0] / K)   # SEA preload, also for rigid primitives
+    source = LibraryEntries(lib)
+    prim = source(k)
+    hold_k = {"step_planner": planner, "start_step_length_m": prim.step_length_m,
+              "target_speed_mps": prim.step_length_m / prim.duration_s, "max_step_change_m": 1e-9}
+    system = WalkingSystem(walking=hold_k, robot=lib.robot_params, source=source)
+    sim = system.sim
+    rollout = Rollout.of(system)
+    rollout.reset()       # the springs preloaded to the planned link torque, also for rigid primitives
     x0 = sim.base_pose()[0]
-    n = int(round(duration_s / sim.params.simulation.timestep_s))
-    fell_at = None
-    for i in range(n):
-        info = walker.tick()
-        sim.step(info.tau_m)
-        if sim.fallen(0.5) or not np.all(np.isfinite(sim.y())):
-            fell_at = sim.time
-            break
+    rollout.run(max_ticks=int(round(duration_s / sim.params.simulation.timestep_s)))
     t = sim.time
     return {"step_length_m": prim.step_length_m, "planned_speed_m_s": prim.step_length_m / prim.duration_s,
-            "walked": fell_at is None, "fell_at_s": fell_at,
+            "walked": not rollout.fell, "fell_at_s": t if rollout.fell else None,
             "mean_speed_m_s": float((sim.base_pose()[0] - x0) / t) if t > 0 else 0.0,
             "limit_ticks": sim.limit_counts.as_dict()}
 
 
 def run(args: argparse.Namespace) -> dict:
-    from optimization.library import DEFAULT_LIBRARY
-    from optimization.primitive import PrimitiveLibrary
+    from crunner_gym.primitives.library import DEFAULT_LIBRARY, PrimitiveLibrary
 
     out = {}
     rigid = args.rigid_library or DEFAULT_LIBRARY.parent / "primitives_rigid.npz"

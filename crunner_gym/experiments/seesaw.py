@@ -26,29 +26,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def trial(seed: int, args) -> dict:
     import numpy as np
 
-    from crunner_gym.gait.walker import Walker, load_walking
-    from crunner_gym.robot.sim import CRunnerSim
+    from crunner_gym.rollout import Rollout
+    from crunner_gym.system import WalkingSystem
     from crunner_gym.terrain import Seesaw
-    from learning.source import PrimitiveSource
-    from optimization.primitive import PrimitiveLibrary
 
     rng = np.random.default_rng(seed)
     seesaw = Seesaw(x_start_m=float(rng.uniform(args.start_min, args.start_max)))
-    sim = CRunnerSim(terrain_xml=seesaw.xml())
-    cfg = load_walking(target_speed_mps=args.speed, step_planner=args.planner)
-    walker = Walker(sim, PrimitiveSource(PrimitiveLibrary()), cfg)
-    walker.reset()
+    overrides = {k: v for k, v in (("target_speed_mps", args.speed), ("step_planner", args.planner)) if v is not None}
+    system = WalkingSystem(walking=overrides, terrain=seesaw)
+    sim = system.sim
+    rollout = Rollout.of(system)
+    rollout.reset()
     goal = seesaw.x_end_m + args.beyond
-    fell = False
     hinge = sim.model.joint("seesaw_hinge").qposadr[0]
-    max_tilt = -np.inf
-    while sim.time < args.max_s and sim.com()[0] < goal:
-        info = walker.tick()
-        sim.step(info.tau_m)
-        max_tilt = max(max_tilt, float(sim.data.qpos[hinge]))
-        if sim.fallen():
-            fell = True
-            break
+    tilt = {"max": -np.inf}
+
+    def track_tilt(info) -> None:
+        tilt["max"] = max(tilt["max"], float(sim.data.qpos[hinge]))
+
+    rollout.run(until_s=args.max_s, stop=lambda: sim.com()[0] >= goal, observers=[track_tilt])
+    fell, max_tilt = rollout.fell, tilt["max"]
     return {"seed": seed, "seesaw_start_m": seesaw.x_start_m, "crossed": (not fell) and sim.com()[0] >= goal,
             "fell": fell, "time_s": sim.time, "com_x_m": float(sim.com()[0]),
             "seesaw_max_tilt_rad": max_tilt, "seesaw_tipped": max_tilt > 0.5 * seesaw.tipped_angle_rad}

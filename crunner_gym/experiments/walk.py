@@ -30,71 +30,57 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, log=False):
-    """Walk; returns (figures, log arrays or None)."""
+    """Walk; returns (figures, (recorded channels, first MPC plan after the warm-up) or None)."""
     import numpy as np
 
-    from crunner_gym.gait.walker import Walker, load_walking
     from crunner_gym.metrics import EnergyMeter
-    from crunner_gym.robot.sim import CRunnerSim
-    from learning.source import PrimitiveSource
-    from optimization.primitive import PrimitiveLibrary
+    from crunner_gym.rollout import Recorder, Rollout
+    from crunner_gym.system import WalkingSystem
 
-    cfg = load_walking(target_speed_mps=speed_mps, step_planner=planner_name)
+    overrides = {k: v for k, v in (("target_speed_mps", speed_mps), ("step_planner", planner_name)) if v is not None}
+    system = WalkingSystem(walking=overrides, generator=generator_path)
+    cfg, sim = system.walking, system.sim
     if not cfg.target_speed_mps > 0 or not distance_m > 0:
         raise SystemExit("--speed and --distance must be > 0")
-    sim = CRunnerSim()
-    source = PrimitiveSource(PrimitiveLibrary(), generator_path)
-    walker = Walker(sim, source, cfg)
-    walker.reset()
+    rollout = Rollout.of(system)
+    rollout.reset()
     meter = EnergyMeter(sim.params.electrical)
     dt = sim.model.opt.timestep
     max_s = max_s if max_s is not None else warmup_s + 3.0 * distance_m / cfg.target_speed_mps
-    rows, fell, x_warm, t_warm, infeasible = [], False, None, None, 0
-    figures_log: dict = {}
     x_start = sim.com()[0]
-    wall0 = time.perf_counter()
-    while sim.time < max_s:
-        info = walker.tick()
-        sim.step(info.tau_m)
-        infeasible += int(not info.qp_feasible)
-        if sim.fallen():
-            fell = True
-            break
-        powers = None
+    warm: dict = {}            # CoM x [m] and time [s] when the warm-up ended; the first plan after it
+
+    def meter_tick(info) -> None:
         if sim.time >= warmup_s:
-            if x_warm is None:
-                x_warm, t_warm = sim.com()[0], sim.time
-            powers = meter.add(dt, sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied)
-        if log:
-            r = info.reference
-            if powers is None:
-                powers = meter.powers(sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied)
-            rows.append(np.concatenate([[sim.time], r.y, sim.y(), sim.spring_torque(), sim.motor_torque_applied,
-                                        sim.com(), [sim.foot_pose(0)[0], sim.foot_pose(1)[0]],
-                                        powers, walker.reference_com(r)[0]]))
-            if info.touchdown and walker.plan is not None and walker.plan.success and sim.time > warmup_s \
-                    and "plan" not in figures_log:
-                figures_log["plan"] = (sim.time, walker.plan, walker.planner)
-        if sim.com()[0] - x_start >= distance_m:
-            break
+            warm.setdefault("x", sim.com()[0])
+            warm.setdefault("t", sim.time)
+            meter.add(dt, sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied)
+            plan = system.planner.plan
+            if log and info.touchdown and plan is not None and plan.success and sim.time > warmup_s:
+                warm.setdefault("plan", (sim.time, plan, system.planner.mpc))
+
+    recorder = Recorder(system) if log else None
+    observers = [meter_tick] + ([recorder] if recorder is not None else [])
+    wall0 = time.perf_counter()
+    rollout.run(until_s=max_s, stop=lambda: sim.com()[0] - x_start >= distance_m, observers=observers)
     wall = time.perf_counter() - wall0
     distance = float(sim.com()[0] - x_start)
-    walked = distance - (x_warm - x_start) if x_warm is not None else 0.0
+    walked = distance - (warm["x"] - x_start) if "x" in warm else 0.0
     figures = {"target_speed_mps": cfg.target_speed_mps, "step_planner": cfg.step_planner,
-               "distance_m": distance, "time_s": sim.time, "fell": fell,
-               "mean_speed_mps": walked / (sim.time - t_warm) if x_warm is not None and sim.time > t_warm else 0.0}
+               "distance_m": distance, "time_s": sim.time, "fell": rollout.fell,
+               "mean_speed_mps": walked / (sim.time - warm["t"]) if "t" in warm and sim.time > warm["t"] else 0.0}
     if walked > 0:
         figures.update(meter.cost_of_transport(sim.total_mass_kg, walked))
     else:
         figures.update({k: None for k in PAPER_COT})
     figures["paper_cot"] = PAPER_COT
-    times = np.array(walker.planner_times_s) * 1e3
+    times = np.array(system.planner.times_s) * 1e3
     figures.update({"planner_ms_median": float(np.median(times)) if len(times) else None,
                     "planner_ms_max": float(np.max(times)) if len(times) else None,
-                    "planner_calls": len(times), "planner_failures": walker.planner_failures,
-                    "limit_violations": sim.limit_counts.as_dict(), "qp_infeasible_ticks": infeasible,
-                    "primitive_clamps": source.clamped, "rtf": sim.time / wall})
-    return figures, ((np.array(rows), figures_log.get("plan")) if log else None)
+                    "planner_calls": len(times), "planner_failures": system.planner.failures,
+                    "limit_violations": sim.limit_counts.as_dict(), "qp_infeasible_ticks": rollout.qp_infeasible_ticks,
+                    "primitive_clamps": system.source.clamped, "rtf": sim.time / wall})
+    return figures, ((recorder.arrays(), warm.get("plan")) if log else None)
 
 
 def _save(fig, ax, xlabel: str, ylabel: str, title: str, path: Path, paths: list) -> None:
@@ -107,17 +93,17 @@ def _save(fig, ax, xlabel: str, ylabel: str, title: str, path: Path, paths: list
     paths.append(path)
 
 
-def plot(rows, plan, out: Path) -> list[str]:
+def plot(rec: dict, plan, out: Path) -> list[str]:
+    """Fig. 5-8 from the recorded channels (:data:`crunner_gym.rollout.CHANNELS`) into ``out``."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
     out.mkdir(parents=True, exist_ok=True)
-    t = rows[:, 0]
-    y_ref, y = rows[:, 1:10], rows[:, 10:19]
-    tau, tau_m = rows[:, 19:25], rows[:, 25:31]
-    com, feet, power, com_ref = rows[:, 31:33], rows[:, 33:35], rows[:, 35:38], rows[:, 38:40]
+    t, y_ref, y = rec["t_s"], rec["y_ref"], rec["y"]
+    tau, tau_m = rec["tau_Nm"], rec["tau_m_Nm"]
+    com, feet, power, com_ref = rec["com_m"], rec["feet_x_m"], rec["power_W"], rec["com_ref_m"]
     mid = len(t) // 2
     two = slice(mid, min(len(t), mid + 1600))          # two steps at 1 kHz
     one = slice(mid, min(len(t), mid + 800))
@@ -147,7 +133,7 @@ def plot(rows, plan, out: Path) -> list[str]:
     ax.plot(t, feet[:, 1], "g", lw=0.8, label="left foot")
     _save(fig, ax, "t [s]", "x [m]", "Fig. 7: CoM and feet", out / "fig7_com_feet.png", paths)
     if plan is not None:
-        t_plan, p, planner = plan
+        t_plan, p, planner = plan      # planner: the FootstepMpc that made plan p
         ts = np.linspace(0.0, planner.config.horizon_s, 201)
         fig, ax = plt.subplots(figsize=(8, 4))
         ax.plot(t_plan + ts, p.com_x(ts), "b", label="planned CoM (MPC, eq. 15-16)")
@@ -167,6 +153,6 @@ def plot(rows, plan, out: Path) -> list[str]:
 def run(args: argparse.Namespace) -> dict:
     figures, logged = walk(args.speed, args.distance, args.planner, args.generator, args.warmup_s, args.max_s,
                            log=not args.no_plots)
-    if logged is not None and len(logged[0]) > 10:
+    if logged is not None and len(logged[0]["t_s"]) > 10:
         figures["plots"] = plot(*logged, Path(args.out))
     return figures

@@ -20,67 +20,29 @@ weight, so the reference has no jump.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple
 
 import numpy as np
 
 from crunner_gym.gait.blend import BlendWeight, blend
+from crunner_gym.primitives.protocol import PrimitiveFor
+from crunner_gym.primitives.reference import Reference, mirror
 
 RIGHT, LEFT = 0, 1
 
 
-@dataclass(frozen=True)
-class StepSample:
-    """A primitive at one instant, in its own frame (stance leg first)."""
+class GaitPhase(NamedTuple):
+    """Where in the walk an instant lies."""
 
-    y: np.ndarray          # (9,) [x, z, pitch, q_stance(3), q_swing(3)] [m, m, rad, rad]
-    dy: np.ndarray
-    ddy: np.ndarray
-    wrenches: np.ndarray   # (2, 3) planned wrenches [stance, swing] [N, N, N m]
-    tau: np.ndarray | None = None     # (6,) planned link torque [N m] (stance leg first)
-    dtau: np.ndarray | None = None    # its time derivatives [N m/s], [N m/s^2]
-    ddtau: np.ndarray | None = None
-
-
-class StepPrimitive(Protocol):
-    step_length_m: float
-    t_ssp_s: float
-    duration_s: float
-
-    def sample(self, t_s: float) -> StepSample: ...
-
-
-def mirror(v: np.ndarray) -> np.ndarray:
-    """Swap the leg blocks of a 9-vector y, of a 6-vector q or tau, or of a (2, n) per-foot array."""
-    v = np.asarray(v)
-    if v.shape == (9,):
-        return np.concatenate([v[:3], v[6:9], v[3:6]])
-    if v.shape == (6,):
-        return np.concatenate([v[3:], v[:3]])
-    return v[::-1].copy()
-
-
-@dataclass(frozen=True)
-class WalkReference:
-    """The generator's output at one instant, in the world frame (right leg first)."""
-
-    y: np.ndarray
-    dy: np.ndarray
-    ddy: np.ndarray
-    wrenches: np.ndarray          # (2, 3) right, left
-    dtau: np.ndarray | None       # (6,) planned link-torque derivatives [N m/s] (None: not given)
-    ddtau: np.ndarray | None      # [N m/s^2]
-    balancing: tuple[bool, bool]  # right, left: in contact (balancing mode) or swinging
-    stance: int                   # RIGHT or LEFT
-    phase: float                  # time within the step / step duration, [0, 1)
+    stance: int          # RIGHT or LEFT
+    phase: float         # time within the step / step duration, [0, 1)
     step_index: int
 
 
 class PatternGenerator:
     """Sequences step primitives into a world-frame reference; :meth:`sample` per tick."""
 
-    def __init__(self, primitive_for):
+    def __init__(self, primitive_for: PrimitiveFor):
         """``primitive_for(k_m)`` returns the StepPrimitive of step length k (library or learned)."""
         self.primitive_for = primitive_for
         self._step = None
@@ -143,8 +105,16 @@ class PatternGenerator:
                     1 - self.stance, planned, landed)
         return True
 
-    def sample(self, t_s: float) -> WalkReference:
-        t_step = min(max(t_s - self._t0, 0.0), self._new.duration_s)
+    def gait(self, t_s: float) -> GaitPhase:
+        """Stance leg, phase and step index at ``t_s`` [s]."""
+        return GaitPhase(self.stance, self._t_step(t_s) / self._new.duration_s, self.step_index)
+
+    def _t_step(self, t_s: float) -> float:
+        return min(max(t_s - self._t0, 0.0), self._new.duration_s)
+
+    def sample(self, t_s: float) -> Reference:
+        """The world-frame reference at ``t_s`` [s] (right leg first), with the contact state."""
+        t_step = self._t_step(t_s)
         b = self._beta(t_step)
         a, n = self._old.sample(t_step), self._new.sample(t_step)
         torques = n.tau is not None and a.tau is not None
@@ -169,5 +139,4 @@ class PatternGenerator:
             if dtau is not None:
                 dtau, ddtau = mirror(dtau), mirror(ddtau)
             balancing = balancing[::-1]
-        return WalkReference(y, dy, ddy, W, dtau, ddtau, balancing, self.stance, t_step / self._new.duration_s,
-                             self.step_index)
+        return Reference(y, dy, ddy, W, balancing, dtau=dtau, ddtau=ddtau)

@@ -4,14 +4,12 @@ Per tick (the physics rate, 1 kHz): the pattern generator's reference
 (primitives, eq. (14)), the swing-foot adjustment of eq. (17) plus an
 optional external residual (the RL action), the balancer of eq. (18)-(22)
 with its QP, and the SEA cascade of eq. (30)-(31). At each touchdown the
-step planner chooses the next step task k: the MPC of eq. (15)-(16)
-(``mpc``), or the nominal step for the target speed (``heuristic``: with
-eq. (17), ``none``: without).
+step planner (:mod:`crunner_gym.planning.planners`) chooses the next step task k.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -19,13 +17,15 @@ import numpy as np
 import pinocchio as pin
 
 from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
-from crunner_gym.control.balancer import Reference, compliance_gains
+from crunner_gym.control.balancer import compliance_gains
 from crunner_gym.control.inner_loop import InnerLoop
-from crunner_gym.control.params import ControllerConfig, load_controller
-from crunner_gym.gait.pattern import RIGHT, PatternGenerator, WalkReference
+from crunner_gym.control.params import ControllerConfig
+from crunner_gym.gait.pattern import RIGHT, GaitPhase, PatternGenerator
+from crunner_gym.planning.planners import StepPlanner, Touchdown
+from crunner_gym.primitives.protocol import PrimitiveFor
+from crunner_gym.primitives.reference import Reference
 from crunner_gym.robot.sim import CRunnerSim
 
-PLANNERS = ("mpc", "heuristic", "none")
 DEFAULT_WALKING_YAML = CONFIG_DIR / "walking.yaml"
 
 
@@ -47,31 +47,36 @@ class Reach:
 
 
 @dataclass(frozen=True)
+class Fall:
+    """When the walking robot has fallen (:meth:`crunner_gym.robot.sim.CRunnerSim.fallen`): any
+    robot part but a foot touching floor or terrain, or the base (hip axis) below this height."""
+
+    base_height_min_m: float = positive()
+
+
+@dataclass(frozen=True)
 class WalkingConfig:
     target_speed_mps: float
-    step_planner: Literal["mpc", "heuristic", "none"]
+    step_planner: Literal["mpc", "heuristic", "none"]    # crunner_gym.planning.planners.PLANNERS
     start_step_length_m: float
     max_step_change_m: float = positive()
     adjustment: Adjustment
     reach: Reach
+    fall: Fall
 
 
-def load_walking(path: str | Path = DEFAULT_WALKING_YAML, target_speed_mps: float | None = None,
-                 step_planner: str | None = None) -> WalkingConfig:
-    """``configs/walking.yaml`` (or ``path``), with the target speed [m/s] and the step planner
-    replaced where given (None keeps the file's)."""
-    cfg = load(WalkingConfig, path, "walking")
-    if step_planner is not None and step_planner not in PLANNERS:
-        raise ValueError(f"step_planner must be one of {PLANNERS}, got {step_planner!r}")
-    overrides = {"target_speed_mps": target_speed_mps, "step_planner": step_planner}
-    return replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+def load_walking(path: str | Path = DEFAULT_WALKING_YAML) -> WalkingConfig:
+    """``configs/walking.yaml`` (or ``path``), validated; change fields with
+    :func:`crunner_gym.config.with_overrides`."""
+    return load(WalkingConfig, path, "walking")
 
 
 @dataclass
 class TickInfo:
     """What one tick computed (for logging, observations and metrics)."""
 
-    reference: WalkReference
+    reference: Reference
+    gait: GaitPhase
     tau_m: np.ndarray          # motor torque command [N m]
     tau_d: np.ndarray          # balancer's desired link torque [N m]
     W_bal: np.ndarray          # commanded balancing wrenches (2, 3)
@@ -83,42 +88,39 @@ class TickInfo:
 class Walker:
     """Pattern generator + planner + inner loop for one simulated robot."""
 
-    def __init__(self, sim: CRunnerSim, primitive_for, config: WalkingConfig | None = None,
-                 controller: ControllerConfig | None = None, planner=None):
-        """``primitive_for(k)``: step length -> primitive (a learning.source.PrimitiveSource);
-        ``planner``: an optimization.step_planner.StepPlanner for ``mpc`` (default: one from
-        ``configs/planner.yaml`` for this robot's mass and feet)."""
+    def __init__(self, sim: CRunnerSim, primitive_for: PrimitiveFor, config: WalkingConfig,
+                 controller: ControllerConfig, planner: StepPlanner):
+        """``primitive_for(k)``: step length [m] -> :class:`~crunner_gym.primitives.protocol.StepPrimitive`
+        (e.g. a :class:`~crunner_gym.primitives.source.PrimitiveSource`); ``planner``: one of
+        :mod:`crunner_gym.planning.planners`. :class:`crunner_gym.system.WalkingSystem` builds
+        all of them from the configuration files."""
         self.sim = sim
-        self.config = config if config is not None else load_walking()
-        if self.config.step_planner == "mpc" and planner is None:
-            from optimization.step_planner import StepPlanner, load_planner_config
-            planner = StepPlanner(load_planner_config(), sim.total_mass_kg, sim.params.foot)
-        self.controller = controller if controller is not None else load_controller()
+        self.config = config
+        self.controller = controller
         self.primitive_for = primitive_for
         self.planner = planner
-        self.inner = InnerLoop(self.controller, sim)
+        self.inner = InnerLoop(controller, sim)
         self.pattern = PatternGenerator(primitive_for)
         self._pin_data = self.inner.model.createData()
         self.residual_m = 0.0
-        self.plan = None
-        self.planner_times_s: list[float] = []
-        self.planner_failures = 0
 
     # ---- episode -------------------------------------------------------------------------
     def reset(self) -> None:
         """Put the robot in the start primitive's lift-off state, exactly (positions, velocities,
-        spring preload theta = q + K^-1 tau, dtheta = dq + K^-1 dtau), right foot standing."""
-        k0 = self.config.start_step_length_m
-        prim = self.primitive_for(k0)
-        s = prim.evaluate(0.0)
-        y, dy = s["y"][0], s["dy"][0]
-        self.sim.set_state(y[:3], y[3:], theta=s["theta"][0], dbase=dy[:3], dq=dy[3:], dtheta=s["dtheta"][0])
+        spring preload theta = q + K^-1 tau, dtheta = dq + K^-1 dtau from the planned link
+        torque, K the simulated springs), right foot standing."""
+        prim = self.primitive_for(self.config.start_step_length_m)
+        s = prim.sample(0.0)
+        y, dy = s.y, s.dy
+        K = self.sim.stiffness
+        theta = y[3:] if s.tau is None else y[3:] + s.tau / K
+        dtheta = dy[3:] if s.dtau is None else dy[3:] + s.dtau / K
+        self.sim.set_state(y[:3], y[3:], theta=theta, dbase=dy[:3], dq=dy[3:], dtheta=dtheta)
         self.inner.sea.reset()
+        self.planner.reset()
         self.pattern.start(self.sim.time, prim.step_length_m, RIGHT, 0.0)
         self.pattern.request(self._nominal_next(prim.step_length_m))
         self.residual_m = 0.0
-        self.plan = None
-        self.planner_times_s, self.planner_failures = [], 0
         self._landed = None        # measured sole (x, z) of the foot that touched down last
         self._in_dsp = False
         self._felt = True          # the foot planned down has felt the floor
@@ -140,7 +142,8 @@ class Walker:
         if pattern.advance(t, self._landed):
             self._landed = None
         ref = pattern.sample(t)
-        swing = 1 - ref.stance
+        gait = pattern.gait(t)
+        swing = 1 - gait.stance
         in_dsp = all(ref.balancing)
         touchdown = in_dsp and not self._in_dsp
         self._in_dsp = in_dsp
@@ -149,7 +152,7 @@ class Walker:
         if touchdown:
             self._landed = sim.foot_pose(swing)[:2]
             self._t_touchdown, self._felt = t, False
-            self._on_touchdown(ref)
+            self._on_touchdown(ref, gait)
         if in_dsp and not self._felt:
             # planned down: balance on it once it feels the floor; until then it reaches lower
             # (an unmodelled step down), landing shift kept, the other foot carrying the robot
@@ -166,24 +169,25 @@ class Walker:
                                            balancing, sim.stiffness)
         if not in_dsp:
             self._shift = self._landing_shift(ref)
-            s = min(1.0, ref.phase * pattern.current.duration_s / pattern.current.t_ssp_s)
+            s = min(1.0, gait.phase * pattern.current.duration_s / pattern.current.t_ssp_s)
             offset[swing, 0] = (3 * s ** 2 - 2 * s ** 3) * self._shift   # 0 at lift-off to the full shift
         wrenches = ref.wrenches if balancing == ref.balancing else np.where(
             np.array(balancing)[:, None], ref.wrenches, 0.0)
-        bref = Reference(ref.y, ref.dy, ref.ddy, wrenches, balancing, foot_offset=offset)
-        tau_m, out = self.inner.compute(bref, self._gains, ref.dtau, ref.ddtau)
-        return TickInfo(ref, tau_m, out.tau, out.W_bal, out.feasible, self._shift, touchdown)
+        bref = Reference(ref.y, ref.dy, ref.ddy, wrenches, balancing, dtau=ref.dtau, ddtau=ref.ddtau,
+                         foot_offset=offset)
+        tau_m, out = self.inner.compute(bref, self._gains)
+        return TickInfo(ref, gait, tau_m, out.tau, out.W_bal, out.feasible, self._shift, touchdown)
 
-    def reference_com(self, ref: WalkReference) -> tuple[np.ndarray, float]:
+    def reference_com(self, ref: Reference) -> tuple[np.ndarray, float]:
         """The reference's CoM [x, z] [m] and horizontal CoM velocity [m/s] (link model)."""
         c = pin.centerOfMass(self.inner.model, self._pin_data, ref.y, ref.dy)
         return c[[0, 2]], float(self._pin_data.vcom[0][0])
 
-    def _landing_shift(self, ref: WalkReference) -> float:
-        """Eq. (17) (off for ``none``) plus the residual, bounded by ``adjustment.max_m``."""
+    def _landing_shift(self, ref: Reference) -> float:
+        """Eq. (17) (when the planner adjusts landings) plus the residual, bounded by ``adjustment.max_m``."""
         a = self.config.adjustment
         shift = self.residual_m
-        if self.config.step_planner != "none":
+        if self.planner.adjusts_landing:
             c_d, v_d = self.reference_com(ref)
             shift += a.b0 * (self.sim.com()[0] - c_d[0]) + a.b1 * (self.sim.com_velocity()[0] - v_d)
         return float(np.clip(shift, -a.max_m, a.max_m))
@@ -193,34 +197,13 @@ class Walker:
         k_target = c.target_speed_mps * self.pattern.current.duration_s
         return float(np.clip(k_target, k_now - c.max_step_change_m, k_now + c.max_step_change_m))
 
-    def _on_touchdown(self, ref: WalkReference) -> None:
-        """The next step task: the nominal step for the target speed, corrected by the MPC of
-        eq. (15)-(16) for ``mpc``.
-
-        The point-mass MPC and the multi-body primitives disagree on the nominal gait (in
-        steady walking at 0.175 m/s the CoM is slowest at touchdown, which the point mass reads
-        as a need for shorter steps: ~0.115 m instead of the primitives' 0.14 m). So the MPC
-        is solved twice, from the measured state and from the reference's (CoM state and
-        footholds the pattern generator planned), and its difference is the correction:
-        k = k_nominal + k_MPC(measured) - k_MPC(reference). Without a disturbance the robot
-        walks its primitives; a disturbance moves the next foothold as the MPC says. If either
-        solve fails, the nominal step stands and the failure is counted."""
-        k_nominal = self._nominal_next(self.pattern.current_k)
-        if self.config.step_planner != "mpc":
-            self.pattern.request(k_nominal)
-            return
-        sim, target = self.sim, self.config.target_speed_mps
+    def _on_touchdown(self, ref: Reference, gait: GaitPhase) -> None:
+        """The next step task from the planner, given the measured and the planned touchdown."""
+        sim = self.sim
         com, vcom = sim.com(), sim.com_velocity()
-        measured = self.planner.plan(com[0], vcom[0], com[1] - self._landed[1], float(sim.foot_pose(ref.stance)[0]),
-                                     float(self._landed[0]), target, warm_start=self.plan)
         c_ref, v_ref = self.reference_com(ref)
         stance_ref = self.pattern.anchor_x_m
-        reference = self.planner.plan(c_ref[0], v_ref, c_ref[1] - self.pattern.anchor_z_m, stance_ref,
-                                      stance_ref + self.pattern.current_k, target, warm_start=self.plan)
-        self.planner_times_s.append(measured.solve_time_s + reference.solve_time_s)
-        self.plan = measured
-        if measured.success and reference.success:
-            k_nominal += measured.step_length_m - reference.step_length_m
-        else:
-            self.planner_failures += 1
-        self.pattern.request(k_nominal)
+        self.pattern.request(self.planner.next_step(Touchdown(
+            com[0], vcom[0], com[1] - self._landed[1], float(sim.foot_pose(gait.stance)[0]), float(self._landed[0]),
+            c_ref[0], v_ref, c_ref[1] - self.pattern.anchor_z_m, stance_ref, stance_ref + self.pattern.current_k,
+            self.config.target_speed_mps, self._nominal_next(self.pattern.current_k))))

@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from crunner_gym.io import write_text_atomic
-from crunner_gym.robot.params import JOINTS, SIDES, RobotParams
+from crunner_gym.robot.params import GRAVITY_M_S2, JOINTS, SIDES, RobotParams
 
 BASE_JOINTS = ("base_x", "base_z", "base_pitch")
 LINK_JOINTS = tuple(f"{j}_{s}" for s in SIDES for j in JOINTS)   # hip_r knee_r ankle_r hip_l ...
@@ -99,7 +99,7 @@ def build_mjcf(p: RobotParams, terrain_xml: str = "") -> str:
     motors = "".join(motor(r, a.motor_torque_max_Nm) for r in ROTOR_JOINTS)
     return f"""<mujoco model="crunner">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{sim.timestep_s:.6g}" integrator="{sim.integrator}" gravity="0 0 -9.81">
+  <option timestep="{sim.timestep_s:.6g}" integrator="{sim.integrator}" gravity="0 0 -{GRAVITY_M_S2}">
     <flag energy="enable"/>
   </option>
   <visual><quality shadowsize="0"/><global offwidth="1280" offheight="720"/></visual>

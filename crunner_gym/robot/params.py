@@ -16,6 +16,7 @@ from pathlib import Path
 
 from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
 
+GRAVITY_M_S2 = 9.81     # [m/s^2] the simulation's gravity (MJCF option), the models' g
 JOINTS = ("hip", "knee", "ankle")
 SIDES = ("r", "l")
 

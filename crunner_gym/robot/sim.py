@@ -38,9 +38,6 @@ def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
     return idx
 
 
-FALL_BASE_HEIGHT_M = 0.55   # [m] hip axis height below which the walking robot counts as fallen
-
-
 @dataclass
 class LimitCounts:
     """Control ticks at which an actuator limit was met (eq. (7), link torque)."""
@@ -241,9 +238,12 @@ class CRunnerSim:
         n, con = self.data.ncon, self.data.contact
         return n > 0 and bool(self._is_body_geom[con.geom1[:n]].any() or self._is_body_geom[con.geom2[:n]].any())
 
-    def fallen(self, base_height_min_m: float = FALL_BASE_HEIGHT_M) -> bool:
-        """A fall: a non-foot contact, or the base (hip axis) below ``base_height_min_m``."""
-        return self.non_foot_contact() or float(self.data.qpos[self.base_qpos[1]]) < base_height_min_m
+    def fallen(self, base_height_min_m: float) -> bool:
+        """A fall: a non-foot contact, the base (hip axis) below ``base_height_min_m`` [m]
+        (``configs/walking.yaml``'s ``fall``), or a non-finite state (the simulation diverged)."""
+        d = self.data
+        return (self.non_foot_contact() or not float(d.qpos[self.base_qpos[1]]) >= base_height_min_m
+                or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()))
 
     def motor_power(self) -> np.ndarray:
         """Motor mechanical power theta_dot * tau_m [W] per joint."""

@@ -1,13 +1,13 @@
 """Step length -> walking primitive, for any k in the library's range (paper sec. IV).
 
 The pattern generator and the step planner ask for continuous step lengths;
-a :class:`~learning.generators.Generator` (interp, gp or nn) predicts the
+a :class:`~crunner_gym.primitives.generators.Generator` (interp, gp or nn) predicts the
 primitive's free parameters, which the library's parameterization turns into
 a full, cyclic step. Step lengths are quantized to ``resolution_m`` for a
 small cache (a primitive tabulates itself once on a 1 ms grid), and clamped
 to the trained range: the clamp is reported in :attr:`clamped`.
 
-``generator`` may be a fitted :class:`~learning.generators.Generator` or a saved
+``generator`` may be a fitted :class:`~crunner_gym.primitives.generators.Generator` or a saved
 generator folder (e.g. the shipped ``learning/data/gp``); a saved one must match the
 library's parameterisation and, when it records one, the library's fingerprint
 (:mod:`learning.dataset`), else ValueError: a model trained on another library.
@@ -20,31 +20,30 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.dataset import PrimitiveDataset, choose_n_components
-from learning.generators import Generator, make_generator
+from crunner_gym.primitives.generators import Generator, InterpGenerator, choose_n_components
 
 
 class PrimitiveSource:
     def __init__(self, library, generator: Generator | str | Path | None = None, resolution_m: float = 1e-3,
                  cache_size: int = 64):
-        """``library``: an optimization.primitive.PrimitiveLibrary; ``generator`` (a Generator or
-        a saved generator folder) defaults to linear interpolation of the library's free parameters
-        between its branch breaks (:func:`optimization.library.find_breaks`)."""
+        """``library``: a :class:`~crunner_gym.primitives.library.PrimitiveLibrary`; ``generator``
+        (a Generator or a saved generator folder) defaults to linear interpolation of the library's
+        free parameters between its branch breaks (:func:`crunner_gym.primitives.library.find_breaks`)."""
         if not resolution_m > 0:
             raise ValueError(f"resolution_m must be > 0, got {resolution_m}")
         self.library = library
         if isinstance(generator, (str, Path)):
             generator = Generator.load(generator)
         if generator is None:
-            data = PrimitiveDataset.from_library(library)
-            generator = make_generator("interp", n_components=choose_n_components(data.x)).fit(
-                data.step_length_m, data.x, data.breaks_m)
+            x = library.data["x"]
+            generator = InterpGenerator(n_components=choose_n_components(x)).fit(library.step_lengths, x,
+                                                                                 library.breaks_m)
         n_params = generator.P_train.shape[1]
         if n_params != library.par.n_free:
             raise ValueError(f"{generator.kind} generator predicts {n_params} parameters, the library "
                              f"{library.path} has {library.par.n_free}")
         trained_on = generator.info.get("library_fingerprint")
-        fingerprint = PrimitiveDataset.from_library(library).fingerprint
+        fingerprint = library.fingerprint
         if trained_on is not None and trained_on != fingerprint:
             raise ValueError(f"{generator.kind} generator was trained on library {trained_on}, not on "
                              f"{library.path} ({fingerprint}); retrain it with `crunner learn`")
@@ -73,3 +72,20 @@ class PrimitiveSource:
         if len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
         return prim
+
+
+class LibraryEntries:
+    """The library's own entries, no generator: the entry nearest to the asked step length
+    (the primitives exactly as optimized, e.g. to replay a library as it is)."""
+
+    def __init__(self, library):
+        self.library = library
+        self.clamped = 0      # never: every request is answered by an entry
+        self._entries: dict[float, object] = {}
+
+    def __call__(self, k_m: float):
+        ks = self.library.step_lengths
+        k = float(ks[int(np.argmin(np.abs(ks - k_m)))])
+        if k not in self._entries:
+            self._entries[k] = self.library.primitive(k)
+        return self._entries[k]

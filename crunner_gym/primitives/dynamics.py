@@ -1,4 +1,4 @@
-"""Planar rigid-body dynamics of the C-Runner link side, eq. (1)-(2), for the OCP.
+"""Planar rigid-body dynamics of the C-Runner link side, eq. (1)-(2), for primitives and the OCP.
 
 The kinematic tree, masses, CoM levers and pitch inertias are read from the
 reduced Pinocchio model (:func:`crunner_gym.robot.pinocchio_model.build_link_model`),
@@ -6,11 +6,12 @@ in which the rotor bodies are already locked into their parent links, so the
 numbers agree exactly with Pinocchio and MuJoCo. y = [x, z, pitch, q(6)]
 (eq. (1)), q in ``LINK_JOINTS`` order; all hinges about +y.
 
-The formulas are written once, on :class:`~optimization.jet.Jet` values, and
+The formulas are written once, on :class:`~crunner_gym.primitives.jet.Jet` values, and
 serve three uses: NumPy evaluation of a primitive (coefficients are arrays over
 sample times), the OCP (coefficients are casadi SX), and the named
-``casadi.Function`` objects of :func:`casadi_functions` (forward kinematics of
-the soles, CoM, Jacobians, inverse dynamics O(y, dy, ddy) = M ddy + C dy + g).
+``casadi.Function`` objects of :func:`optimization.casadi_model.casadi_functions`
+(forward kinematics of the soles, CoM, Jacobians, inverse dynamics
+O(y, dy, ddy) = M ddy + C dy + g).
 
 Inverse dynamics by virtual work: with body CoM c_i, pitch phi_i, mass m_i and
 pitch inertia I_i, the generalised force of dof k is
@@ -30,7 +31,7 @@ import pinocchio as pin
 from crunner_gym.robot.mjcf import LINK_JOINTS, SOLE_SITES
 from crunner_gym.robot.params import RobotParams
 from crunner_gym.robot.pinocchio_model import build_link_model, frame_id
-from optimization.jet import Jet, arctan2
+from crunner_gym.primitives.jet import Jet, arctan2
 
 NDOF = 9
 
@@ -226,29 +227,5 @@ def leg_ik(m: PlanarModel, side: int, hip: tuple, pitch: Jet, ankle: tuple, foot
     return [a_thigh - pitch, knee, foot_angle - (a_thigh + knee)]
 
 
-def _jets(v, order: int = 0) -> list[Jet]:
+def constant_jets(v, order: int = 0) -> list[Jet]:
     return [Jet([v[i]] + [0.0] * order) for i in range(v.shape[0])]
-
-
-def casadi_functions(m: PlanarModel) -> dict:
-    """Named casadi.Functions (SX) of the planar model:
-
-    ``sole_r``, ``sole_l``: y -> [x, z, pitch] of the sole point; ``jac_sole_r``, ``jac_sole_l``:
-    y -> 3x9 Jacobian [v_x, v_z, omega_y]; ``com``: y -> [x, z];
-    ``inverse_dynamics``: (y, dy, ddy) -> O = M ddy + C dy + g (eq. (2));
-    ``mass_matrix``: y -> M."""
-    import casadi as ca
-
-    y, dy, ddy = (ca.SX.sym(n, NDOF) for n in ("y", "dy", "ddy"))
-    yj = [Jet([y[i], dy[i], 0.5 * ddy[i]]) for i in range(NDOF)]
-    kin0 = kinematics(m, _jets(y))
-    out = {}
-    for side, name in enumerate(SOLE_SITES):
-        pose = ca.vertcat(*[p.c[0] for p in sole_pose(m, kin0, side)])
-        out[name] = ca.Function(name, [y], [pose], ["y"], ["pose"])
-        out[f"jac_{name}"] = ca.Function(f"jac_{name}", [y], [ca.jacobian(pose, y)], ["y"], ["J"])
-    out["com"] = ca.Function("com", [y], [ca.vertcat(*[c.c[0] for c in com(m, kin0)])], ["y"], ["com"])
-    O = ca.vertcat(*[o.c[0] for o in inverse_dynamics(m, kinematics(m, yj))])
-    out["inverse_dynamics"] = ca.Function("inverse_dynamics", [y, dy, ddy], [O], ["y", "dy", "ddy"], ["O"])
-    out["mass_matrix"] = ca.Function("mass_matrix", [y], [ca.jacobian(O, ddy)], ["y"], ["M"])
-    return out

@@ -45,7 +45,7 @@ approximation of eq. (15)-(16) is made by this choice.
 
 Use::
 
-    planner = StepPlanner(load_planner_config(), robot.total_mass_kg, robot.foot)
+    planner = FootstepMpc(load_planner_config(), robot.total_mass_kg, robot.foot)
     plan = planner.plan(com_x_m, com_vx_mps, com_z_m, stance_x_m, touchdown_x_m,
                         target_speed_mps, warm_start=previous_plan)
     plan.success, plan.step_length_m, plan.footholds_m, plan.com_x(t)
@@ -62,10 +62,9 @@ import numpy as np
 
 from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
 from crunner_gym.control.contact import ContactMargins
-from crunner_gym.robot.params import Foot
-from optimization.splines import UniformBSpline
+from crunner_gym.robot.params import GRAVITY_M_S2, Foot
+from crunner_gym.primitives.splines import UniformBSpline
 
-GRAVITY_M_S2 = 9.81
 DEFAULT_PLANNER_YAML = CONFIG_DIR / "planner.yaml"
 _INF = 1e30                 # DAQP's "no bound"
 _DAQP_OPTIMAL = 1
@@ -117,7 +116,7 @@ def load_planner_config(path: str | Path = DEFAULT_PLANNER_YAML) -> PlannerConfi
 
 @dataclass(frozen=True)
 class StepPlan:
-    """Result of :meth:`StepPlanner.plan`. Positions are absolute x [m] on the floor."""
+    """Result of :meth:`FootstepMpc.plan`. Positions are absolute x [m] on the floor."""
 
     success: bool                 # False: the fallback (nominal step, no CoM trajectory)
     step_length_m: float          # the next step task k = p_2 - p_1
@@ -136,7 +135,7 @@ class StepPlan:
         return self.spline.basis(t, nu) @ self.com_ctrl_m
 
 
-class StepPlanner:
+class FootstepMpc:
     """The QP form of eq. (15)-(16) for a fixed timing; :meth:`plan` at each touchdown."""
 
     def __init__(self, config: PlannerConfig, mass_kg: float, foot: Foot):

@@ -9,8 +9,10 @@ eq. (10).
 
 The coefficients may be floats, NumPy arrays (one entry per sample time: a
 whole trajectory at once) or casadi SX scalars (the same code then builds the
-OCP's expressions); elementary functions of the leading coefficient go through
-:func:`_elementary` (NumPy, or casadi for casadi values).
+OCP's expressions, :mod:`optimization.ocp`); elementary functions of the leading
+coefficient are NumPy's ufuncs, which casadi values answer with casadi's own
+functions (``optimization`` selects casadi's NumPy mode for that, so this
+runtime module never imports casadi).
 """
 
 from __future__ import annotations
@@ -146,16 +148,10 @@ def _integrate(f0: Any, u: Jet, g: Jet) -> Jet:
     return Jet(f)
 
 
-_CASADI_NAMES = {"sqrt": "sqrt", "sin": "sin", "cos": "cos", "arccos": "acos", "arctan2": "atan2"}
-
-
 def _elementary(name: str, *args: Any) -> Any:
-    """An elementary function of Taylor coefficients: NumPy for numbers and arrays,
-    casadi's own for casadi values (casadi is imported only then)."""
-    if all(isinstance(a, (int, float, np.ndarray, np.generic)) for a in args):
-        return getattr(np, name)(*args)
-    import casadi
-    return getattr(casadi, _CASADI_NAMES[name])(*args)
+    """An elementary function of Taylor coefficients: NumPy's ufunc (casadi values dispatch
+    to casadi's own function through NumPy's protocol)."""
+    return getattr(np, name)(*args)
 
 
 def sum_(terms) -> Any:

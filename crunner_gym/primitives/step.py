@@ -4,7 +4,7 @@ A step of duration T = t_ssp + t_dsp starts at lift-off of the rear (left)
 foot and ends at lift-off of the right foot. Frame: the stance (right) sole
 point below the ankle is the origin, flat, for the whole step (eq. (8)).
 
-Parameterisation (all clamped uniform B-splines, :mod:`optimization.splines`):
+Parameterisation (all clamped uniform B-splines, :mod:`crunner_gym.primitives.splines`):
 
 * base b(t) = [x, z, pitch] of the trunk (hip axis) on [0, T], degree d;
 * swing-foot sole pose s(t) = [x, z, pitch] on [0, T], degree d;
@@ -43,11 +43,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from crunner_gym.robot.params import RobotParams
-from optimization.dynamics import (NDOF, PlanarModel, foot_point, inverse_dynamics, jacobian_columns,
+from crunner_gym.primitives.dynamics import (NDOF, PlanarModel, foot_point, inverse_dynamics, jacobian_columns,
                                    jacobian_transpose_times,
                                    jacobian_times, kinematics, leg_ik, rotate, sole_pose)
-from optimization.jet import Jet
-from optimization.splines import UniformBSpline
+from crunner_gym.primitives.jet import Jet
+from crunner_gym.primitives.splines import UniformBSpline
 
 RIGHT, LEFT = 0, 1
 

@@ -1,4 +1,4 @@
-"""Horizontal pushes on the base, applied through MuJoCo's ``xfrc_applied``.
+"""Horizontal pushes on the trunk, applied through MuJoCo's ``xfrc_applied``.
 
 A push is a constant horizontal force on the trunk's centre of mass for a
 duration, starting at a given time or at a given gait phase of a given step.
@@ -67,11 +67,16 @@ class RandomPushes:
 
 
 class PushSchedule:
-    """The pushes of one episode; writes the current force into ``xfrc_applied``."""
+    """The pushes of one episode on one body, through ``xfrc_applied``.
+
+    It adds its own force to what is there and takes back only what it added, so a force
+    that someone else writes into ``data.xfrc_applied`` (a user of the env, a wrapper) acts
+    as they wrote it."""
 
     def __init__(self, body_id: int, pushes: list[Push] | tuple[Push, ...] = ()):
         self.body_id = body_id
         self.pushes = sorted(pushes, key=lambda p: p.start_s)
+        self._applied_N = 0.0     # the force this schedule has in xfrc_applied now
 
     def add(self, push: Push) -> None:
         self.pushes = sorted([*self.pushes, push], key=lambda p: p.start_s)
@@ -80,8 +85,10 @@ class PushSchedule:
         return float(sum(p.force_at(t_s) for p in self.pushes))
 
     def apply(self, data, t_s: float) -> float:
-        """Set the trunk's external force for time ``t_s``; returns it [N]."""
+        """Make this schedule's share of the body's horizontal force the push at ``t_s`` [s];
+        returns it [N]."""
         f = self.force_at(t_s)
-        data.xfrc_applied[self.body_id, :] = 0.0
-        data.xfrc_applied[self.body_id, 0] = f
+        if f != self._applied_N:
+            data.xfrc_applied[self.body_id, 0] += f - self._applied_N
+            self._applied_N = f
         return f

@@ -1,0 +1,129 @@
+"""The one closed loop: a controller and the simulated robot, run tick by tick.
+
+Per tick (1 kHz): the scheduled pushes act on the trunk (:mod:`crunner_gym.pushes`), the
+controller computes the motor torques (the walker of a
+:class:`~crunner_gym.system.WalkingSystem`, :meth:`~crunner_gym.gait.walker.Walker.tick`,
+or any object with ``reset()`` and ``tick()`` giving ``tau_m`` and ``qp_feasible``), the
+plant steps, the fall criterion of ``configs/walking.yaml`` (``fall``) is checked, and the
+observers see the tick. The Gymnasium envs and every command (walk, see-saw,
+rigid-compare, stand, push-eval, ...) run through it.
+
+:class:`Recorder` is an observer that keeps named channels per tick (:data:`CHANNELS`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Iterable, Protocol, Sequence
+
+import numpy as np
+
+from crunner_gym.gait.walker import Fall, TickInfo
+from crunner_gym.metrics import EnergyMeter
+from crunner_gym.pushes import Push, PushSchedule
+from crunner_gym.robot.sim import CRunnerSim
+from crunner_gym.system import WalkingSystem
+
+Observer = Callable[[Any], None]
+
+
+class Controller(Protocol):
+    """What the loop drives: ``reset()`` puts the robot in its start state, ``tick()`` returns
+    an object with the motor torque command ``tau_m`` (6,) [N m] and ``qp_feasible``."""
+
+    def reset(self) -> None: ...
+
+    def tick(self) -> Any: ...
+
+
+class Rollout:
+    """Pushes, controller, plant and fall check; :meth:`run` ticks until a stop."""
+
+    def __init__(self, sim: CRunnerSim, controller: Controller, fall: Fall):
+        self.sim, self.controller, self.fall = sim, controller, fall
+        self.pushes = PushSchedule(sim.trunk_body)
+        self.fell = False
+        self.effort_Nm2s = 0.0      # int tau_m' tau_m dt since the reset (eq. (5)) [N^2 m^2 s]
+        self.qp_infeasible_ticks = 0
+
+    @classmethod
+    def of(cls, system: WalkingSystem) -> "Rollout":
+        """The loop of a walking system (its walker, its fall criterion)."""
+        return cls(system.sim, system.walker, system.walking.fall)
+
+    def reset(self, pushes: Iterable[Push] = ()) -> None:
+        """The controller's start state, with ``pushes`` scheduled."""
+        self.controller.reset()
+        self.pushes = PushSchedule(self.sim.trunk_body, list(pushes))
+        self.fell = False
+        self.effort_Nm2s = 0.0
+        self.qp_infeasible_ticks = 0
+
+    def tick(self) -> Any:
+        """One control tick; sets :attr:`fell`; returns the controller's tick info."""
+        sim = self.sim
+        self.pushes.apply(sim.data, sim.time)
+        info = self.controller.tick()
+        sim.step(info.tau_m)
+        self.effort_Nm2s += float(info.tau_m @ info.tau_m) * sim.model.opt.timestep
+        self.qp_infeasible_ticks += int(not info.qp_feasible)
+        self.fell = sim.fallen(self.fall.base_height_min_m)
+        return info
+
+    def run(self, max_ticks: int | None = None, until_s: float | None = None,
+            stop: Callable[[], bool] | None = None, observers: Sequence[Observer] = ()) -> int:
+        """Tick until a fall, ``max_ticks`` ticks, the simulated time ``until_s`` [s], or
+        ``stop()``; after each tick that did not fall the observers see it, then ``stop()`` is
+        asked. Returns the ticks run."""
+        sim, n = self.sim, 0
+        while (max_ticks is None or n < max_ticks) and (until_s is None or sim.time < until_s):
+            info = self.tick()
+            n += 1
+            if self.fell:
+                break
+            for observe in observers:
+                observe(info)
+            if stop is not None and stop():
+                break
+        return n
+
+
+def _powers(system: WalkingSystem, meter: EnergyMeter, info: TickInfo) -> tuple[float, float, float]:
+    sim = system.sim
+    return meter.powers(sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied)
+
+
+# channel name -> what it records per tick (units in the name)
+CHANNELS: dict[str, Callable[[WalkingSystem, EnergyMeter, TickInfo], object]] = {
+    "t_s": lambda s, m, i: s.sim.time,
+    "y_ref": lambda s, m, i: i.reference.y,                 # planned [x, z, pitch, q] [m, rad]
+    "y": lambda s, m, i: s.sim.y(),                         # measured
+    "tau_Nm": lambda s, m, i: s.sim.spring_torque(),        # link torque K (theta - q)
+    "tau_m_Nm": lambda s, m, i: s.sim.motor_torque_applied.copy(),
+    "com_m": lambda s, m, i: s.sim.com(),                   # [x, z]
+    "com_ref_m": lambda s, m, i: s.walker.reference_com(i.reference)[0],
+    "feet_x_m": lambda s, m, i: [s.sim.foot_pose(0)[0], s.sim.foot_pose(1)[0]],   # right, left soles
+    "power_W": lambda s, m, i: _powers(s, m, i),            # link, mechanical, electric (crunner_gym.metrics)
+}
+
+
+class Recorder:
+    """An observer recording named channels (:data:`CHANNELS`) every tick."""
+
+    def __init__(self, system: WalkingSystem, channels: Sequence[str] = tuple(CHANNELS)):
+        unknown = sorted(set(channels) - set(CHANNELS))
+        if unknown:
+            raise ValueError(f"unknown channels {unknown}; choose from {sorted(CHANNELS)}")
+        self.system, self.channels = system, tuple(channels)
+        self._meter = EnergyMeter(system.sim.params.electrical)
+        self._rows: dict[str, list] = {c: [] for c in self.channels}
+
+    def __call__(self, info: TickInfo) -> None:
+        for c in self.channels:
+            self._rows[c].append(CHANNELS[c](self.system, self._meter, info))
+
+    def __len__(self) -> int:
+        return len(self._rows[self.channels[0]]) if self.channels else 0
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Channel name -> array (ticks, ...)."""
+        return {c: np.asarray(v, dtype=float) for c, v in self._rows.items()}

@@ -1,0 +1,77 @@
+"""The walking system, built from configuration in one place (paper Fig. 2).
+
+:class:`WalkingSystem` holds the simulated robot, the primitive source (library entries
+through a generator: interpolation by default, or a learned one), the step planner, the
+controller configuration and the :class:`~crunner_gym.gait.walker.Walker` that ties them
+together. Every configuration comes from ``configs/*.yaml`` unless given; a given one is
+either a whole config object or a nested mapping of the fields to change
+(:func:`crunner_gym.config.with_overrides`). The simulated robot must be the one the
+library's primitives were optimized for (:meth:`PrimitiveLibrary.check_robot`); a
+randomized variant of it is made by :meth:`WalkingSystem.rebuild`.
+
+Run it with :class:`crunner_gym.rollout.Rollout`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from crunner_gym.config import with_overrides
+from crunner_gym.control.params import ControllerConfig, load_controller
+from crunner_gym.gait.walker import Walker, WalkingConfig, load_walking
+from crunner_gym.planning.mpc import PlannerConfig, load_planner_config
+from crunner_gym.planning.planners import StepPlanner, make_planner
+from crunner_gym.primitives.generators import Generator
+from crunner_gym.primitives.library import PrimitiveLibrary
+from crunner_gym.primitives.protocol import PrimitiveFor
+from crunner_gym.primitives.source import PrimitiveSource
+from crunner_gym.robot.params import RobotParams, load_robot
+from crunner_gym.robot.sim import CRunnerSim
+from crunner_gym.terrain import Seesaw
+
+
+class WalkingSystem:
+    """Robot, primitives, planner and controller of one walking robot."""
+
+    def __init__(self, walking: WalkingConfig | dict | None = None, controller: ControllerConfig | dict | None = None,
+                 planner: PlannerConfig | dict | None = None, robot: RobotParams | None = None,
+                 library: PrimitiveLibrary | str | Path | None = None, generator: Generator | str | Path | None = None,
+                 terrain: Seesaw | None = None, source: PrimitiveFor | None = None):
+        """``walking``, ``controller``, ``planner``: configurations (objects, or mappings of the
+        fields to change in ``configs/walking.yaml``, ``controller.yaml``, ``planner.yaml``);
+        ``robot``: the simulated robot (default ``configs/robot.yaml``), checked against the
+        library's; ``library``: a library or its file (default the shipped one); ``generator``:
+        a learned generator or its folder (default: interpolation between the library's
+        entries); ``source``: any step length -> primitive callable instead of library and
+        generator (e.g. a test's stand-in); ``terrain``: unmodelled terrain (the see-saw)."""
+        self.walking = with_overrides(load_walking(), walking, "walking")
+        self.controller = with_overrides(load_controller(), controller, "controller")
+        self.planner_config = with_overrides(load_planner_config(), planner, "planner")
+        if source is not None and (library is not None or generator is not None):
+            raise ValueError("give either a primitive source or a library/generator, not both")
+        self.library = None
+        if source is None:
+            self.library = library if isinstance(library, PrimitiveLibrary) else (
+                PrimitiveLibrary() if library is None else PrimitiveLibrary(library))
+            source = PrimitiveSource(self.library, generator)
+        self.source = source
+        self.terrain = terrain
+        self.nominal_robot = robot if robot is not None else load_robot()
+        if self.library is not None:
+            self.library.check_robot(self.nominal_robot)
+        self.rebuild(self.nominal_robot)
+
+    def rebuild(self, robot: RobotParams) -> None:
+        """(Re)build the plant and everything derived from it (controller model, gains, planner,
+        walker) for ``robot``, e.g. a randomized variant of the nominal one; the primitives stay."""
+        self.sim = CRunnerSim(robot, self.terrain.xml() if self.terrain is not None else "")
+        self.planner: StepPlanner = make_planner(self.walking.step_planner, self.planner_config,
+                                                 self.sim.total_mass_kg, robot.foot)
+        self.walker = Walker(self.sim, self.source, self.walking, self.controller, self.planner)
+
+    def describe(self) -> dict[str, Any]:
+        """The settings a result depends on, for reports."""
+        return {"target_speed_mps": self.walking.target_speed_mps, "step_planner": self.walking.step_planner,
+                "library": str(self.library.path) if self.library is not None else None,
+                "generator": getattr(getattr(self.source, "generator", None), "kind", None)}
