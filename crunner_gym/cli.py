@@ -5,6 +5,11 @@ Each subcommand lives in a module exposing ``add_arguments(parser)`` and
 the command prints exactly one JSON object (the dict), otherwise a readable
 summary. Command modules keep heavy imports (torch, casadi) inside ``run``,
 so building the parser stays cheap.
+
+Exit status: 0; 1 when the result says ``"success": false`` (e.g. ``walk`` fell or did not
+reach its distance: the JSON is printed all the same); 2 for bad input (a
+:class:`~crunner_gym.errors.InputError`: a missing or corrupt file, an invalid
+configuration), printed as one line on stderr.
 """
 
 from __future__ import annotations
@@ -15,6 +20,8 @@ import json
 import sys
 
 import numpy as np
+
+from crunner_gym.errors import InputError
 
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -55,7 +62,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="crunner", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (module, help_) in COMMANDS.items():
-        p = sub.add_parser(name, help=help_, description=help_)
+        p = sub.add_parser(name, help=help_, description=help_,
+                           formatter_class=argparse.ArgumentDefaultsHelpFormatter)
         p.add_argument("--json", action="store_true", help="print one JSON object with the figures")
         p.set_defaults(_module=module)
         if name == command:
@@ -67,13 +75,17 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     command = next((a for a in argv if a in COMMANDS), None)
     args = build_parser(command).parse_args(argv)
-    result = _jsonable(importlib.import_module(args._module).run(args))
+    try:
+        result = _jsonable(importlib.import_module(args._module).run(args))
+    except InputError as exc:
+        print(f"crunner {args.command}: error: {exc}", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(result))
     else:
         for key, value in result.items():
             print(f"{key}: {value}")
-    return 0
+    return 0 if result.get("success", True) else 1
 
 
 if __name__ == "__main__":

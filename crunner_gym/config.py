@@ -16,6 +16,8 @@ from typing import Any, TypeVar
 
 import yaml
 
+from crunner_gym.errors import InputError
+
 # the folder holding crunner_gym/, configs/, optimization/ and learning/ (the repository, or
 # site-packages for a wheel): the shipped configuration and data are found from it
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
@@ -24,7 +26,7 @@ CONFIG_DIR = PACKAGE_ROOT / "configs"
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A configuration file or mapping is invalid; the message names the key."""
 
 

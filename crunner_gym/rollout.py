@@ -8,7 +8,8 @@ plant steps, the fall criterion of ``configs/walking.yaml`` (``fall``) is checke
 observers see the tick. The Gymnasium envs and every command (walk, see-saw,
 rigid-compare, stand, push-eval, ...) run through it.
 
-:class:`Recorder` is an observer that keeps named channels per tick (:data:`CHANNELS`).
+:class:`Recorder` is an observer that keeps named channels per tick (:data:`CHANNELS`);
+:class:`Progress` one that shows the simulated time on a progress bar.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 from typing import Any, Callable, Iterable, Protocol, Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from crunner_gym.gait.walker import Fall, TickInfo
 from crunner_gym.metrics import EnergyMeter
@@ -127,3 +129,22 @@ class Recorder:
     def arrays(self) -> dict[str, np.ndarray]:
         """Channel name -> array (ticks, ...)."""
         return {c: np.asarray(v, dtype=float) for c, v in self._rows.items()}
+
+
+class Progress:
+    """An observer showing simulated time against a total on a progress bar (stderr)."""
+
+    def __init__(self, sim: CRunnerSim, total_s: float, desc: str, every_s: float = 0.1):
+        self.sim, self.every_s = sim, every_s
+        self.bar = tqdm(total=round(total_s, 1), desc=desc, unit="sim s", leave=False,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+        self._shown = 0.0
+
+    def __call__(self, info) -> None:
+        t = self.sim.time
+        if t - self._shown >= self.every_s:
+            self.bar.update(t - self._shown)
+            self._shown = t
+
+    def close(self) -> None:
+        self.bar.close()

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from crunner_gym.errors import InputError
 from crunner_gym.io import atomic_write
 from learning.dataset import PrimitiveDataset
 from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
@@ -48,7 +49,7 @@ HELDOUT_ARRAYS = ("step_length_m", "x", "cost", "max_violation", "backoff", "sol
 UNLOADED_FRACTION = 0.01   # contact rows: the normal force is floored at 1 % of the weight
 
 
-class StaleHeldOutError(ValueError):
+class StaleHeldOutError(InputError):
     """The held-out cache is missing, unreadable or belongs to another library."""
 
 

@@ -4,7 +4,7 @@ import copy
 
 import pytest
 
-from crunner_gym.config import ConfigError, from_mapping, load_yaml
+from crunner_gym.config import ConfigError, from_mapping, load_yaml, with_overrides
 from crunner_gym.robot.params import DEFAULT_ROBOT_YAML, RobotParams, load_robot
 
 
@@ -28,7 +28,8 @@ def test_default_loads():
 
 @pytest.mark.parametrize("path,value,message", [
     (("trunk", "mass_kg"), -1.0, "robot.trunk.mass_kg: must be > 0"),
-    (("actuators", "stiffness_Nm_per_rad", "knee"), -560.0, "robot.actuators.stiffness_Nm_per_rad.knee: must be > 0"),
+    (("actuators", "stiffness_Nm_per_rad", "knee"), -560.0, "robot.actuators.stiffness_Nm_per_rad.knee: must be >= 0"),
+    (("actuators", "stiffness_Nm_per_rad", "knee"), 0.0, "robot.actuators: stiffness_Nm_per_rad.knee must be > 0"),
     (("thigh", "inertia_kgm2"), 0.0, "robot.thigh.inertia_kgm2: must be > 0"),
     (("actuators", "damper_Nms_per_rad", "hip"), -1.0, "robot.actuators.damper_Nms_per_rad.hip: must be >= 0"),
     (("shank", "length_m"), "long", "robot.shank.length_m: expected a number"),
@@ -63,3 +64,35 @@ def test_bad_yaml(tmp_path):
     f.write_text("trunk: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_robot(f)
+
+
+def test_overrides_are_validated_like_a_file():
+    from crunner_gym.gait.walker import load_walking
+
+    cfg = load_walking()
+    changed = with_overrides(cfg, {"adjustment": {"max_m": 0.2}, "target_speed_mps": 0.31}, "walking")
+    assert changed.adjustment.max_m == 0.2 and changed.target_speed_mps == 0.31
+    assert changed.adjustment.b0 == cfg.adjustment.b0 and changed.reach == cfg.reach
+    assert with_overrides(cfg, None, "walking") is cfg and with_overrides(cfg, changed, "walking") is changed
+    with pytest.raises(ConfigError, match="walking.adjustment: unknown key"):
+        with_overrides(cfg, {"adjustment": {"max": 0.2}}, "walking")
+    with pytest.raises(ConfigError, match="walking.target_speed_mps: expected a number"):
+        with_overrides(cfg, {"target_speed_mps": "fast"}, "walking")
+    with pytest.raises(ConfigError, match="walking.step_planner: must be one of"):
+        with_overrides(cfg, {"step_planner": "mcp"}, "walking")
+    with pytest.raises(ConfigError, match="walking: expected a mapping"):
+        with_overrides(cfg, ["target_speed_mps"], "walking")
+
+
+def test_a_robot_other_than_the_librarys_is_named(library):
+    import dataclasses
+
+    from crunner_gym.primitives.library import RobotMismatchError
+    from crunner_gym.system import WalkingSystem
+
+    p = library.robot_params
+    heavy = dataclasses.replace(p, trunk=dataclasses.replace(p.trunk, mass_kg=10 * p.trunk.mass_kg))
+    with pytest.raises(RobotMismatchError, match=r"robot\.trunk\.mass_kg") as err:
+        WalkingSystem(robot=heavy)
+    assert "foot" not in str(err.value)
+    library.check_robot(p)        # its own robot passes

@@ -1,9 +1,19 @@
 """Learned generators on a smooth synthetic family of parameter vectors."""
 
+import json
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from crunner_gym.primitives.generators import CorruptModelError, Generator, OutOfRangeError, make_generator
+from crunner_gym.primitives.generators import (FORMAT_VERSION, CorruptModelError, Generator, GpGenerator,
+                                               NnGenerator, OutOfRangeError)
+from learning.generators import make_generator
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "learning" / "data"
 
 
 def _family(k):
@@ -86,3 +96,109 @@ def test_find_breaks_finds_the_jump_and_nothing_in_a_smooth_family():
     k = np.linspace(0.0, 0.4, 17)
     np.testing.assert_allclose(find_breaks(k, _two_branches(k)), [0.2125])
     assert find_breaks(k, _family(k)).size == 0
+
+
+@pytest.mark.parametrize("kind,kwargs", [("gp", {"nu": 0.5}), ("gp", {"nu": 1.5}), ("gp", {"nu": 2.5}),
+                                         ("nn", {"hidden": 32, "epochs": 200})])
+def test_numpy_prediction_equals_sklearn_and_torch(tmp_path, kind, kwargs):
+    """The runtime's NumPy GP / network reproduce scikit-learn's / torch's own predict, per piece
+    and between them, and a reloaded model (NumPy arrays only, no weights.pt) predicts the same."""
+    k_train = np.linspace(0.0, 0.4, 17)
+    gen = make_generator(kind, n_components=5, **kwargs).fit(k_train, _two_branches(k_train), breaks_m=[0.2125])
+    k = np.linspace(0.0, 0.4, 200)
+    reference = gen.predict_fitted(k)            # through GaussianProcessRegressor.predict / the torch net
+    np.testing.assert_allclose(gen.predict(k), reference, rtol=0, atol=1e-10)
+    folder = gen.save(tmp_path / kind)
+    assert sorted(f.name for f in folder.iterdir()) == ["arrays.npz", "meta.json"]
+    assert json.loads((folder / "meta.json").read_text())["format_version"] == FORMAT_VERSION
+    loaded = Generator.load(folder)
+    assert type(loaded) is {"gp": GpGenerator, "nn": NnGenerator}[kind]
+    np.testing.assert_array_equal(loaded.predict(k), gen.predict(k))
+    np.testing.assert_allclose(loaded.predict(k), reference, rtol=0, atol=1e-10)
+    with pytest.raises(NotImplementedError, match="learning.generators"):   # the runtime class only predicts
+        loaded.fit(k_train, _family(k_train))
+
+
+@pytest.fixture(scope="module")
+def saved_gp(tmp_path_factory):
+    return make_generator("gp", n_components=5).fit(K_TRAIN, _family(K_TRAIN)).save(tmp_path_factory.mktemp("gp"))
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    dst.mkdir()
+    for f in src.iterdir():
+        (dst / f.name).write_bytes(f.read_bytes())
+    return dst
+
+
+@pytest.mark.parametrize("keep", [0, 0.01, 0.5, 0.99])
+def test_truncated_arrays_raise_corrupt_model_error_naming_the_file(tmp_path, saved_gp, keep):
+    folder = _copy(saved_gp, tmp_path / "g")
+    data = (folder / "arrays.npz").read_bytes()
+    (folder / "arrays.npz").write_bytes(data[:int(keep * len(data))])
+    with pytest.raises(CorruptModelError, match="cannot read generator") as err:
+        Generator.load(folder)
+    assert str(folder / "arrays.npz") in str(err.value)
+
+
+@pytest.mark.parametrize("edit", [
+    lambda m: [m],                                         # a JSON list
+    lambda m: "gp",                                        # a string
+    lambda m: None,
+    lambda m: {k: v for k, v in m.items() if k != "n_params"},
+    lambda m: {k: v for k, v in m.items() if k != "nu"},
+    lambda m: {**m, "n_components": "five"},
+    lambda m: {**m, "n_params": 41},
+    lambda m: {**m, "nu": 3.0},
+    lambda m: {**m, "info": [1, 2]},
+    lambda m: {**m, "kind": ["gp"]},
+    lambda m: {**m, "format_version": 3},
+])
+def test_malformed_meta_raises_corrupt_model_error_naming_the_folder(tmp_path, saved_gp, edit):
+    folder = _copy(saved_gp, tmp_path / "g")
+    meta = json.loads((folder / "meta.json").read_text())
+    (folder / "meta.json").write_text(json.dumps(edit(meta)))
+    with pytest.raises(CorruptModelError) as err:
+        Generator.load(folder)
+    assert str(folder) in str(err.value)
+
+
+@pytest.mark.parametrize("edit", [
+    lambda a: {k: v for k, v in a.items() if k != "gp_alpha_0"},
+    lambda a: {**a, "gp_alpha_0": a["gp_alpha_0"][:-1]},
+    lambda a: {**a, "gp_k_train_0": a["gp_k_train_0"] + 1.0},
+    lambda a: {**a, "pca_basis": a["pca_basis"][:, :-1]},
+    lambda a: {**a, "k_train": a["k_train"][::-1]},
+    lambda a: {**a, "gp_y_std_0": np.array(["x"] * len(a["gp_y_std_0"]))},
+    lambda a: {**a, "gp_length_scale_0": np.float64(np.nan)},
+])
+def test_inconsistent_arrays_raise_corrupt_model_error_naming_the_file(tmp_path, saved_gp, edit):
+    folder = _copy(saved_gp, tmp_path / "g")
+    with np.load(folder / "arrays.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    np.savez(folder / "arrays.npz", **edit(arrays))
+    with pytest.raises(CorruptModelError) as err:
+        Generator.load(folder)
+    assert str(folder / "arrays.npz") in str(err.value)
+
+
+def test_shipped_models_load_and_predict_without_sklearn_or_torch():
+    """The runtime module and the shipped gp/nn folders: any import of sklearn or torch fails."""
+    code = f"""
+import sys
+sys.modules["sklearn"] = None
+sys.modules["torch"] = None
+import numpy as np
+from crunner_gym.primitives.generators import Generator
+for kind in ("gp", "nn"):
+    gen = Generator.load({str(SHIPPED)!r} + "/" + kind)
+    lo, hi = gen.k_range
+    P = gen.predict(np.linspace(lo, hi, 50))
+    assert P.shape == (50, gen.P_train.shape[1]) and np.all(np.isfinite(P)), kind
+    assert gen.predict(0.5 * (lo + hi)).shape == (gen.P_train.shape[1],)
+assert sys.modules["sklearn"] is None and sys.modules["torch"] is None
+print("ok")
+"""
+    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().endswith("ok")

@@ -23,8 +23,8 @@ OFF_GRID_M = np.array([0.0125, 0.175, 0.4375])
 
 
 @pytest.fixture(scope="module")
-def lib():
-    return PrimitiveLibrary()
+def lib(library):
+    return library
 
 
 @pytest.fixture(scope="module")
@@ -106,6 +106,10 @@ def test_evaluate_on_the_cached_heldout_set_prints_the_contract(lib, capsys):
                             r["max_violation_pct"]]).all()
         assert r["size_bytes"] > 0 and r["predict_ms"] > 0
     np.testing.assert_allclose(res["heldout_step_length_m"], heldout["step_length_m"])
+    # the README's claim, the [learning] acceptance: on the >= 20 re-optimized held-out steps the GP's
+    # worst cost increase is <= 2 % and its worst constraint violation <= 5 % of a limit
+    assert len(heldout["step_length_m"]) >= 20
+    assert res["gp"]["cost_increase_pct"] <= 2.0 and res["gp"]["max_violation_pct"] <= 5.0
 
 
 @pytest.mark.slow
@@ -113,7 +117,7 @@ def test_leave_one_out_of_the_library_by_interpolation(lib):
     """Model selection without a held-out set: the interior entries, each predicted by linear
     interpolation (between the library's breaks) from the others."""
     from learning.evaluation import leave_one_out
-    from crunner_gym.primitives.generators import make_generator
+    from learning.generators import make_generator
     from optimization.ocp import WalkingOCP
 
     ocp = WalkingOCP(lib.robot_params, lib.ocp_config)

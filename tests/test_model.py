@@ -216,7 +216,12 @@ def test_drive_rejects_bad_commands():
 
 def test_a_body_on_the_floor_is_a_fall_and_standing_feet_are_not():
     sim = CRunnerSim(load_robot())
+    h_min = 0.55
     sim.set_state(np.array([0.0, 0.9, 0.0]), np.zeros(6))        # legs straight, feet just above the floor
-    assert not sim.non_foot_contact() and not sim.fallen()
+    assert not sim.non_foot_contact() and not sim.fallen(h_min)
+    assert sim.fallen(0.95)                                       # the base below the threshold
     sim.set_state(np.array([0.0, 0.5, 0.0]), np.zeros(6))        # base 0.5 m high, legs straight: shanks in the floor
-    assert sim.data.ncon > 0 and sim.non_foot_contact() and sim.fallen()
+    assert sim.data.ncon > 0 and sim.non_foot_contact() and sim.fallen(0.1)
+    sim.data.qvel[0] = np.nan                                    # a diverged simulation is a fall too
+    sim.set_state(np.array([0.0, 0.9, 0.0]), np.zeros(6), dbase=np.array([np.nan, 0.0, 0.0]))
+    assert sim.fallen(h_min)

@@ -66,7 +66,7 @@ def _leave_one_out(args, library) -> dict:
     from crunner_gym.primitives.generators import choose_n_components
     from learning.dataset import PrimitiveDataset
     from learning.evaluation import leave_one_out
-    from crunner_gym.primitives.generators import make_generator
+    from learning.generators import make_generator
     from optimization.ocp import WalkingOCP
 
     t0 = time.perf_counter()
@@ -87,7 +87,7 @@ def _train(args, library, models) -> dict:
 
     from crunner_gym.primitives.generators import choose_n_components
     from learning.dataset import PrimitiveDataset
-    from crunner_gym.primitives.generators import make_generator
+    from learning.generators import make_generator
 
     data = PrimitiveDataset.from_library(library)
     n = choose_n_components(data.x)
@@ -118,7 +118,8 @@ def _evaluate(args, library, models, heldout_path) -> dict:
     from crunner_gym.primitives.generators import choose_n_components
     from learning.dataset import PrimitiveDataset
     from learning.evaluation import StaleHeldOutError, evaluate, load_heldout, save_heldout, solve_heldout
-    from crunner_gym.primitives.generators import Generator, make_generator
+    from crunner_gym.primitives.generators import Generator
+    from learning.generators import make_generator
     from optimization.ocp import WalkingOCP
 
     t0 = time.perf_counter()

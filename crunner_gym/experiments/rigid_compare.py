@@ -48,13 +48,16 @@ def _walk(lib, k: float, duration_s: float, planner: str) -> dict:
 
 
 def run(args: argparse.Namespace) -> dict:
+    from tqdm import tqdm
+
     from crunner_gym.primitives.library import DEFAULT_LIBRARY, PrimitiveLibrary
 
     out = {}
     rigid = args.rigid_library or DEFAULT_LIBRARY.parent / "primitives_rigid.npz"
     for name, path in (("sea", args.sea_library or DEFAULT_LIBRARY), ("rigid", rigid)):
         lib = PrimitiveLibrary(path)
-        runs = [_walk(lib, float(k), args.duration, args.planner) for k in lib.step_lengths]
+        runs = [_walk(lib, float(k), args.duration, args.planner)
+                for k in tqdm(lib.step_lengths, desc=f"{name} primitives", unit="step length")]
         ok = [r["planned_speed_m_s"] for r in runs if r["walked"]]
         out[name] = {"library": str(path), "actuation": lib.ocp_config.actuation, "runs": runs,
                      "fastest_walked_m_s": max(ok) if ok else None}

@@ -16,7 +16,8 @@ import argparse
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=10, help="number of trials (seeds 0..N-1)")
     p.add_argument("--speed", type=float, default=None, help="target speed [m/s] (default: configs/walking.yaml)")
-    p.add_argument("--planner", choices=("mpc", "heuristic", "none"), default=None)
+    p.add_argument("--planner", choices=("mpc", "heuristic", "none"), default=None,
+                   help="step planner (default: configs/walking.yaml)")
     p.add_argument("--start-min", type=float, default=0.8, help="nearest obstacle start [m]")
     p.add_argument("--start-max", type=float, default=1.2, help="farthest obstacle start [m]")
     p.add_argument("--beyond", type=float, default=0.5, help="CoM distance past the plank's end to count [m]")
@@ -54,6 +55,8 @@ def trial(seed: int, args) -> dict:
 def run(args: argparse.Namespace) -> dict:
     if args.seeds <= 0 or not args.start_min <= args.start_max:
         raise SystemExit("--seeds must be > 0 and --start-min <= --start-max")
-    trials = [trial(s, args) for s in range(args.seeds)]
+    from tqdm import tqdm
+
+    trials = [trial(s, args) for s in tqdm(range(args.seeds), desc="see-saw trials", unit="trial")]
     return {"trials": len(trials), "crossed": sum(t["crossed"] for t in trials),
             "tipped": sum(t["seesaw_tipped"] for t in trials), "per_trial": trials}

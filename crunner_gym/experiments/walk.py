@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--warmup-s", type=float, default=8.0, help="time excluded from the CoT and mean speed [s]")
     p.add_argument("--max-s", type=float, default=None, help="give up after this simulated time [s]")
     p.add_argument("--out", default="out/walk", help="folder for the PNG figures")
-    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--no-plots", action="store_true", help="write no figures")
 
 
 def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, log=False):
@@ -34,7 +34,7 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
     import numpy as np
 
     from crunner_gym.metrics import EnergyMeter
-    from crunner_gym.rollout import Recorder, Rollout
+    from crunner_gym.rollout import Progress, Recorder, Rollout
     from crunner_gym.system import WalkingSystem
 
     overrides = {k: v for k, v in (("target_speed_mps", speed_mps), ("step_planner", planner_name)) if v is not None}
@@ -60,13 +60,17 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
                 warm.setdefault("plan", (sim.time, plan, system.planner.mpc))
 
     recorder = Recorder(system) if log else None
-    observers = [meter_tick] + ([recorder] if recorder is not None else [])
+    progress = Progress(sim, max_s, f"walk {distance_m:g} m")
+    observers = [meter_tick, progress] + ([recorder] if recorder is not None else [])
     wall0 = time.perf_counter()
     rollout.run(until_s=max_s, stop=lambda: sim.com()[0] - x_start >= distance_m, observers=observers)
     wall = time.perf_counter() - wall0
+    progress.close()
     distance = float(sim.com()[0] - x_start)
     walked = distance - (warm["x"] - x_start) if "x" in warm else 0.0
-    figures = {"target_speed_mps": cfg.target_speed_mps, "step_planner": cfg.step_planner,
+    reached = distance >= distance_m
+    figures = {"success": reached and not rollout.fell, "reached": reached,
+               "target_speed_mps": cfg.target_speed_mps, "step_planner": cfg.step_planner,
                "distance_m": distance, "time_s": sim.time, "fell": rollout.fell,
                "mean_speed_mps": walked / (sim.time - warm["t"]) if "t" in warm and sim.time > warm["t"] else 0.0}
     if walked > 0:
@@ -93,14 +97,20 @@ def _save(fig, ax, xlabel: str, ylabel: str, title: str, path: Path, paths: list
     paths.append(path)
 
 
+FIGURES = ("fig5_hip.png", "fig6_power.png", "fig7_com_feet.png", "fig8_mpc_plan.png")
+
+
 def plot(rec: dict, plan, out: Path) -> list[str]:
-    """Fig. 5-8 from the recorded channels (:data:`crunner_gym.rollout.CHANNELS`) into ``out``."""
+    """Fig. 5-8 from the recorded channels (:data:`crunner_gym.rollout.CHANNELS`) into ``out``;
+    a figure of an earlier run that this run does not draw (Fig. 8 without an MPC plan) is removed."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
     out.mkdir(parents=True, exist_ok=True)
+    for name in FIGURES:
+        (out / name).unlink(missing_ok=True)
     t, y_ref, y = rec["t_s"], rec["y_ref"], rec["y"]
     tau, tau_m = rec["tau_Nm"], rec["tau_m_Nm"]
     com, feet, power, com_ref = rec["com_m"], rec["feet_x_m"], rec["power_W"], rec["com_ref_m"]
@@ -119,19 +129,19 @@ def plot(rec: dict, plan, out: Path) -> list[str]:
     ax[2].set_ylabel("tau_m [N m]")
     ax[2].set_xlabel("t [s]")
     fig.suptitle("Fig. 5: right hip over two steps")
-    paths.append(out / "fig5_hip.png")
+    paths.append(out / FIGURES[0])
     fig.savefig(paths[-1], dpi=100)
     fig, ax = plt.subplots(figsize=(7, 4))
     for k, name in enumerate(("link q-dot' tau (>0 per joint)", "motor theta-dot' tau_m (>0 per joint)",
                               "electric P_in")):
         ax.plot(t[one], power[one, k], label=name)
-    _save(fig, ax, "t [s]", "power [W]", "Fig. 6: power over one step", out / "fig6_power.png", paths)
+    _save(fig, ax, "t [s]", "power [W]", "Fig. 6: power over one step", out / FIGURES[1], paths)
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, com[:, 0], "b", label="CoM measured")
     ax.plot(t, com_ref[:, 0], "b--", label="CoM planned")
     ax.plot(t, feet[:, 0], "r", lw=0.8, label="right foot")
     ax.plot(t, feet[:, 1], "g", lw=0.8, label="left foot")
-    _save(fig, ax, "t [s]", "x [m]", "Fig. 7: CoM and feet", out / "fig7_com_feet.png", paths)
+    _save(fig, ax, "t [s]", "x [m]", "Fig. 7: CoM and feet", out / FIGURES[2], paths)
     if plan is not None:
         t_plan, p, planner = plan      # planner: the FootstepMpc that made plan p
         ts = np.linspace(0.0, planner.config.horizon_s, 201)
@@ -145,7 +155,7 @@ def plot(rec: dict, plan, out: Path) -> list[str]:
                 ax.fill_between([t_plan + on[0], t_plan + on[-1]], x + lo, x + hi, alpha=0.3,
                                 color="rb"[j % 2], label="CoP window, foot" if j < 2 else None)
         _save(fig, ax, "t [s]", "x [m]", f"Fig. 8: MPC plan at the touchdown at t = {t_plan:.2f} s",
-              out / "fig8_mpc_plan.png", paths)
+              out / FIGURES[3], paths)
     plt.close("all")
     return [str(p) for p in paths]
 

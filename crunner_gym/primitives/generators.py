@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from crunner_gym.errors import InputError
 from crunner_gym.io import atomic_write, write_text_atomic
 
 # 2: Matern GP kernel, ``info`` in meta.json; 3: pieces between breaks, GP linear mean and nu;
@@ -46,11 +47,11 @@ KINDS = ("interp", "gp", "nn")
 GP_NUS = (0.5, 1.5, 2.5)     # the Matern smoothness values with a closed form (NumPy here, sklearn offline)
 
 
-class OutOfRangeError(ValueError):
+class OutOfRangeError(InputError):
     """A step length outside the range the generator was trained on."""
 
 
-class CorruptModelError(ValueError):
+class CorruptModelError(InputError):
     """A saved generator folder is missing files or has inconsistent contents."""
 
 
@@ -241,7 +242,7 @@ class Generator(ABC):
         if not isinstance(meta, dict):
             raise CorruptModelError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
         kind, version = meta.get("kind"), meta.get("format_version")
-        if version != FORMAT_VERSION or kind not in _CLASSES:
+        if version != FORMAT_VERSION or not isinstance(kind, str) or kind not in _CLASSES:
             raise CorruptModelError(f"{meta_path}: unknown kind/version {kind}/{version} (this code reads "
                                     f"version {FORMAT_VERSION} of {KINDS}; retrain with `crunner learn`)")
         n_components = _meta_value(meta, "n_components", meta_path, _is_int, "an integer")
@@ -515,14 +516,10 @@ class NnGenerator(Generator):
 
     def _load_extra(self, a):
         n, h = self._pca.basis.shape[0], self.hidden
-        sizes = [(h, 1), (h, h), (n, h)]
+        sizes = [(h, 1), *[(h, h)] * (NN_LAYERS - 2), (n, h)]     # (out, in) per Linear
         self._pieces = []
         for i in range(len(self.breaks_m) + 1):
             layers = [(a.get(f"nn_weight_{i}_{j}", s), a.get(f"nn_bias_{i}_{j}", s[:1])) for j, s in enumerate(sizes)]
-            extra = [name for name in a.arrays if name.startswith(f"nn_weight_{i}_") and
-                     name != f"nn_weight_{i}_" and name[len(f"nn_weight_{i}_"):] not in {"0", "1", "2"}]
-            if extra:
-                raise CorruptModelError(f"{a.path}: layers {extra} beyond the {NN_LAYERS} of the network")
             k_lo, k_hi = a.get(f"nn_k_range_{i}", (2,))
             self._pieces.append(NnPiece(layers, float(k_lo), float(k_hi), a.get(f"nn_c_scale_{i}", (n,))))
 

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from crunner_gym.config import PACKAGE_ROOT, ConfigError, from_mapping
+from crunner_gym.errors import InputError
 from crunner_gym.io import atomic_write
 from crunner_gym.primitives.ocp_config import OcpConfig, parameterization
 from crunner_gym.primitives.primitive import Primitive
@@ -54,11 +55,11 @@ ARRAYS = ("step_length_m", "x", "controls", "cost", "max_violation", "margins", 
           "iterations", "solve_time_s", "backoff")
 
 
-class LibraryFormatError(ValueError):
+class LibraryFormatError(InputError):
     """A primitive library file is missing, unreadable or not of this format/version."""
 
 
-class RobotMismatchError(ValueError):
+class RobotMismatchError(InputError):
     """The simulated robot is not the one a library's primitives were optimized for."""
 
 

@@ -23,18 +23,8 @@ SIDES = ("r", "l")
 
 @dataclass(frozen=True)
 class PerJoint:
-    """One value per joint type (both legs share it)."""
+    """One value per joint type (both legs share it), >= 0."""
 
-    hip: float = positive()
-    knee: float = positive()
-    ankle: float = positive()
-
-    def as_tuple(self) -> tuple[float, float, float]:
-        return (self.hip, self.knee, self.ankle)
-
-
-@dataclass(frozen=True)
-class PerJointNonneg:
     hip: float = nonnegative()
     knee: float = nonnegative()
     ankle: float = nonnegative()
@@ -67,13 +57,18 @@ class JointLimits:
 class Actuators:
     """Series-elastic actuators, eq. (3)-(4) and (7)."""
 
-    stiffness_Nm_per_rad: PerJoint
+    stiffness_Nm_per_rad: PerJoint               # spring stiffness K, > 0 [N m/rad]
     motor_inertia_kgm2: float = positive()       # projected motor inertia B
     motor_torque_max_Nm: float = positive()      # |tau_m| limit
     motor_speed_max_rad_s: float = positive()    # |theta_dot| limit
     link_torque_max_Nm: float = positive()       # |tau| = |K (theta - q)| limit
-    damper_Nms_per_rad: PerJointNonneg             # parallel physical damper, ref. [19]
+    damper_Nms_per_rad: PerJoint                 # parallel physical damper, ref. [19] (0: none)
     rotor_mass_kg: float = positive()            # numerical placeholder for the rotor body
+
+    def __post_init__(self) -> None:
+        for joint, k in zip(JOINTS, self.stiffness_Nm_per_rad.as_tuple()):
+            if not k > 0.0:
+                raise ValueError(f"stiffness_Nm_per_rad.{joint} must be > 0 (a spring), got {k}")
 
 
 @dataclass(frozen=True)
