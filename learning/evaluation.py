@@ -30,15 +30,13 @@ set): each interior entry predicted from the others.
 
 from __future__ import annotations
 
-import io
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
 from crunner_gym.errors import InputError
-from crunner_gym.io import atomic_write
+from crunner_gym.io import read_npz, write_npz
 from learning.dataset import PrimitiveDataset
 from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
 
@@ -137,27 +135,21 @@ def solve_heldout(library, progress: bool = True) -> dict:
 
 
 def save_heldout(arrays: dict, library, path: str | Path = HELDOUT_PATH) -> Path:
-    meta = {"format": HELDOUT_FORMAT, "library_fingerprint": PrimitiveDataset.from_library(library).fingerprint,
+    meta = {"format": HELDOUT_FORMAT, "library_fingerprint": library.fingerprint,
             "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "units": {"step_length_m": "m", "cost": "N^2 m^2 s", "solve_time_s": "s", "warm_start": "m"}}
-    buf = io.BytesIO()
-    np.savez(buf, metadata=np.array(json.dumps(meta)), **arrays)
-    return atomic_write(path, lambda f: f.write(buf.getvalue()), binary=True)
+    return write_npz(path, arrays, meta)
 
 
 def load_heldout(library, path: str | Path = HELDOUT_PATH) -> dict:
     """The cached held-out optima; :class:`StaleHeldOutError` if they are not this library's."""
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-        meta = json.loads(str(data.pop("metadata")))
-    except (OSError, ValueError, KeyError) as exc:
-        raise StaleHeldOutError(f"{path}: no readable held-out cache ({exc}); rerun with --recompute-heldout") from exc
+    meta, data = read_npz(path, StaleHeldOutError, "held-out cache (rerun with --recompute-heldout)")
+    meta = meta or {}
     missing = [a for a in HELDOUT_ARRAYS if a not in data]
     if missing:
         raise StaleHeldOutError(f"{path} lacks {missing}; rerun with --recompute-heldout")
-    fp = PrimitiveDataset.from_library(library).fingerprint
+    fp = library.fingerprint
     if meta.get("format") != HELDOUT_FORMAT or meta.get("library_fingerprint") != fp:
         raise StaleHeldOutError(f"{path} was computed for library {meta.get('library_fingerprint')}, "
                                 f"not {library.path} ({fp}); rerun with --recompute-heldout")

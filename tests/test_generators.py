@@ -59,7 +59,7 @@ def test_corrupt_folder_is_reported(tmp_path):
     gen = make_generator("interp").fit(K_TRAIN, _family(K_TRAIN))
     folder = gen.save(tmp_path / "g")
     (folder / "arrays.npz").write_bytes(b"not an npz")
-    with pytest.raises(CorruptModelError, match="cannot read generator"):
+    with pytest.raises(CorruptModelError, match="arrays.npz: not a readable generator"):
         Generator.load(folder)
     with pytest.raises(CorruptModelError):
         Generator.load(tmp_path / "missing")
@@ -136,7 +136,7 @@ def test_truncated_arrays_raise_corrupt_model_error_naming_the_file(tmp_path, sa
     folder = _copy(saved_gp, tmp_path / "g")
     data = (folder / "arrays.npz").read_bytes()
     (folder / "arrays.npz").write_bytes(data[:int(keep * len(data))])
-    with pytest.raises(CorruptModelError, match="cannot read generator") as err:
+    with pytest.raises(CorruptModelError, match="not a readable generator.s arrays") as err:
         Generator.load(folder)
     assert str(folder / "arrays.npz") in str(err.value)
 

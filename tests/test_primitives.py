@@ -173,9 +173,9 @@ def test_unknown_step_length_and_bad_times_are_clear_errors(lib):
 def test_corrupt_library_files_are_rejected(tmp_path):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip file")
-    with pytest.raises(LibraryFormatError, match="not a readable npz"):
+    with pytest.raises(LibraryFormatError, match="not a readable primitive library"):
         read_library(bad)
-    with pytest.raises(LibraryFormatError, match="no primitive library"):
+    with pytest.raises(LibraryFormatError, match="no primitive library .made by .crunner optimize"):
         read_library(tmp_path / "missing.npz")
     meta, data = read_library(DEFAULT_LIBRARY)
     meta["version"] = 999

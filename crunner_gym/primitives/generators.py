@@ -26,11 +26,9 @@ naming it; a step length outside the training range raises :class:`OutOfRangeErr
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import numbers
-import zipfile
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from crunner_gym.errors import InputError
-from crunner_gym.io import atomic_write, write_text_atomic
+from crunner_gym.io import read_npz, write_npz, write_text_atomic
 
 # 2: Matern GP kernel, ``info`` in meta.json; 3: pieces between breaks, GP linear mean and nu;
 # 4: GP and NN stored as NumPy arrays (arrays.npz, no weights.pt) for prediction without sklearn/torch
@@ -214,9 +212,7 @@ class Generator(ABC):
         arrays = {"k_train": self.k_train, "P_train": self.P_train, "breaks_m": self.breaks_m,
                   "pca_mean": self._pca.mean, "pca_scale": self._pca.scale, "pca_basis": self._pca.basis,
                   **self._extra_arrays()}
-        buf = io.BytesIO()
-        np.savez(buf, **arrays)
-        atomic_write(folder / "arrays.npz", lambda f: f.write(buf.getvalue()), binary=True)
+        write_npz(folder / "arrays.npz", arrays)
         (folder / "weights.pt").unlink(missing_ok=True)     # format 3's torch weights, now in arrays.npz
         meta = {"kind": self.kind, "format_version": FORMAT_VERSION, "n_components": self.n_components,
                 "seed": self.seed, "k_range_m": list(self.k_range), "n_params": int(self.P_train.shape[1]),
@@ -234,11 +230,7 @@ class Generator(ABC):
             meta = json.loads(meta_path.read_text())
         except (OSError, ValueError) as exc:          # JSONDecodeError, UnicodeDecodeError: ValueErrors
             raise CorruptModelError(f"cannot read generator in {folder}: {meta_path}: {exc}") from exc
-        try:
-            with np.load(arrays_path, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:   # a truncated or foreign file
-            raise CorruptModelError(f"cannot read generator in {folder}: {arrays_path}: {exc}") from exc
+        arrays = read_npz(arrays_path, CorruptModelError, "generator's arrays")[1]
         if not isinstance(meta, dict):
             raise CorruptModelError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
         kind, version = meta.get("kind"), meta.get("format_version")

@@ -32,15 +32,13 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import io
-import json
 from pathlib import Path
 
 import numpy as np
 
 from crunner_gym.config import PACKAGE_ROOT, ConfigError, from_mapping
 from crunner_gym.errors import InputError
-from crunner_gym.io import atomic_write
+from crunner_gym.io import read_npz, write_npz
 from crunner_gym.primitives.ocp_config import OcpConfig, parameterization
 from crunner_gym.primitives.primitive import Primitive
 from crunner_gym.primitives.step import SeaBiped
@@ -77,19 +75,9 @@ def _differing_fields(a, b, key: str, rel_tol: float = 1e-12) -> list[str]:
 def read_library(path: str | Path = DEFAULT_LIBRARY) -> tuple[dict, dict]:
     """(metadata, arrays) of a library file; :class:`LibraryFormatError` naming the problem."""
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise LibraryFormatError(f"{path}: no primitive library (run `crunner optimize`)") from None
-    except Exception as exc:   # zipfile.BadZipFile, ValueError (pickled arrays), OSError
-        raise LibraryFormatError(f"{path}: not a readable npz file ({exc})") from exc
-    if "metadata" not in data:
+    meta, data = read_npz(path, LibraryFormatError, "primitive library (made by `crunner optimize`)")
+    if meta is None:
         raise LibraryFormatError(f"{path}: no 'metadata' entry")
-    try:
-        meta = json.loads(str(data.pop("metadata")))
-    except json.JSONDecodeError as exc:
-        raise LibraryFormatError(f"{path}: metadata is not JSON ({exc})") from exc
     if meta.get("format") != FORMAT or meta.get("version") != FORMAT_VERSION:
         raise LibraryFormatError(f"{path}: format {meta.get('format')!r} version {meta.get('version')!r}, "
                                  f"expected {FORMAT!r} version {FORMAT_VERSION}")
@@ -124,9 +112,7 @@ def find_breaks(k_m: np.ndarray, x: np.ndarray, factor: float = BREAK_FACTOR) ->
 
 def write_library(path: str | Path, meta: dict, arrays: dict) -> Path:
     """Write a library file atomically (temp file + os.replace)."""
-    buf = io.BytesIO()
-    np.savez(buf, metadata=np.array(json.dumps(meta)), **{k: np.asarray(arrays[k]) for k in ARRAYS})
-    return atomic_write(path, lambda f: f.write(buf.getvalue()), binary=True)
+    return write_npz(path, {k: arrays[k] for k in ARRAYS}, meta)
 
 
 class PrimitiveLibrary:
