@@ -43,7 +43,7 @@ def _solve_chain(args) -> None:
     """Worker: solve step lengths in the chain's order, each warm-started from the previous
     (the first from ``x0``, or the OCP's simple guess when None)."""
     chain, x0, label, robot_map, ocp_map, queue = args
-    ocp = _make_ocp(robot_map, ocp_map)
+    ocp = make_ocp(robot_map, ocp_map)
     for k in chain:
         try:
             sol = ocp.solve(k, x0)
@@ -53,9 +53,10 @@ def _solve_chain(args) -> None:
             queue.put(("infeasible", k, label, str(exc)))
 
 
-def _run_chains(chains, robot_map: dict, ocp_map: dict, results: dict, failures: dict, bar) -> None:
+def run_chains(chains, robot_map: dict, ocp_map: dict, results: dict, failures: dict, bar) -> None:
     """Solve ``chains`` [(label, step lengths, warm start or None)], one process each; keep the
-    cheaper solution per step length in ``results`` ({k: (label, solution dict)})."""
+    cheaper solution per step length in ``results`` ({k: (label, solution dict)}). The solve
+    step of :func:`generate` (tests replace it with a stand-in solver)."""
     ctx = mp.get_context("spawn")
     queue = ctx.Manager().Queue()
     with ctx.Pool(len(chains)) as pool:
@@ -79,7 +80,8 @@ def _run_chains(chains, robot_map: dict, ocp_map: dict, results: dict, failures:
         pending.get()
 
 
-def _make_ocp(robot_map: dict, ocp_map: dict):
+def make_ocp(robot_map: dict, ocp_map: dict) -> WalkingOCP:
+    """The OCP of a robot and an OCP configuration given as YAML mappings (validated)."""
     return WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, ocp_map, "ocp"))
 
 
@@ -101,7 +103,7 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
 
     robot_map = load_yaml(robot_yaml)
     ocp_map = {**load_yaml(ocp_yaml or DEFAULT_OCP_YAML), **(ocp_overrides or {})}
-    ocp = _make_ocp(robot_map, ocp_map)          # validates both before any work
+    ocp = make_ocp(robot_map, ocp_map)          # validates both before any work
     ks = sorted(float(k) for k in step_lengths)
     if not ks or ks[0] < 0.0:
         raise ValueError(f"step lengths must be a non-empty list of values >= 0 m, got {step_lengths}")
@@ -114,7 +116,7 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
     bar = None
     if progress:
         bar = tqdm(total=sum(len(c) for _, c, _ in chains), desc="primitives", unit="solve")
-    _run_chains(chains, robot_map, ocp_map, results, failures, bar)
+    run_chains(chains, robot_map, ocp_map, results, failures, bar)
     for _ in range(refine_breaks):
         solved = sorted(results)
         breaks = find_breaks(solved, [results[k][1]["x"] for k in solved]) if len(solved) > 3 else []
@@ -128,7 +130,7 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
                        ("refine-down", [k], results[solved[i + 1]][1]["x"])]
         if bar is not None:
             bar.total += len(chains)
-        _run_chains(chains, robot_map, ocp_map, results, failures, bar)
+        run_chains(chains, robot_map, ocp_map, results, failures, bar)
     if bar is not None:
         bar.close()
     infeasible = {k: "; ".join(msgs) for k, msgs in failures.items() if k not in results}

@@ -264,7 +264,7 @@ def test_break_refinement_bisects_the_jump_from_both_neighbours(tmp_path, monkey
     import optimization.library as library
     from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML
 
-    ocp = library._make_ocp(library.load_yaml(library.DEFAULT_ROBOT_YAML), library.load_yaml(DEFAULT_OCP_YAML))
+    ocp = library.make_ocp(library.load_yaml(library.DEFAULT_ROBOT_YAML), library.load_yaml(DEFAULT_OCP_YAML))
     n_free, n_full = ocp.par.n_free, ocp.par.n_full
     calls = []
 
@@ -283,7 +283,7 @@ def test_break_refinement_bisects_the_jump_from_both_neighbours(tmp_path, monkey
                 if k not in results or cost < results[k][1]["cost"]:
                     results[k] = (label, sol)
 
-    monkeypatch.setattr(library, "_run_chains", fake_run)
+    monkeypatch.setattr(library, "run_chains", fake_run)
     out = library.generate(np.round(np.arange(0.0, 0.451, 0.05), 6), tmp_path / "lib.npz", progress=False,
                            bidirectional=True, refine_breaks=2)
     refined = [(label, ks) for label, ks, _ in calls if label.startswith("refine")]
