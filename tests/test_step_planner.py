@@ -9,7 +9,7 @@ import quadprog
 
 from crunner_gym.config import ConfigError, from_mapping, load_yaml
 from crunner_gym.control.contact import ContactModel
-from crunner_gym.experiments.plan_bench import sample_touchdown_states
+from crunner_gym.planning.touchdowns import sample_touchdown_states
 from crunner_gym.robot.params import load_robot
 from crunner_gym.robot.params import GRAVITY_M_S2
 from crunner_gym.planning.mpc import (DEFAULT_PLANNER_YAML, PlannerConfig, FootstepMpc,

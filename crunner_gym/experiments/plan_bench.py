@@ -1,8 +1,7 @@
 """``crunner plan-bench``: solve-time distribution of the MPC step planner, eq. (15)-(16).
 
-Plans from seeded random touchdown states (CoM 2-12 cm behind the landed foot,
-moving forward at 0.05-0.6 m/s, old stance 5-30 cm behind, target speed
-0-0.35 m/s), each cold and warm-started from the previous state's plan (as at
+Plans from seeded random touchdown states (:mod:`crunner_gym.planning.touchdowns`),
+each cold and warm-started from the previous state's plan (as at
 consecutive touchdowns). Times are the wall time of the whole ``plan()`` call
 (building the QP included), one core.
 """
@@ -10,7 +9,6 @@ consecutive touchdowns). Times are the wall time of the whole ``plan()`` call
 from __future__ import annotations
 
 import argparse
-from typing import Iterator
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,23 +16,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the touchdown states")
 
 
-def sample_touchdown_states(n: int, seed: int) -> Iterator[dict]:
-    """Seeded plausible touchdown states as keyword arguments of ``FootstepMpc.plan``."""
-    import numpy as np
-
-    rng = np.random.default_rng(seed)
-    for _ in range(n):
-        p1 = rng.uniform(-2.0, 5.0)
-        yield dict(com_x_m=p1 - rng.uniform(0.02, 0.12), com_vx_mps=rng.uniform(0.05, 0.6),
-                   com_z_m=rng.uniform(0.80, 0.90), stance_x_m=p1 - rng.uniform(0.05, 0.3),
-                   touchdown_x_m=p1, target_speed_mps=rng.uniform(0.0, 0.35))
-
-
 def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
     from crunner_gym.robot.params import load_robot
     from crunner_gym.planning.mpc import FootstepMpc, load_planner_config
+    from crunner_gym.planning.touchdowns import sample_touchdown_states
 
     if args.n <= 0:
         raise SystemExit("--n must be positive")
