@@ -23,13 +23,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planner", choices=("mpc", "heuristic", "none"), default=None,
                    help="step planner (default: configs/walking.yaml)")
     p.add_argument("--generator", default=None, help="folder of a learned primitive generator (default: interp)")
+    p.add_argument("--library", default=None, help="primitive library file (default: the shipped one)")
     p.add_argument("--warmup-s", type=float, default=8.0, help="time excluded from the CoT and mean speed [s]")
     p.add_argument("--max-s", type=float, default=None, help="give up after this simulated time [s]")
     p.add_argument("--out", default="out/walk", help="folder for the PNG figures")
     p.add_argument("--no-plots", action="store_true", help="write no figures")
 
 
-def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, log=False):
+def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, log=False, library_path=None):
     """Walk; returns (figures, (recorded channels, first MPC plan after the warm-up) or None)."""
     import numpy as np
 
@@ -38,7 +39,7 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
     from crunner_gym.system import WalkingSystem
 
     overrides = {k: v for k, v in (("target_speed_mps", speed_mps), ("step_planner", planner_name)) if v is not None}
-    system = WalkingSystem(walking=overrides, generator=generator_path)
+    system = WalkingSystem(walking=overrides, generator=generator_path, library=library_path)
     cfg, sim = system.walking, system.sim
     if not cfg.target_speed_mps > 0 or not distance_m > 0:
         raise SystemExit("--speed and --distance must be > 0")
@@ -162,7 +163,7 @@ def plot(rec: dict, plan, out: Path) -> list[str]:
 
 def run(args: argparse.Namespace) -> dict:
     figures, logged = walk(args.speed, args.distance, args.planner, args.generator, args.warmup_s, args.max_s,
-                           log=not args.no_plots)
+                           log=not args.no_plots, library_path=args.library)
     if logged is not None and len(logged[0]["t_s"]) > 10:
         figures["plots"] = plot(*logged, Path(args.out))
     return figures
