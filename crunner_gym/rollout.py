@@ -89,11 +89,6 @@ class Rollout:
         return n
 
 
-def _powers(system: WalkingSystem, meter: EnergyMeter, info: TickInfo) -> tuple[float, float, float]:
-    sim = system.sim
-    return meter.powers(sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied)
-
-
 # channel name -> what it records per tick (units in the name)
 CHANNELS: dict[str, Callable[[WalkingSystem, EnergyMeter, TickInfo], object]] = {
     "t_s": lambda s, m, i: s.sim.time,
@@ -104,7 +99,8 @@ CHANNELS: dict[str, Callable[[WalkingSystem, EnergyMeter, TickInfo], object]] = 
     "com_m": lambda s, m, i: s.sim.com(),                   # [x, z]
     "com_ref_m": lambda s, m, i: s.walker.reference_com(i.reference)[0],
     "feet_x_m": lambda s, m, i: [s.sim.foot_pose(0)[0], s.sim.foot_pose(1)[0]],   # right, left soles
-    "power_W": lambda s, m, i: _powers(s, m, i),            # link, mechanical, electric (crunner_gym.metrics)
+    "power_W": lambda s, m, i: m.powers(s.sim.dq(), s.sim.spring_torque(), s.sim.dtheta(),
+                                        s.sim.motor_torque_applied),   # link, mechanical, electric (metrics)
 }
 
 

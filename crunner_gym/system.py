@@ -15,8 +15,6 @@ Run it with :class:`crunner_gym.rollout.Rollout`.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
-
 from crunner_gym.config import with_overrides
 from crunner_gym.control.params import ControllerConfig, load_controller
 from crunner_gym.gait.walker import Walker, WalkingConfig, load_walking
@@ -69,9 +67,3 @@ class WalkingSystem:
         self.planner: StepPlanner = make_planner(self.walking.step_planner, self.planner_config,
                                                  self.sim.total_mass_kg, robot.foot)
         self.walker = Walker(self.sim, self.source, self.walking, self.controller, self.planner)
-
-    def describe(self) -> dict[str, Any]:
-        """The settings a result depends on, for reports."""
-        return {"target_speed_mps": self.walking.target_speed_mps, "step_planner": self.walking.step_planner,
-                "library": str(self.library.path) if self.library is not None else None,
-                "generator": getattr(getattr(self.source, "generator", None), "kind", None)}
