@@ -117,6 +117,7 @@ def test_closed_loop_stand(com_stiffness):
     assert r["limit_ticks_ds_ss"]["motor_torque"] == 0
 
 
+@pytest.mark.slow
 def test_stand_cli_fast_writes_plots(tmp_path, capsys):
     main(["stand", "--fast", "--json", "--out", str(tmp_path), "--push-max-Ns", "5",
           "--push-iterations", "0"])
@@ -128,3 +129,43 @@ def test_stand_cli_fast_writes_plots(tmp_path, capsys):
     assert r["wrench_violations"] == 0
     for name in ("com_error.png", "wrenches.png", "torques.png"):
         assert (tmp_path / name).stat().st_size > 10_000
+
+
+def test_reference_generator():
+    from crunner_gym.control.standing import lever_share, min_jerk, planned_wrenches
+    assert min_jerk(0.0, 2.0) == (0.0, 0.0, 0.0) and min_jerk(2.0, 2.0) == (1.0, 0.0, 0.0)
+    p, dp, ddp = min_jerk(1.0, 2.0)
+    assert p == pytest.approx(0.5) and dp == pytest.approx(15 / 16) and ddp == pytest.approx(0.0, abs=1e-12)
+    sole_x, cop = np.array([0.1, -0.1]), (-0.05, 0.15)
+    assert lever_share(0.15, sole_x, cop) == 1.0 and lever_share(0.05, sole_x, cop) == pytest.approx(0.5)
+    assert lever_share(0.3, np.zeros(2), cop) == 0.5
+    W = planned_wrenches(0.05, 0.5, sole_x, cop, 600.0, 10.0)
+    assert W[:, 1] == pytest.approx([300.0, 300.0]) and not W[:, 0].any()
+    # the moments of the planned wrenches about the CoM cancel: sum f_z (sole_x + CoP) = weight com_x
+    assert np.sum(W[:, 1] * sole_x - W[:, 2]) == pytest.approx(600.0 * 0.05)
+
+
+def test_stander_follows_its_plan_through_the_rollout():
+    """The standing controller in the one closed loop: the plan's phases in turn, eq. (6) kept;
+    a push through Rollout.reset(pushes) that it cannot take is a fall by the one criterion."""
+    from crunner_gym.control.standing import Stander
+    from crunner_gym.gait.walker import load_walking
+    from crunner_gym.pushes import Push
+    from crunner_gym.rollout import Rollout
+
+    sim = CRunnerSim()
+    stander = Stander(sim, load_controller(), feet_x=(0.1, -0.1))
+    rollout = Rollout(sim, stander, load_walking().fall)
+    y0 = stander.pose()
+    plan = [stander.hold(y0, 0.2, "ds"), stander.shift_onto(y0, 0, 1.0)]
+    stander.follow(plan)
+    rollout.reset()
+    phases = []
+    assert rollout.run(max_ticks=1500, observers=[lambda info: phases.append(info.phase)]) == 1500
+    assert phases == ["ds"] * 200 + ["shift"] * 1300      # the last phase held past its end
+    assert not rollout.fell and stander.violation_ticks == 0 and rollout.qp_infeasible_ticks == 0
+    np.testing.assert_allclose(sim.com()[0], 0.1 + 0.5 * sum(stander.cop_range), atol=0.01)   # over the right sole
+    hold = stander.hold(y0, 3.0)
+    stander.follow([hold])
+    rollout.reset([Push.from_impulse(60.0, 0.1, 0.2)])
+    assert rollout.run(max_ticks=hold.ticks) < hold.ticks and rollout.fell

@@ -46,6 +46,9 @@ from crunner_gym.robot.pinocchio_model import frame_id, planar_jacobian
 SIDES = ("r", "l")
 STANCE = ("r", "l", "both")
 
+# The paper's intrinsic K_CoM in single support, eq. (32) (for comparison with :func:`k_com_ssp`)
+K_COM_SSP_PAPER = [[2220.0, -2925.0, -794.0], [-2925.0, 34205.0, -890.0], [-794.0, -890.0, 565.0]]
+
 # Typical single-support posture (ROBOT-ESTIMATE.md), degrees, params.py signs:
 # pitch + forward, hip + extension, knee + flexion, ankle + toe down.
 TYPICAL_POSTURE_DEG = {

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 
-K_COM_PAPER = [[2220.0, -2925.0, -794.0], [-2925.0, 34205.0, -890.0], [-794.0, -890.0, 565.0]]   # eq. (32)
 K_OPT_PAPER = [[200.0, 141.0, 0.0], [141.0, 200.0, 133.0], [0.0, 133.0, 234.0]]                  # eq. (37)
 K_COM_OPT_SSP_PAPER = [[837.0, 45.0, -404.0], [45.0, 1097.0, 237.0], [-404.0, 237.0, 282.0]]      # eq. (37)
 
@@ -43,7 +42,7 @@ def run(args: argparse.Namespace) -> dict:
     J = st.constrained_com_jacobian(model, data, y, "r")
     k_x = st.k_x_opt(mass, h)
     fit = fit_biarticulation([J], k_x)
-    paper = np.array(K_COM_PAPER)
+    paper = np.array(st.K_COM_SSP_PAPER)     # eq. (32)
     return {"posture_y": y, "com_height_m": h, "mass_kg": mass,
             "k_com_ssp": k_com, "k_com_ssp_paper_eq32": paper,
             "k_com_ssp_rel_error": np.abs(k_com - paper) / np.abs(paper),
