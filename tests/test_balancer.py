@@ -12,7 +12,7 @@ from crunner_gym.config import ConfigError, from_mapping, load_yaml
 from crunner_gym.control.balancer import Balancer, Reference, compliance_gains
 from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML, ControllerConfig, load_controller
 from crunner_gym.robot.pinocchio_model import build_link_model, frame_id, planar_jacobian
-from crunner_gym.robot.posture import double_support_pose
+from crunner_gym.control.posture import double_support_pose
 from crunner_gym.robot.sim import CRunnerSim
 
 

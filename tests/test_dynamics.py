@@ -7,7 +7,7 @@ import pytest
 from crunner_gym.robot.mjcf import SOLE_SITES
 from crunner_gym.robot.params import load_robot
 from crunner_gym.robot.pinocchio_model import build_link_model, frame_id, planar_jacobian
-from crunner_gym.robot.posture import leg_ik as leg_ik_numpy
+from crunner_gym.control.posture import leg_ik as leg_ik_numpy
 from crunner_gym.primitives.dynamics import PlanarModel, leg_ik
 from optimization.casadi_model import casadi_functions
 from crunner_gym.primitives.jet import Jet
@@ -66,12 +66,13 @@ def test_masses_come_from_reduced_model(models):
     assert abs(m.total_mass - p.total_mass_kg) < 1e-9       # rotors locked into their parents
 
 
-def test_leg_ik_matches_posture_module(models):
+def test_posture_leg_ik_is_the_planar_models(models):
+    """The posture's leg IK (robot parameters) equals the planar model's (Pinocchio-read lengths)."""
     p, _, m, _ = models
     hip, ankle = np.array([0.05, 0.80]), np.array([0.2, 0.1])
     ref = leg_ik_numpy(p, hip, 0.1, ankle, foot_angle=0.05)
     j = lambda v: Jet([v])  # noqa: E731
-    q = leg_ik(m, 1, (j(hip[0]), j(hip[1])), j(0.1), (j(ankle[0]), j(ankle[1])), j(0.05))
+    q = leg_ik(m.segment_lengths(1), (j(hip[0]), j(hip[1])), j(0.1), (j(ankle[0]), j(ankle[1])), j(0.05))
     assert np.max(np.abs([qi.c[0] for qi in q] - ref)) < 1e-12
 
 

@@ -10,7 +10,7 @@ import pytest
 from crunner_gym.robot.mjcf import build_mjcf, build_sea_rig, write_mjcf
 from crunner_gym.robot.params import load_robot
 from crunner_gym.robot.pinocchio_model import build_link_model, frame_id, planar_jacobian
-from crunner_gym.robot.posture import double_support_pose
+from crunner_gym.control.posture import double_support_pose
 from crunner_gym.robot.sim import CRunnerSim
 
 

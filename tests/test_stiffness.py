@@ -10,7 +10,7 @@ import scipy.linalg
 from crunner_gym.control import stiffness as st
 from crunner_gym.robot.params import load_robot
 from crunner_gym.robot.pinocchio_model import build_link_model, frame_id
-from crunner_gym.robot.posture import double_support_pose
+from crunner_gym.control.posture import double_support_pose
 from crunner_gym.robot.sim import CRunnerSim
 
 

@@ -25,7 +25,7 @@ from crunner_gym.control.params import ControllerConfig, SeaGains
 from crunner_gym.control.sea import SeaCascade
 from crunner_gym.control.statics import preload_standing
 from crunner_gym.primitives.reference import Reference
-from crunner_gym.robot.posture import double_support_pose, leg_ik
+from crunner_gym.control.posture import double_support_pose, leg_ik
 from crunner_gym.robot.sim import CRunnerSim
 
 WRENCH_TOL = 1e-6     # a balancing wrench beyond eq. (6) by more than this [N, N m] is a violation

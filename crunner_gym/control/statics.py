@@ -45,7 +45,7 @@ def preload_standing(sim, hip_height_m: float = 0.80, pitch: float = 0.1,
     """Put ``sim`` (a CRunnerSim) at rest in a double-support posture with the springs
     preloaded to its static torques (theta = q + K^-1 tau). Returns (q, tau_static)."""
     from crunner_gym.robot.pinocchio_model import build_link_model
-    from crunner_gym.robot.posture import double_support_pose
+    from crunner_gym.control.posture import double_support_pose
 
     base, q = double_support_pose(sim, feet_x=feet_x, hip_height_m=hip_height_m, pitch=pitch)
     model = build_link_model(sim.params)

@@ -211,13 +211,15 @@ def inverse_dynamics(m: PlanarModel, kin: Kinematics) -> list[Jet]:
     return O
 
 
-def leg_ik(m: PlanarModel, side: int, hip: tuple, pitch: Jet, ankle: tuple, foot_angle) -> list[Jet]:
-    """Joint jets [hip, knee, ankle] of leg ``side`` placing the ankle axis at ``ankle`` (x, z)
-    with the foot at absolute pitch ``foot_angle``, knee forward (flexion > 0).
+def leg_ik(lengths_m: tuple[float, float], hip: tuple, pitch: Jet, ankle: tuple, foot_angle) -> list[Jet]:
+    """Joint jets [hip, knee, ankle] of a leg of thigh and shank ``lengths_m`` placing the ankle
+    axis at ``ankle`` (x, z) with the foot at absolute pitch ``foot_angle``, knee forward
+    (flexion > 0). The one closed-form leg IK (the postures of :mod:`crunner_gym.control.posture`
+    call it with constant jets).
 
     Angles are absolute segment pitches from hanging down: a_thigh = pitch + hip,
     a_shank = a_thigh + knee, a_foot = a_shank + ankle."""
-    l1, l2 = m.segment_lengths(side)
+    l1, l2 = lengths_m
     dx, dz = ankle[0] - hip[0], ankle[1] - hip[1]
     L2 = dx * dx + dz * dz
     L = L2.sqrt()

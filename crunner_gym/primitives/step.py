@@ -228,7 +228,8 @@ def walking_step(robot: SeaBiped, base: list[Jet], swing: list[Jet], alpha: Jet 
     rl = rotate(sc, r_sole_l)
     ankle_l = (swing[0] - rl[0], swing[1] - rl[1])
     hip = (base[0], base[1])
-    q = (leg_ik(m, RIGHT, hip, base[2], ankle_r, zero) + leg_ik(m, LEFT, hip, base[2], ankle_l, swing[2]))
+    q = (leg_ik(m.segment_lengths(RIGHT), hip, base[2], ankle_r, zero)
+         + leg_ik(m.segment_lengths(LEFT), hip, base[2], ankle_l, swing[2]))
     y = [base[0], base[1], base[2], *q]
     kin = kinematics(m, y)
     O = inverse_dynamics(m, kin)

@@ -1,4 +1,5 @@
-"""Closed-form leg inverse kinematics and nominal postures (feet flat on the floor).
+"""Nominal postures with both feet flat on the floor, by the closed-form leg IK of
+:func:`crunner_gym.primitives.dynamics.leg_ik`.
 
 Angles follow :mod:`crunner_gym.robot.params`: a segment's absolute angle a
 is its rotation about +y from hanging straight down, so it points along
@@ -10,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from crunner_gym.primitives.dynamics import leg_ik as leg_ik_jets
+from crunner_gym.primitives.jet import Jet
 from crunner_gym.robot.params import RobotParams
 
 
@@ -22,16 +25,13 @@ def leg_ik(p: RobotParams, hip_xz: np.ndarray, pitch: float, ankle_xz: np.ndarra
     """Joint angles [hip, knee, ankle] [rad] putting the ankle axis at ``ankle_xz`` [m]
     with the foot at absolute angle ``foot_angle`` (0 = flat), knee forward."""
     l1, l2 = p.thigh.length_m, p.shank.length_m
-    d = np.asarray(ankle_xz, float) - np.asarray(hip_xz, float)
-    L = float(np.hypot(*d))
+    hip_xz, ankle_xz = np.asarray(hip_xz, float), np.asarray(ankle_xz, float)
+    L = float(np.hypot(*(ankle_xz - hip_xz)))
     if not abs(l1 - l2) < L < l1 + l2:
         raise UnreachableError(f"hip-to-ankle distance {L:.3f} m outside ({abs(l1 - l2):.3f}, {l1 + l2:.3f}) m")
-    a_d = np.arctan2(-d[0], -d[1])
-    beta = np.arccos((l1 ** 2 + L ** 2 - l2 ** 2) / (2 * l1 * L))
-    knee = np.pi - np.arccos((l1 ** 2 + l2 ** 2 - L ** 2) / (2 * l1 * l2))
-    a_thigh = a_d - beta
-    a_shank = a_thigh + knee
-    return np.array([a_thigh - pitch, knee, foot_angle - a_shank])
+    const = lambda v: Jet([float(v)])  # noqa: E731
+    q = leg_ik_jets((l1, l2), tuple(map(const, hip_xz)), const(pitch), tuple(map(const, ankle_xz)), const(foot_angle))
+    return np.array([v.c[0] for v in q])
 
 
 def double_support_pose(sim, feet_x: tuple[float, float] = (0.0, 0.0), hip_height_m: float = 0.80,
