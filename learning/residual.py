@@ -45,7 +45,7 @@ PPO_KWARGS = dict(
 
 def make_envs(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None = None):
     """A seeded, monitored ``DummyVecEnv`` of ``n_envs`` copies; ``env_kwargs`` go to ``gym.make``
-    (env keywords, or ``max_episode_steps`` to shorten episodes)."""
+    (env keywords, e.g. ``episode_s`` to shorten episodes, or ``max_episode_steps`` for a TimeLimit)."""
     import crunner_gym  # noqa: F401  (registers the ids)
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -129,8 +129,9 @@ def act(model, obs: np.ndarray) -> np.ndarray:
 
 def evaluate(env_id: str, policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int,
              env_kwargs: dict | None = None) -> dict:
-    """Roll ``policy`` (observation -> action) for one episode on each seed ``seed .. seed+episodes-1``:
-    mean return, falls (terminated episodes) and mean CoM distance walked [m]."""
+    """Roll ``policy`` (observation -> action) for one episode on each seed ``seed .. seed+episodes-1``
+    (the env ends it: a fall, or ``episode_s`` seconds): mean return, falls (terminated episodes) and
+    mean CoM distance walked [m]."""
     import gymnasium as gym
 
     import crunner_gym  # noqa: F401

@@ -24,6 +24,16 @@ admissible wrench (planned normal force, CoP mid-foot, no friction).
 Solved with DAQP through persistent workspaces (one pair per number of
 balancing feet), so that each tick updates the data in place and the active
 set of the last solve warm-starts the next.
+
+Pickling and copying. A DAQP workspace cannot be pickled, and its warm start
+(the working set, in the order its constraints entered) cannot be read out; yet
+the next solve's last bits depend on it. So each workspace keeps the problems it
+solved since its state was last that of a fresh one (a solve that ended with no
+inequality active: only the equality rows, which every update re-activates in
+index order), and an unpickled or copied :class:`WrenchQP` sets up fresh
+workspaces and solves those problems again: it continues bit for bit as the
+original. The log stays short (tens to hundreds of solves while walking; the
+fallback's grows with the ticks that needed it) and costs nothing numerically.
 """
 
 from __future__ import annotations
@@ -50,8 +60,16 @@ class WrenchQPError(RuntimeError):
     """DAQP could not even set up the problem (raised at construction, never per tick)."""
 
 
+_IMMUTABLE = 4              # DAQP sense bit of a constraint that never leaves the working set
+
+
 class _Workspace:
-    """A DAQP model set up once for a fixed problem size."""
+    """A DAQP model set up once for a fixed problem size.
+
+    ``log`` holds what the owner built the problems from (flattened) since the model's state
+    was last that of a freshly set-up one (``fresh``: the last solve ended with no inequality
+    active); the owner appends to it and replays it into a fresh workspace to copy this one
+    exactly (see the module docstring)."""
 
     def __init__(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, bu: np.ndarray,
                  bl: np.ndarray, sense: np.ndarray):
@@ -59,10 +77,18 @@ class _Workspace:
         flag, _ = self.model.setup(H, f, A, bu, bl, sense)
         if flag < 0:
             raise WrenchQPError(f"DAQP setup failed (exit flag {flag})")
+        mutable = (np.asarray(sense) & _IMMUTABLE) == 0
+        k = int(np.argmax(mutable)) if mutable.any() else len(mutable)
+        self._mutable = slice(k, None) if mutable[k:].all() else mutable   # the inequality rows
+        self.fresh = True
+        self.log: list[np.ndarray] = []
 
     def solve(self, H, f, A, bu, bl) -> tuple[np.ndarray, int]:
         self.model.update(H=H, f=f, A=A, bupper=bu, blower=bl)
-        x, _, flag, _ = self.model.solve()
+        x, _, flag, info = self.model.solve()
+        self.fresh = flag == _DAQP_OPTIMAL and not info["lam"][self._mutable].any()
+        if self.fresh:
+            self.log.clear()
         return x, flag
 
 
@@ -127,18 +153,13 @@ class WrenchQP:
             raise ValueError("wrench QP data must be finite")
         d = self._buffers(n)
         wd = W_des.reshape(-1)
-        Q = d["Q"]
-        f = -(Q @ wd)
-        d["A"][:3] = G
-        d["bu"][:3] = w
-        d["bl"][:3] = w
-        x, flag = self._exact[n].solve(Q, f, d["A"], d["bu"], d["bl"])
+        x, flag = self._solve_exact(n, d, G, w, wd)
+        inputs = None if self._exact[n].fresh else self._log(self._exact[n], None, G, w, wd)
         if flag == _DAQP_OPTIMAL and np.isfinite(x).all():   # else infeasible (or unsolved): fallback
             return WrenchQPResult(x.reshape(n, 3), True, G @ x - w)
-        GS = G.T @ self._s
-        np.add(GS @ G, self._eps * Q, out=d["H_fb"])
-        f_fb = -(GS @ w) - self._eps * (Q @ wd)
-        x, flag = self._fallback[n].solve(d["H_fb"], f_fb, d["Ain"], d["bin"], d["bl_fb"])
+        x, flag, f_fb = self._solve_fallback(n, d, G, w, wd)
+        if not self._fallback[n].fresh:
+            self._log(self._fallback[n], inputs, G, w, wd)
         if flag != _DAQP_OPTIMAL or not np.isfinite(x).all():
             # far outside balance the fallback's Hessian is ill-conditioned (G^T S G is rank 3 of
             # 3n, eps small) and the warm-started solve can report infeasibility: a cold solve
@@ -150,6 +171,54 @@ class WrenchQP:
             if flag != _DAQP_OPTIMAL or not np.isfinite(x).all():
                 x = self._plain_admissible(W_des).reshape(-1)
         return WrenchQPResult(x.reshape(n, 3), False, G @ x - w)
+
+    @staticmethod
+    def _log(ws: _Workspace, inputs: np.ndarray | None, G: np.ndarray, w: np.ndarray, wd: np.ndarray) -> np.ndarray:
+        """Append what this solve was built from to ``ws``'s log (packed once per solve)."""
+        if inputs is None:
+            inputs = np.concatenate([G.ravel(), w, wd])
+        ws.log.append(inputs)
+        return inputs
+
+    def _solve_exact(self, n: int, d: dict, G: np.ndarray, w: np.ndarray,
+                     wd: np.ndarray) -> tuple[np.ndarray, int]:
+        """Eq. (20)-(21) with eq. (6) in the warm-started workspace for ``n`` feet."""
+        Q = d["Q"]
+        f = -(Q @ wd)
+        d["A"][:3] = G
+        d["bu"][:3] = w
+        d["bl"][:3] = w
+        return self._exact[n].solve(Q, f, d["A"], d["bu"], d["bl"])
+
+    def _solve_fallback(self, n: int, d: dict, G: np.ndarray, w: np.ndarray,
+                        wd: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:
+        """The fallback problem in its warm-started workspace; also returns its linear term."""
+        Q = d["Q"]
+        GS = G.T @ self._s
+        np.add(GS @ G, self._eps * Q, out=d["H_fb"])
+        f_fb = -(GS @ w) - self._eps * (Q @ wd)
+        x, flag = self._fallback[n].solve(d["H_fb"], f_fb, d["Ain"], d["bin"], d["bl_fb"])
+        return x, flag, f_fb
+
+    # ---- pickling and copying: fresh workspaces, their logged solves replayed ---------------
+    def __getstate__(self) -> dict:
+        state = {k: v for k, v in self.__dict__.items() if k not in ("_exact", "_fallback", "_data")}
+        state["_logs"] = {n: (list(self._exact[n].log), list(self._fallback[n].log))
+                          for n in self._data}
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        logs = state.pop("_logs")
+        self.__dict__.update(state)
+        self._exact, self._fallback, self._data = {}, {}, {}
+        for n, (exact_log, fallback_log) in logs.items():
+            d = self._buffers(n)
+            for ws, log, replay in ((self._exact[n], exact_log, self._solve_exact),
+                                    (self._fallback[n], fallback_log, self._solve_fallback)):
+                for inputs in log:
+                    replay(n, d, inputs[:9 * n].reshape(3, 3 * n), inputs[9 * n:9 * n + 3], inputs[9 * n + 3:])
+                    if not ws.fresh:
+                        ws.log.append(inputs)
 
     def _plain_admissible(self, W_des: np.ndarray) -> np.ndarray:
         """[0, f_z, -p_mid f_z] per foot, f_z the planned normal force (at least f_min): satisfies eq. (6)."""

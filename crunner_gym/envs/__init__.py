@@ -1,17 +1,19 @@
-"""Gymnasium environments, registered on ``import crunner_gym`` (see :mod:`crunner_gym.envs.walk`)."""
+"""Gymnasium environments, registered on ``import crunner_gym`` (see :mod:`crunner_gym.envs.walk`).
+
+No ``max_episode_steps``: the env truncates itself after ``episode_s`` seconds (default 20 s) at
+every control rate; ``gym.make(..., max_episode_steps=N)`` still adds a ``TimeLimit`` of N steps.
+"""
 
 from gymnasium.envs.registration import register, registry
 
 from crunner_gym.pushes import RandomPushes
 
 ENV_IDS = ("CRunner-v0", "CRunnerPush-v0", "CRunnerSeesaw-v0")
-MAX_EPISODE_STEPS = 200      # 20 s at the default 10 Hz control rate
+ENV_KWARGS = {"CRunner-v0": {}, "CRunnerPush-v0": {"pushes": RandomPushes()},
+              "CRunnerSeesaw-v0": {"terrain": "seesaw"}}
 
 
 def register_envs() -> None:
-    kwargs = {"CRunner-v0": {}, "CRunnerPush-v0": {"pushes": RandomPushes()},
-              "CRunnerSeesaw-v0": {"terrain": "seesaw"}}
     for env_id in ENV_IDS:
         if env_id not in registry:
-            register(id=env_id, entry_point="crunner_gym.envs.walk:CRunnerEnv",
-                     max_episode_steps=MAX_EPISODE_STEPS, kwargs=kwargs[env_id])
+            register(id=env_id, entry_point="crunner_gym.envs.walk:CRunnerEnv", kwargs=ENV_KWARGS[env_id])

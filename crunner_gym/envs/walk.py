@@ -2,227 +2,505 @@
 ``CRunnerSeesaw-v0``.
 
 Description
-    The DLR C-Runner SEA biped (67 kg, six series-elastic joints) walks under
-    the paper's model-based system: primitives from the optimal-control
-    library, eq. (14) blends, the MPC step planner of eq. (15)-(16) at every
-    touchdown, the swing-foot adjustment of eq. (17), the passivity-based
-    balancer of eq. (18)-(22) and the SEA cascade of eq. (30)-(31), all at
-    1 kHz inside :meth:`step`. The agent acts at ``control_rate_hz`` with a
-    residual on the landing position of the current swing foot, added to what
-    the chosen planner proposes; a zero action is the model-based system alone.
+    The DLR C-Runner SEA biped (67 kg, six series-elastic joints) walks in the sagittal plane
+    under the paper's model-based system: primitives from the optimal-control library, eq. (14)
+    blends, the step planner at every touchdown (the MPC of eq. (15)-(16) by default), the
+    swing-foot adjustment of eq. (17), the passivity-based balancer of eq. (18)-(22) and the SEA
+    cascade of eq. (30)-(31), all at 1 kHz inside :meth:`CRunnerEnv.step`. The env is a
+    :class:`~crunner_gym.system.WalkingSystem` run by the one closed loop,
+    :class:`~crunner_gym.rollout.Rollout`; it has no loop of its own. The agent acts at
+    ``control_rate_hz`` with a residual on the landing position of the current swing foot,
+    added to what the planner proposes: a zero action is the model-based system alone.
+
+    ``CRunner-v0`` walks on a flat floor; ``CRunnerPush-v0`` adds random pushes on the trunk
+    (:class:`~crunner_gym.pushes.RandomPushes` defaults: one every 3 s on average after the
+    first 2 s, 5 - 20 N s over 0.1 s, forward or backward); ``CRunnerSeesaw-v0`` puts the
+    see-saw of :mod:`crunner_gym.terrain` (100 mm high, unknown to the controller) in the way.
 
 Action Space
-    ``Box(-1, 1, (1,))``: the landing residual as a fraction of
-    ``max_residual_m`` (default 0.1 m). Out-of-bound actions are clipped; a
-    non-finite action or a wrong shape raises ``ValueError``.
+    ``Box(-1, 1, (1,), float32)``: the landing residual as a fraction of ``max_residual_m``
+    (default 0.1 m): ``action[0] * max_residual_m`` [m], + forward, added to eq. (17)'s shift
+    of the current swing foot (the sum is bounded by ``walking.adjustment.max_m``). Out-of-bound
+    actions are clipped; a non-finite action or a shape other than (1,) is a ``ValueError``.
 
 Observation Space
-    ``Box(-inf, inf, (41,))``, float64, in this order (SI units):
-    base height z [m] and pitch [rad] (2); base velocity dx, dz [m/s], dpitch
-    [rad/s] (3); joint angles q [rad] (6); joint rates dq [rad/s] (6); spring
-    torques K (theta - q) / 100 [100 N m] (6); motor rates dtheta [rad/s] (6);
-    CoM relative to the stance sole point x, z [m] (2); CoM velocity [m/s] (2);
-    gait phase sin, cos (2); stance leg (+1 right, -1 left) (1); feet in
-    contact, right and left (2); the planner's next step length [m] and the
-    current landing shift [m] (2); target speed [m/s] (1).
+    ``Box(-inf, inf, (41,), float64)``, in this order:
+
+    ===== ================================================================= ==========
+    index observation                                                       unit
+    ===== ================================================================= ==========
+    0     base (hip axis) height z                                          m
+    1     base pitch                                                        rad
+    2-4   base velocity dx, dz, dpitch                                      m/s, rad/s
+    5-10  joint angles q: hip, knee, ankle right, then left                 rad
+    11-16 joint rates dq (same order)                                       rad/s
+    17-22 spring torques K (theta - q) / 100                                100 N m
+    23-28 motor (rotor) rates dtheta, link side                             rad/s
+    29-30 CoM relative to the stance sole point, x and z                    m
+    31-32 CoM velocity, x and z                                             m/s
+    33-34 gait phase of the step (0 at lift-off), sin and cos               1
+    35    stance leg: +1 right, -1 left                                     1
+    36-37 feet in contact, right and left: 1 or 0                           1
+    38    the step length the planner chose for the next step               m
+    39    the current landing shift of the swing foot (eq. (17) + residual) m
+    40    target walking speed                                              m/s
+    ===== ================================================================= ==========
 
 Rewards
-    ``reward_progress`` = w_progress * (CoM x advance) [per m]; ``reward_alive``
-    = w_alive per second survived; ``reward_effort`` = -w_effort * int
-    tau_m' tau_m dt (eq. (5)) [per N^2 m^2 s]; ``reward_fall`` = -w_fall on the
-    step that falls. The reward is their sum; ``info`` holds each term.
+    The reward is the sum of four named terms, each also in ``info``:
+
+    - ``reward_progress`` = ``w_progress`` * (CoM x after the step - before) (default 10 per m);
+    - ``reward_alive`` = ``w_alive`` * dt for a step that does not fall (default 1 per s);
+    - ``reward_effort`` = -``w_effort`` * int tau_m' tau_m dt over the step, eq. (5)
+      (default 1e-6 per N^2 m^2 s);
+    - ``reward_fall`` = -``w_fall`` on the step that falls, else 0 (default 50).
 
 Starting State
-    The lift-off state of the start primitive (in-place stepping), exact:
-    positions, velocities and the springs' preload. With domain
-    randomization on, a randomized robot is built at every reset.
+    The lift-off state of the start primitive (in-place stepping, right foot standing), exact:
+    positions, velocities and the springs' preload. Then, in the style of Walker2d-v5, uniform
+    noise in [-``reset_noise_scale``, ``reset_noise_scale``] (default 5e-3) is added to every
+    position of the robot (base x, z, pitch [m, m, rad], joints and rotors [rad]) and every
+    velocity, so that seeds matter; ``reset_noise_scale=0`` starts exactly. With
+    ``randomization`` on, a randomized robot (:mod:`crunner_gym.envs.randomize`) is built first.
+    Every reset starts a fresh controller (no warm start carried over from the last episode), so
+    ``reset(seed=s)`` and the actions determine the episode. Random pushes are drawn at reset for
+    the whole episode; ``reset(options={"pushes": [Push, ...]})`` adds given ones (the only
+    option; another key is a ``ValueError``), :meth:`CRunnerEnv.schedule_push` adds one during
+    the episode. The draws come from ``np_random`` in this order: robot, pushes, noise.
 
 Episode End
-    Terminated on a fall: any robot part other than a foot touching floor or
-    terrain, or the base below ``fall_height_m``. Truncated by the
-    ``TimeLimit`` (``max_episode_steps``).
+    Terminated on a fall (``configs/walking.yaml``'s ``fall``, one criterion for every rollout):
+    a robot part other than a foot touching floor or terrain, the base below
+    ``fall.base_height_min_m`` (0.55 m), or a diverged simulation. Truncated when ``episode_s``
+    (default 20 s) of simulated time have passed: after ``ceil(episode_s / dt)`` steps, at any
+    control rate; the env truncates itself (no ``TimeLimit`` wrapper is registered).
+
+Info
+    ``reset`` and ``step`` return the same keys (:data:`INFO_KEYS`; at reset the reward terms are
+    0):
+
+    - ``reward_progress``, ``reward_alive``, ``reward_effort``, ``reward_fall``: the reward
+      terms above (they sum to the reward) [1];
+    - ``time_s``: simulated time since the reset [s];
+    - ``com_x_m``: CoM x [m]; ``com_velocity_mps``: CoM x velocity [m/s];
+    - ``step_length_m``: the step length k of the step being walked [m];
+    - ``foot_wrenches``: floor-on-foot wrenches [f_x, f_z, tau_y] of the right and left foot,
+      shape (2, 3) [N, N, N m] (moment at the sole point, see :mod:`crunner_gym.robot.sim`);
+    - ``motor_power_W``: motor mechanical power theta_dot * tau_m per joint, shape (6,) [W];
+    - ``limit_counts``: ticks since the reset at which an actuator limit was met,
+      ``{"motor_torque", "motor_speed", "link_torque"}`` [ticks];
+    - ``planner_failures``: step-planner solves that failed since the reset (the nominal step
+      stood in) [count];
+    - ``qp_infeasible_ticks``: ticks since the reset at which the balancer's force QP took its
+      fallback [ticks];
+    - ``push_force_N``: the push on the trunk at ``time_s``, + forward [N].
 
 Arguments
-    ``step_planner`` ("mpc", "heuristic", "none"), ``target_speed_mps``,
-    ``control_rate_hz``, ``max_residual_m``, ``pushes`` (a
-    :class:`~crunner_gym.pushes.RandomPushes` or None), ``randomization``
-    (a :class:`~crunner_gym.envs.randomize.Randomization` or None),
-    ``terrain`` ("flat", "seesaw"), ``generator`` (folder of a learned
-    primitive generator, or None for interpolation in the library), reward
-    weights ``w_progress``, ``w_alive``, ``w_effort``, ``w_fall``,
-    ``render_mode`` ("rgb_array", headless through EGL: ``import crunner_gym``
-    sets ``MUJOCO_GL=egl`` unless set, which takes effect only if mujoco is
-    not imported before it), ``width``, ``height``. ``reset(options=
-    {"pushes": [Push, ...]})`` schedules pushes for that episode.
+    ``gym.make("CRunner-v0", **kwargs)`` (or :class:`CRunnerEnv` directly) takes:
+
+    ===================== ============================================= ===================
+    keyword               meaning                                       default
+    ===================== ============================================= ===================
+    ``step_planner``      "mpc", "heuristic" or "none"                  None: walking.yaml's
+    ``target_speed_mps``  walking speed [m/s], within the library's     None: walking.yaml's
+                          step lengths over the step duration (0 - 0.5625)
+    ``control_rate_hz``   agent rate [Hz]; divides the 1 kHz physics    10
+    ``max_residual_m``    landing residual at action 1 [m], > 0         0.1
+    ``episode_s``         episode length [s], > 0                       20
+    ``pushes``            :class:`~crunner_gym.pushes.RandomPushes`     None (Push-v0: the
+                          or None                                       defaults)
+    ``randomization``     :class:`~crunner_gym.envs.randomize.          None
+                          Randomization` or None
+    ``reset_noise_scale`` start-state noise, >= 0 [m, rad, m/s, rad/s]  5e-3
+    ``terrain``           "flat", "seesaw" or a                         "flat" (Seesaw-v0:
+                          :class:`~crunner_gym.terrain.Seesaw`          "seesaw")
+    ``generator``         a learned primitive generator or its folder   None: interpolation
+    ``walking``           WalkingConfig or mapping of fields to change  configs/walking.yaml
+    ``controller``        ControllerConfig or mapping                   configs/controller.yaml
+    ``planner``           PlannerConfig or mapping                      configs/planner.yaml
+    ``w_progress``,       reward weights, >= 0                          10, 1, 1e-6, 50
+    ``w_alive``,
+    ``w_effort``,
+    ``w_fall``
+    ``render_mode``       None or "rgb_array" (headless)                None
+    ``width``, ``height`` frame size [px], up to 1920 x 1080            480, 320
+    ===================== ============================================= ===================
+
+    Every argument is checked at construction: a wrong type is a ``TypeError``, a value outside
+    its range a ``ValueError`` naming the argument and the range, a bad configuration field a
+    :class:`~crunner_gym.config.ConfigError` naming the dotted key. ``step_planner`` and
+    ``target_speed_mps`` override the same fields of ``walking``. The fall height is
+    ``walking={"fall": {"base_height_min_m": ...}}``.
+
+    Rendering: ``rgb_array`` frames from the ``side`` camera, which tracks the robot's CoM and
+    frames the whole robot; sky, floor grid (0.25 m squares) and colours (right leg orange, left
+    leg blue) are in the MJCF (:mod:`crunner_gym.robot.mjcf`). Headless through EGL:
+    ``import crunner_gym`` sets ``MUJOCO_GL=egl`` unless set, which takes effect only if mujoco
+    is not imported before it. ``metadata["render_fps"]`` is 1 / dt.
+
+    Attributes: ``system`` (the :class:`~crunner_gym.system.WalkingSystem`), ``rollout`` (its
+    :class:`~crunner_gym.rollout.Rollout`), ``sim``, ``walker``, ``model``, ``data`` (the
+    current episode's; a randomized reset builds new ones), ``pushes`` (the episode's
+    :class:`~crunner_gym.pushes.PushSchedule`), ``dt`` [s]. A force written into
+    ``data.xfrc_applied`` after a reset acts until changed: the pushes add and take back only
+    their own share, nothing else in the env touches it (a reset clears it, as it does the
+    whole state). The env pickles and deep-copies at any time, and a copy taken mid-episode
+    continues exactly as the original.
 
 Version History
-    v0: initial release.
+    v0: initial release. Changed since, with the same action and observation:
+
+    - the env runs :class:`~crunner_gym.system.WalkingSystem` through
+      :class:`~crunner_gym.rollout.Rollout` (the closed loop every command uses; with a zero
+      action and no pushes or noise the states are those of the first release);
+    - seeded reset noise (``reset_noise_scale``, default 5e-3; 0 restores the exact start);
+    - every reset starts a fresh controller, so the same seed gives the same episode whatever
+      ran before;
+    - the episode length is ``episode_s`` seconds at every control rate, the env truncating
+      itself: the registrations no longer carry ``max_episode_steps=200`` (which was 20 s only
+      at 10 Hz);
+    - the fall criterion is ``walking.fall.base_height_min_m`` (the ``fall_height_m`` argument
+      is gone; same 0.55 m);
+    - ``walking``, ``controller`` and ``planner`` configuration arguments; ``terrain`` also takes
+      a :class:`~crunner_gym.terrain.Seesaw`; arguments checked at construction;
+    - ``metadata["render_fps"]`` = 1 / dt per instance (was 25 at every rate);
+    - ``info`` adds ``time_s``, ``qp_infeasible_ticks`` and ``push_force_N``, and reset's
+      ``info`` has the same keys as step's; unknown ``reset`` options are an error;
+    - forces written into ``data.xfrc_applied`` act (pushes no longer overwrite them);
+    - pickling and deep copies (mid-episode too); ``step`` before ``reset`` raises
+      ``ResetNeeded``;
+    - rendering: sky gradient, coloured legs, a closer tracking camera.
 """
 
 from __future__ import annotations
 
-import numpy as np
-import gymnasium as gym
-from gymnasium import spaces
+import math
+import numbers
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
 
-from crunner_gym.pushes import Push, PushSchedule, RandomPushes
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+
+from crunner_gym.config import with_overrides
+from crunner_gym.control.params import ControllerConfig
 from crunner_gym.envs.randomize import Randomization
-from crunner_gym.gait.walker import Walker, load_walking
-from crunner_gym.robot.params import load_robot
-from crunner_gym.robot.sim import CRunnerSim
+from crunner_gym.gait.pattern import RIGHT
+from crunner_gym.gait.walker import Walker, WalkingConfig, load_walking
+from crunner_gym.planning.mpc import PlannerConfig
+from crunner_gym.planning.planners import PLANNERS
+from crunner_gym.primitives.generators import Generator
+from crunner_gym.pushes import Push, PushSchedule, RandomPushes
+from crunner_gym.rollout import Rollout
+from crunner_gym.system import WalkingSystem
+from crunner_gym.terrain import Seesaw
 
 OBS_SIZE = 41
+INFO_KEYS = ("reward_progress", "reward_alive", "reward_effort", "reward_fall", "time_s", "com_x_m",
+             "com_velocity_mps", "step_length_m", "foot_wrenches", "motor_power_W", "limit_counts",
+             "planner_failures", "qp_infeasible_ticks", "push_force_N")
+REWARD_TERMS = ("reward_progress", "reward_alive", "reward_effort", "reward_fall")
+RESET_OPTIONS = ("pushes",)
+TERRAINS = ("flat", "seesaw")
+RENDER_MODES = ("rgb_array",)
+
+
+# ---- argument checks ----------------------------------------------------------------------
+def _number(name: str, value: Any) -> float:
+    """A finite real number (not a bool), else TypeError / ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__} {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value}")
+    return value
+
+
+def _positive(name: str, value: Any, unit: str = "") -> float:
+    v = _number(name, value)
+    if not v > 0.0:
+        raise ValueError(f"{name} must be > 0{unit} (allowed: (0, inf)), got {v}")
+    return v
+
+
+def _nonnegative(name: str, value: Any) -> float:
+    v = _number(name, value)
+    if not v >= 0.0:
+        raise ValueError(f"{name} must be >= 0 (allowed: [0, inf)), got {v}")
+    return v
+
+
+def _instance(name: str, value: Any, types: tuple, what: str) -> Any:
+    if value is not None and not isinstance(value, types):
+        raise TypeError(f"{name} must be {what} or None, got {type(value).__name__} {value!r}")
+    return value
 
 
 class CRunnerEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    """The walking C-Runner with a landing residual as the action (see the module docstring)."""
 
-    def __init__(self, step_planner: str = "mpc", target_speed_mps: float = 0.175,
-                 control_rate_hz: float = 10.0, max_residual_m: float = 0.1,
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
+
+    def __init__(self, step_planner: str | None = None, target_speed_mps: float | None = None,
+                 control_rate_hz: float = 10.0, max_residual_m: float = 0.1, episode_s: float = 20.0,
                  pushes: RandomPushes | None = None, randomization: Randomization | None = None,
-                 terrain: str = "flat", generator: str | None = None,
+                 reset_noise_scale: float = 5e-3, terrain: str | Seesaw = "flat",
+                 generator: Generator | str | Path | None = None,
+                 walking: WalkingConfig | dict | None = None, controller: ControllerConfig | dict | None = None,
+                 planner: PlannerConfig | dict | None = None,
                  w_progress: float = 10.0, w_alive: float = 1.0, w_effort: float = 1e-6, w_fall: float = 50.0,
-                 fall_height_m: float = 0.55, episode_s: float = 20.0,
                  render_mode: str | None = None, width: int = 480, height: int = 320):
-        if terrain not in ("flat", "seesaw"):
-            raise ValueError(f"terrain must be 'flat' or 'seesaw', got {terrain!r}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        for name, v in (("control_rate_hz", control_rate_hz), ("max_residual_m", max_residual_m),
-                        ("episode_s", episode_s)):
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {v}")
-        if not np.isfinite(target_speed_mps):
-            raise ValueError(f"target_speed_mps must be finite, got {target_speed_mps}")
-        self.step_planner, self.target_speed_mps = step_planner, float(target_speed_mps)
-        self.max_residual_m, self.terrain = float(max_residual_m), terrain
-        self.random_pushes = pushes
-        self.randomization = randomization if randomization is not None else Randomization()
-        self.weights = dict(progress=w_progress, alive=w_alive, effort=w_effort, fall=w_fall)
-        self.fall_height_m, self.episode_s = float(fall_height_m), float(episode_s)
+        # -- types and ranges that need no model
+        if step_planner is not None:
+            if not isinstance(step_planner, str):
+                raise TypeError(f"step_planner must be a string or None, got {type(step_planner).__name__}")
+            if step_planner not in PLANNERS:
+                raise ValueError(f"step_planner must be one of {PLANNERS} or None, got {step_planner!r}")
+        if target_speed_mps is not None:
+            target_speed_mps = _number("target_speed_mps", target_speed_mps)
+        control_rate_hz = _positive("control_rate_hz", control_rate_hz, " Hz")
+        self.max_residual_m = _positive("max_residual_m", max_residual_m, " m")
+        self.episode_s = _positive("episode_s", episode_s, " s")
+        self.random_pushes = _instance("pushes", pushes, (RandomPushes,), "a crunner_gym.pushes.RandomPushes")
+        self.randomization = _instance("randomization", randomization, (Randomization,),
+                                       "a crunner_gym.envs.randomize.Randomization") or Randomization()
+        self.reset_noise_scale = _nonnegative("reset_noise_scale", reset_noise_scale)
+        if isinstance(terrain, str):
+            if terrain not in TERRAINS:
+                raise ValueError(f"terrain must be one of {TERRAINS} or a crunner_gym.terrain.Seesaw, got {terrain!r}")
+            terrain_obj = Seesaw() if terrain == "seesaw" else None
+        elif isinstance(terrain, Seesaw):
+            terrain_obj = terrain
+        else:
+            raise TypeError(f"terrain must be one of {TERRAINS} or a crunner_gym.terrain.Seesaw, "
+                            f"got {type(terrain).__name__}")
+        self.terrain = terrain
+        _instance("generator", generator, (Generator, str, Path), "a Generator or a generator folder (str or Path)")
+        _instance("walking", walking, (WalkingConfig, dict), "a WalkingConfig or a mapping of fields to change")
+        _instance("controller", controller, (ControllerConfig, dict),
+                  "a ControllerConfig or a mapping of fields to change")
+        _instance("planner", planner, (PlannerConfig, dict), "a PlannerConfig or a mapping of fields to change")
+        self.weights = {name: _nonnegative(f"w_{name}", w) for name, w in
+                        (("progress", w_progress), ("alive", w_alive), ("effort", w_effort), ("fall", w_fall))}
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be one of {RENDER_MODES} or None, got {render_mode!r}")
+        for name, v in (("width", width), ("height", height)):
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+                raise TypeError(f"{name} must be an integer number of pixels, got {type(v).__name__} {v!r}")
         self.render_mode, self.width, self.height = render_mode, int(width), int(height)
-        self.nominal_params = load_robot()
-        dt = self.nominal_params.simulation.timestep_s
-        self.ticks_per_step = int(round(1.0 / (control_rate_hz * dt)))
-        if self.ticks_per_step < 1:
-            raise ValueError(f"control_rate_hz {control_rate_hz} is above the physics rate {1 / dt} Hz")
-        self.dt = self.ticks_per_step * dt
-        from crunner_gym.primitives.source import PrimitiveSource
-        from crunner_gym.primitives.library import PrimitiveLibrary
 
-        self._source = PrimitiveSource(PrimitiveLibrary(), generator)    # kept across rebuilds (its cache)
+        # -- the walking system: every default from configs/*.yaml
+        walking_cfg = with_overrides(load_walking(), walking, "walking")
+        changes = {k: v for k, v in (("step_planner", step_planner), ("target_speed_mps", target_speed_mps))
+                   if v is not None}
+        walking_cfg = with_overrides(walking_cfg, changes, "walking") if changes else walking_cfg
+        self.system = WalkingSystem(walking=walking_cfg, controller=controller, planner=planner,
+                                    generator=generator, terrain=terrain_obj)
+        self.rollout = Rollout.of(self.system)
+
+        # -- ranges that need the model
+        lo, hi = self.speed_range_mps
+        v = self.system.walking.target_speed_mps
+        if not lo <= v <= hi:
+            k_lo, k_hi = self.system.source.k_range
+            raise ValueError(f"target_speed_mps must lie in [{lo:.6g}, {hi:.6g}] m/s (the library's step lengths "
+                             f"{k_lo:.6g} - {k_hi:.6g} m over the step duration "
+                             f"{self.system.library.par.duration_s:.6g} s), got {v}")
+        timestep = float(self.system.sim.model.opt.timestep)
+        ticks = round(1.0 / (control_rate_hz * timestep))
+        if ticks < 1 or abs(ticks * control_rate_hz * timestep - 1.0) > 1e-9:
+            physics_hz = 1.0 / timestep
+            raise ValueError(f"control_rate_hz must be in (0, {physics_hz:.6g}] Hz and divide the physics rate "
+                             f"{physics_hz:.6g} Hz into whole ticks (e.g. 10, 20, 25, 50, 100), got {control_rate_hz}")
+        self.control_rate_hz = control_rate_hz
+        self.ticks_per_step = int(ticks)
+        self.dt = self.ticks_per_step * timestep
+        self.max_episode_steps = int(math.ceil(self.episode_s / self.dt - 1e-9))
+        fps = 1.0 / self.dt
+        self.metadata = {"render_modes": list(RENDER_MODES),
+                         "render_fps": int(round(fps)) if abs(fps - round(fps)) < 1e-9 else fps}
+        vis = self.system.sim.model.vis.global_
+        for name, v, v_max in (("width", self.width, vis.offwidth), ("height", self.height, vis.offheight)):
+            if not 1 <= v <= v_max:
+                raise ValueError(f"{name} must be in [1, {v_max}] px (the MJCF's offscreen buffer), got {v}")
+
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, (OBS_SIZE,), dtype=np.float64)
         self._renderer = None
-        self._build(self.nominal_params)
+        self._renderer_model = None
+        self._last_tick = None        # the last tick's TickInfo (the landing shift of the observation)
+        self._elapsed_steps = 0
+        self._needs_reset = True
 
-    # ---- construction --------------------------------------------------------------------
-    def _build(self, params) -> None:
-        """(Re)build the plant and everything derived from it (controller model, gains, planner)."""
-        terrain_xml = ""
-        if self.terrain == "seesaw":
-            from crunner_gym.terrain import Seesaw
-            terrain_xml = Seesaw().xml()
-        self.sim = CRunnerSim(params, terrain_xml)
-        walking = load_walking(target_speed_mps=self.target_speed_mps, step_planner=self.step_planner)
-        self.walker = Walker(self.sim, self._source, walking)
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    # ---- the current episode's parts -----------------------------------------------------------
+    @property
+    def sim(self):
+        return self.system.sim
 
     @property
-    def model(self):
-        return self.sim.model
+    def walker(self) -> Walker:
+        return self.system.walker
 
     @property
-    def data(self):
-        return self.sim.data
+    def model(self) -> mujoco.MjModel:
+        return self.system.sim.model
 
-    # ---- gym API -------------------------------------------------------------------------
+    @property
+    def data(self) -> mujoco.MjData:
+        return self.system.sim.data
+
+    @property
+    def pushes(self) -> PushSchedule:
+        """The pushes of the running episode."""
+        return self.rollout.pushes
+
+    @property
+    def target_speed_mps(self) -> float:
+        return self.system.walking.target_speed_mps
+
+    @property
+    def step_planner(self) -> str:
+        return self.system.walking.step_planner
+
+    @property
+    def speed_range_mps(self) -> tuple[float, float]:
+        """The target speeds the library can walk [m/s]: its step lengths over the step duration."""
+        k_lo, k_hi = self.system.source.k_range
+        T = self.system.library.par.duration_s
+        return k_lo / T, k_hi / T
+
+    # ---- Gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        options = {} if options is None else options
+        if not isinstance(options, Mapping):
+            raise TypeError(f"options must be a mapping or None, got {type(options).__name__}")
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; allowed: {list(RESET_OPTIONS)}")
+        given = options.get("pushes", ())
+        if not isinstance(given, (list, tuple)) or not all(isinstance(p, Push) for p in given):
+            raise TypeError("options['pushes'] must be a list of crunner_gym.pushes.Push")
+        rng = self.np_random
         if self.randomization.enabled:
-            self._build(self.randomization.apply(self.nominal_params, self.np_random))
-        self.walker.reset()
-        pushes = list((options or {}).get("pushes", []))
-        if not all(isinstance(p, Push) for p in pushes):
-            raise ValueError("options['pushes'] must be a list of crunner_gym.pushes.Push")
+            self.system.rebuild(self.randomization.apply(self.system.nominal_robot, rng))
+        else:       # a fresh controller: no solver warm start carried over from the last episode
+            s = self.system
+            s.walker = Walker(s.sim, s.source, s.walking, s.controller, s.planner)
+        self.rollout = Rollout.of(self.system)
+        pushes = list(given)
         if self.random_pushes is not None:
-            pushes += self.random_pushes.sample(self.np_random, self.episode_s)
-        self.pushes = PushSchedule(self.sim.trunk_body, pushes)
-        self._last_info = None
-        return self._obs(), self._info(0.0, {})
+            pushes += self.random_pushes.sample(rng, self.episode_s)
+        self.rollout.reset(pushes)
+        self._reset_noise(rng)
+        self._last_tick = None
+        self._elapsed_steps = 0
+        self._needs_reset = False
+        return self._get_obs(), self._get_info({k: 0.0 for k in REWARD_TERMS})
+
+    def _reset_noise(self, rng: np.random.Generator) -> None:
+        """Uniform noise of ``reset_noise_scale`` on the robot's positions and velocities."""
+        sim, s = self.sim, self.reset_noise_scale
+        qpos = np.concatenate([sim.base_qpos, sim.joint_qpos, sim.rotor_qpos])
+        qvel = np.concatenate([sim.base_dof, sim.joint_dof, sim.rotor_dof])
+        dq = rng.uniform(-s, s, size=len(qpos))
+        dv = rng.uniform(-s, s, size=len(qvel))
+        if s > 0.0:
+            sim.data.qpos[qpos] += dq
+            sim.data.qvel[qvel] += dv
+            mujoco.mj_forward(sim.model, sim.data)
 
     def schedule_push(self, push: Push) -> None:
-        """Add a push to the running episode."""
-        self.pushes.add(push)
+        """Add a push to the running episode (its ``start_s`` is simulated time since the reset)."""
+        if not isinstance(push, Push):
+            raise TypeError(f"push must be a crunner_gym.pushes.Push, got {type(push).__name__}")
+        if self._needs_reset:
+            raise ResetNeeded("call reset() before schedule_push(): a reset starts a new push schedule")
+        self.rollout.pushes.add(push)
 
     def step(self, action):
+        if self._needs_reset:
+            raise ResetNeeded("call reset() before step()")
         a = np.asarray(action, dtype=float)
         if a.shape != (1,):
             raise ValueError(f"action must have shape (1,), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {action!r}")
-        a = np.clip(a, -1.0, 1.0)
-        self.walker.set_residual(float(a[0]) * self.max_residual_m)
-        sim, w = self.sim, self.weights
-        x0 = sim.com()[0]
-        effort = 0.0
-        fell = False
-        dt = sim.model.opt.timestep
+        self.walker.set_residual(float(np.clip(a[0], -1.0, 1.0)) * self.max_residual_m)
+        rollout, sim = self.rollout, self.sim
+        com_x0, effort0 = float(sim.com()[0]), rollout.effort_Nm2s
         for _ in range(self.ticks_per_step):
-            self.pushes.apply(sim.data, sim.time)
-            info = self.walker.tick()
-            self._last_info = info
-            sim.step(info.tau_m)
-            effort += float(info.tau_m @ info.tau_m) * dt
-            if sim.fallen(self.fall_height_m):
-                fell = True
+            self._last_tick = rollout.tick()
+            if rollout.fell:
                 break
-        terms = {"reward_progress": w["progress"] * (sim.com()[0] - x0),
-                 "reward_alive": 0.0 if fell else w["alive"] * self.dt,
-                 "reward_effort": -w["effort"] * effort,
-                 "reward_fall": -w["fall"] if fell else 0.0}
-        reward = float(sum(terms.values()))
-        obs = self._obs()
+        fell = bool(rollout.fell)
+        self._elapsed_steps += 1
+        reward, terms = self._get_rew(com_x0, effort0, fell)
+        obs = self._get_obs()
         if not np.all(np.isfinite(obs)):
             raise FloatingPointError("the simulation produced a non-finite state")
-        return obs, reward, fell, False, self._info(reward, terms)
+        truncated = not fell and self._elapsed_steps >= self.max_episode_steps
+        return obs, reward, fell, truncated, self._get_info(terms)
 
-    # ---- pieces --------------------------------------------------------------------------
-    def _obs(self) -> np.ndarray:
+    # ---- pieces ---------------------------------------------------------------------------
+    def _get_rew(self, com_x0: float, effort0: float, fell: bool) -> tuple[float, dict[str, float]]:
+        w = self.weights
+        terms = {"reward_progress": w["progress"] * (float(self.sim.com()[0]) - com_x0),
+                 "reward_alive": 0.0 if fell else w["alive"] * self.dt,
+                 "reward_effort": -w["effort"] * (self.rollout.effort_Nm2s - effort0),
+                 "reward_fall": -w["fall"] if fell else 0.0}
+        return float(sum(terms.values())), terms
+
+    def _get_obs(self) -> np.ndarray:
         sim, walker = self.sim, self.walker
-        ref = walker.pattern.sample(sim.time)
-        stance = ref.stance
+        gait = walker.pattern.gait(sim.time)
         com, vcom = sim.com(), sim.com_velocity()
-        foot = sim.foot_pose(stance)
-        info = self._last_info
-        phase = 2 * np.pi * ref.phase
+        foot = sim.foot_pose(gait.stance)
+        phase = 2 * np.pi * gait.phase
+        shift = 0.0 if self._last_tick is None else self._last_tick.swing_offset_m
         return np.concatenate([
             sim.base_pose()[1:], sim.base_velocity(), sim.q(), sim.dq(), sim.spring_torque() / 100.0,
             sim.dtheta(), [com[0] - foot[0], com[1] - foot[1]], vcom, [np.sin(phase), np.cos(phase)],
-            [1.0 if stance == 0 else -1.0], sim.in_contact().astype(float),
-            [walker.pattern.next_k, 0.0 if info is None else info.swing_offset_m], [self.target_speed_mps],
+            [1.0 if gait.stance == RIGHT else -1.0], sim.in_contact().astype(float),
+            [walker.pattern.next_k, shift], [self.target_speed_mps],
         ])
 
-    def _info(self, reward: float, terms: dict) -> dict:
-        sim = self.sim
-        return {**terms, "com_x_m": float(sim.com()[0]), "com_velocity_mps": float(sim.com_velocity()[0]),
-                "step_length_m": self.walker.pattern.current_k, "foot_wrenches": sim.foot_wrenches(),
-                "motor_power_W": sim.motor_power(), "limit_counts": sim.limit_counts.as_dict(),
-                "planner_failures": self.walker.planner_failures}
+    def _get_info(self, terms: dict[str, float]) -> dict[str, Any]:
+        sim, rollout = self.sim, self.rollout
+        return {**terms, "time_s": sim.time, "com_x_m": float(sim.com()[0]),
+                "com_velocity_mps": float(sim.com_velocity()[0]), "step_length_m": float(self.walker.pattern.current_k),
+                "foot_wrenches": sim.foot_wrenches(), "motor_power_W": sim.motor_power(),
+                "limit_counts": sim.limit_counts.as_dict(), "planner_failures": int(self.system.planner.failures),
+                "qp_infeasible_ticks": int(rollout.qp_infeasible_ticks),
+                "push_force_N": rollout.pushes.force_at(sim.time)}
 
     def render(self):
-        if self.render_mode != "rgb_array":
+        if self.render_mode is None:
+            gym.logger.warn("render() without a render_mode: make the env with render_mode='rgb_array'")
             return None
-        import mujoco
-
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.sim.model, self.height, self.width)
-        self._renderer.update_scene(self.sim.data, camera="side")
+        if self._renderer is None or self._renderer_model is not self.model:
+            self.close()
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+            self._renderer_model = self.model
+        self._renderer.update_scene(self.data, camera="side")
         return self._renderer.render()
 
     def close(self):
         if self._renderer is not None:
             self._renderer.close()
-            self._renderer = None
+        self._renderer = None
+        self._renderer_model = None
+
+    # ---- pickling and copying: everything but the renderer (made again on the next render) ----
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        state["_renderer_model"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)

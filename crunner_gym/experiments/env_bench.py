@@ -15,7 +15,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=200, help="env steps timed")
     p.add_argument("--control-rate", type=float, default=None, help="control_rate_hz of the env")
     p.add_argument("--soak", type=int, default=0, help="run a soak of this many env steps instead")
-    p.add_argument("--max-episode-steps", type=int, default=None, help="TimeLimit of the soak's episodes")
+    p.add_argument("--max-episode-steps", type=int, default=None,
+                   help="TimeLimit of the soak's episodes (default: the env's own, episode_s = 20 s)")
     p.add_argument("--random-actions", action="store_true",
                    help="soak with uniform random residuals (default: zero, the model-based system)")
     p.add_argument("--seed", type=int, default=0)
@@ -27,6 +28,16 @@ def _rss_mb() -> float:
             if line.startswith("VmRSS:"):
                 return float(line.split()[1]) / 1024.0
     return float("nan")
+
+
+def _make(env_id: str, **kwargs):
+    """The env, its argument errors (e.g. a control rate that does not divide 1 kHz) as a usage error."""
+    import gymnasium as gym
+
+    try:
+        return gym.make(env_id, **kwargs)
+    except (TypeError, ValueError) as exc:
+        raise SystemExit(f"crunner env-bench: {exc}") from exc
 
 
 def _rate(env, steps: int, seed: int, action) -> tuple[float, float]:
@@ -54,7 +65,7 @@ def run(args: argparse.Namespace) -> dict:
     if args.soak:
         if args.max_episode_steps is not None:
             kwargs["max_episode_steps"] = args.max_episode_steps
-        env = gym.make(args.env, pushes=RandomPushes(interval_s=2.0), **kwargs)
+        env = _make(args.env, pushes=RandomPushes(interval_s=2.0), **kwargs)
         rss0, nonfinite, errors, resets, falls = _rss_mb(), 0, [], 0, 0
         rng = np.random.default_rng(args.seed)
         env.reset(seed=args.seed)
@@ -75,7 +86,7 @@ def run(args: argparse.Namespace) -> dict:
                 "rss_start_mb": rss0, "rss_end_mb": _rss_mb(), "nonfinite_obs": nonfinite, "errors": len(errors),
                 "error_messages": errors[:5], "resets": resets, "falls": falls,
                 "actions": "random" if args.random_actions else "zero"}
-    env = gym.make(args.env, **kwargs)
+    env = _make(args.env, **kwargs)
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
     sps, rtf = _rate(env, args.steps, args.seed, lambda: zero)
     ref = gym.make("Walker2d-v5")

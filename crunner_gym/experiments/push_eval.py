@@ -51,7 +51,8 @@ def _trial(job: tuple) -> tuple:
 
     controller, impulse, phase, i, duration, speed, policy_path = job
     planner = "mpc" if controller == "mpc+rl" else controller
-    env = gym.make("CRunner-v0", step_planner=planner, target_speed_mps=speed)
+    # the exact start (no reset noise): the protocol varies the pushed step, not the start
+    env = gym.make("CRunner-v0", step_planner=planner, target_speed_mps=speed, reset_noise_scale=0.0)
     model = None
     if controller == "mpc+rl":
         from learning.residual import act, load_policy

@@ -8,7 +8,8 @@ import argparse
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", default="CRunner-v0", help="env id (default %(default)s)")
     p.add_argument("--seconds", type=float, default=10.0, help="simulated time [s]")
-    p.add_argument("--fps", type=int, default=25, help="frames per second")
+    p.add_argument("--fps", type=int, default=25,
+                   help="frames per second, the env's control rate: it must divide the 1 kHz physics rate")
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=400)
     p.add_argument("--seed", type=int, default=0)
@@ -26,20 +27,21 @@ def run(args: argparse.Namespace) -> dict:
 
     if not (args.seconds > 0 and args.fps > 0):
         raise SystemExit("--seconds and --fps must be > 0")
-    env = gym.make(args.env, control_rate_hz=float(args.fps), render_mode="rgb_array",
-                   width=args.width, height=args.height, max_episode_steps=None)
+    try:        # one frame per env step; the env ends the episode after --seconds
+        env = gym.make(args.env, control_rate_hz=float(args.fps), episode_s=float(args.seconds),
+                       render_mode="rgb_array", width=args.width, height=args.height)
+    except (TypeError, ValueError) as exc:
+        raise SystemExit(f"crunner video: {exc}") from exc
     env.reset(seed=args.seed)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    frames, fell = 0, False
+    frames, fell, truncated = 0, False, False
     tmp = out.with_name(f".{out.name}.tmp.mp4")
     with imageio.get_writer(tmp, fps=args.fps, macro_block_size=1) as writer:
-        while env.unwrapped.sim.time < args.seconds - 1e-9:
-            _, _, fell, _, _ = env.step(np.zeros(1, dtype=np.float32))
+        while not (fell or truncated):
+            _, _, fell, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
             writer.append_data(env.render())
             frames += 1
-            if fell:
-                break
     tmp.replace(out)            # a finished video only
     env.close()
     return {"path": str(out), "frames": frames, "seconds": env.unwrapped.sim.time, "fell": fell}

@@ -31,6 +31,18 @@ MOVABLE_TERRAIN = 'contype="1" conaffinity="10"'
 _FOOT = 'contype="2" conaffinity="1"'
 _LINK = 'contype="4" conaffinity="1"'
 
+# rendering only (no physics): a sky gradient, a floor grid of 0.25 m squares, the right leg
+# orange and the left leg blue (the right leg is the one nearer the side camera)
+_VISUAL_ASSETS = """
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.75 0.95" rgb2="0.95 0.97 1" width="512" height="3072"/>
+    <texture name="grid" type="2d" builtin="checker" width="512" height="512" rgb1="0.88 0.88 0.86" rgb2="0.74 0.74 0.72"/>
+    <material name="grid" texture="grid" texrepeat="2 2" texuniform="true" reflectance="0"/>
+    <material name="trunk" rgba="0.35 0.37 0.42 1"/>
+    <material name="leg_r" rgba="0.93 0.5 0.15 1"/>
+    <material name="foot_r" rgba="0.55 0.28 0.08 1"/>
+    <material name="leg_l" rgba="0.2 0.5 0.85 1"/>
+    <material name="foot_l" rgba="0.1 0.25 0.5 1"/>"""
+
 
 def _inertial(pos: tuple[float, float, float], mass: float, inertia: float) -> str:
     x, y, z = pos
@@ -72,17 +84,17 @@ def _leg(side: str, y: float, p: RobotParams) -> str:
             f'{_inertial((ft.com_forward_m, 0, ft.com_above_sole_m - ft.ankle_height_m), ft.mass_kg, ft.inertia_kgm2)}'
             f'<geom name="foot_{side}" type="box" size="{0.5 * ft.length_m:.6g} 0.05 {0.5 * thick:.6g}" '
             f'pos="{sole_x:.6g} 0 {-ft.ankle_height_m + 0.5 * thick:.6g}" friction="{ft.friction:.6g} 0.005 0.0001" '
-            f'{_FOOT} rgba="0.2 0.2 0.2 1"/>'
+            f'{_FOOT} material="foot_{side}"/>'
             f'<geom type="capsule" fromto="0 0 0 0 0 {-ft.ankle_height_m + thick:.6g}" size="0.02" '
-            f'contype="0" conaffinity="0" rgba="0.5 0.5 0.5 1"/>'
+            f'contype="0" conaffinity="0" material="foot_{side}"/>'
             f'<site name="sole_{side}" pos="0 0 {-ft.ankle_height_m:.6g}" size="0.01"/></body>')
     shank = (f'<body name="shank_{side}" pos="0 0 {-th.length_m:.6g}">{joint("knee")}'
              f'{_inertial((0, 0, -sh.com_below_joint_m), sh.mass_kg, sh.inertia_kgm2)}'
-             f'<geom name="shank_{side}" type="capsule" fromto="0 0 0 0 0 {-sh.length_m + 0.04:.6g}" size="0.035" {_LINK}/>'
+             f'<geom name="shank_{side}" type="capsule" fromto="0 0 0 0 0 {-sh.length_m + 0.04:.6g}" size="0.035" {_LINK} material="leg_{side}"/>'
              f'{_rotor(f"rotor_ankle_{side}", f"0 0 {-sh.length_m:.6g}", p)}{foot}</body>')
     thigh = (f'<body name="thigh_{side}" pos="0 {y:.6g} 0">{joint("hip")}'
              f'{_inertial((0, 0, -th.com_below_joint_m), th.mass_kg, th.inertia_kgm2)}'
-             f'<geom name="thigh_{side}" type="capsule" fromto="0 0 -0.04 0 0 {-th.length_m + 0.04:.6g}" size="0.045" {_LINK}/>'
+             f'<geom name="thigh_{side}" type="capsule" fromto="0 0 -0.04 0 0 {-th.length_m + 0.04:.6g}" size="0.045" {_LINK} material="leg_{side}"/>'
              f'{_rotor(f"rotor_knee_{side}", f"0 0 {-th.length_m:.6g}", p)}{shank}</body>')
     return _rotor(f"rotor_hip_{side}", f"0 {y:.6g} 0", p) + thigh
 
@@ -102,10 +114,11 @@ def build_mjcf(p: RobotParams, terrain_xml: str = "") -> str:
   <option timestep="{sim.timestep_s:.6g}" integrator="{sim.integrator}" gravity="0 0 -{GRAVITY_M_S2}">
     <flag energy="enable"/>
   </option>
-  <visual><quality shadowsize="0"/><global offwidth="1280" offheight="720"/></visual>
-  <asset>
-    <texture name="grid" type="2d" builtin="checker" width="512" height="512" rgb1="0.85 0.85 0.85" rgb2="0.7 0.7 0.7"/>
-    <material name="grid" texture="grid" texrepeat="40 4" reflectance="0"/>
+  <visual>
+    <quality shadowsize="0"/><global offwidth="1920" offheight="1080"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
+  </visual>
+  <asset>{_VISUAL_ASSETS}
   </asset>
   <worldbody>
     <light name="sun" pos="0 -2 4" dir="0 0.5 -1" directional="true" castshadow="false"/>
@@ -115,9 +128,9 @@ def build_mjcf(p: RobotParams, terrain_xml: str = "") -> str:
       <joint name="base_z" type="slide" axis="0 0 1"/>
       <joint name="base_pitch" type="hinge" axis="0 1 0"/>
       {_inertial((tr.com_forward_m, 0, tr.com_above_hip_m), tr.mass_kg, tr.inertia_kgm2)}
-      <geom name="trunk" type="box" size="0.1 0.12 {0.5 * tr.length_m:.6g}" pos="0 0 {0.5 * tr.length_m:.6g}" {_LINK} rgba="0.3 0.4 0.7 1"/>
+      <geom name="trunk" type="box" size="0.1 0.12 {0.5 * tr.length_m:.6g}" pos="0 0 {0.5 * tr.length_m:.6g}" {_LINK} material="trunk"/>
       <site name="base" pos="0 0 0" size="0.02"/>
-      <camera name="side" mode="trackcom" pos="0 -3.2 0.4" xyaxes="1 0 0 0 0 1"/>
+      <camera name="side" mode="trackcom" pos="0 -2.4 -0.1" xyaxes="1 0 0 0 0 1"/>
       {legs}
     </body>
     {terrain_xml}
