@@ -49,3 +49,20 @@ def test_randomization_changes_what_it_says_and_is_seeded():
     assert not Randomization().enabled and Randomization().apply(p, np.random.default_rng(0)) == p
     with pytest.raises(ValueError, match="mass_spread"):
         Randomization(mass_spread=1.5)
+
+
+def test_schedule_adds_and_takes_back_only_its_own_force():
+    """A force someone else wrote into xfrc_applied (an env user, a wrapper) stays as written."""
+    sim = CRunnerSim()
+    sched = PushSchedule(sim.trunk_body, [Push(150.0, 0.1, start_s=0.0)])
+    sim.data.xfrc_applied[sim.trunk_body, 0] = 20.0
+    assert sched.apply(sim.data, 0.05) == 150.0 and sim.data.xfrc_applied[sim.trunk_body, 0] == 170.0
+    sim.data.xfrc_applied[sim.trunk_body, 0] += 5.0            # the user changes theirs meanwhile
+    assert sched.apply(sim.data, 0.2) == 0.0 and sim.data.xfrc_applied[sim.trunk_body, 0] == 25.0
+
+
+def test_randomization_rejects_bad_ranges_by_name():
+    with pytest.raises(ValueError, match="stiffness_spread"):
+        Randomization(stiffness_spread=-0.1)
+    with pytest.raises(ValueError, match="friction_range"):
+        Randomization(friction_range=(0.9, 0.5))
