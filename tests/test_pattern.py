@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from crunner_gym.gait.pattern import LEFT, RIGHT, PatternGenerator, StepSample, mirror
+from crunner_gym.gait.pattern import LEFT, RIGHT, PatternGenerator
+from crunner_gym.primitives.reference import Reference, mirror
 
 
 class AnalyticStep:
@@ -24,23 +25,25 @@ class AnalyticStep:
         dy = np.r_[k / T, 0.01 * W2 * np.cos(W2 * t), 0.0, -k * w * np.sin(a)]
         ddy = np.r_[0.0, -0.01 * W2 ** 2 * np.sin(W2 * t), 0.0, -k * w * w * np.cos(a)]
         W = np.array([[0, 600.0 + k, 0], [0, 50.0 * k, 0]])
-        return StepSample(y, dy, ddy, W)
+        return Reference(y, dy, ddy, W)
 
 
-def _run(pg, t_end, dt=1e-3, touchdown=None):
-    out, t = [], 0.0
+def _run(pg, t_end, dt=1e-3, touchdown=None, gait=False):
+    """The references (and with ``gait`` the gait phases) every ``dt`` up to ``t_end``."""
+    refs, phases, t = [], [], 0.0
     while t < t_end:
         pg.advance(t, touchdown)
-        out.append(pg.sample(t))
+        refs.append(pg.sample(t))
+        phases.append(pg.gait(t))
         t += dt
-    return out
+    return (refs, phases) if gait else refs
 
 
 def test_constant_steps_advance_the_anchor_and_alternate_legs():
     pg = PatternGenerator(AnalyticStep)
     pg.start(0.0, 0.2, RIGHT, 0.0)
-    refs = _run(pg, 2.4)
-    assert [r.stance for r in refs[:2400:800]] == [RIGHT, LEFT, RIGHT]
+    refs, phases = _run(pg, 2.4, gait=True)
+    assert [g.stance for g in phases[:2400:800]] == [RIGHT, LEFT, RIGHT]
     assert refs[1000].y[0] == pytest.approx(0.2 + AnalyticStep(0.2).sample(0.2).y[0])
     assert refs[100].balancing == (True, False) and refs[700].balancing == (True, True)
     assert refs[900].balancing == (False, True)          # left stance, right swinging
@@ -51,7 +54,7 @@ def test_step_length_change_is_c2_and_lands_on_the_new_primitive():
     pg = PatternGenerator(AnalyticStep)
     pg.start(0.0, 0.1, RIGHT, 0.0)
     pg.request(0.3)
-    refs = _run(pg, 1.6, dt=1e-4)
+    refs, phases = _run(pg, 1.6, dt=1e-4, gait=True)
     Y = np.array([r.y for r in refs])
     dY = np.array([r.dy for r in refs])
     ddY = np.array([r.ddy for r in refs])
@@ -63,9 +66,9 @@ def test_step_length_change_is_c2_and_lands_on_the_new_primitive():
     for arr in (Y, dY, ddY):
         assert np.max(np.abs(arr[i] - arr[i - 1])) < 0.01 * max(1.0, np.max(np.abs(arr)))
     # by the end of the blend (t = 0.8 + 0.6 s) it is the new primitive, mirrored, at the new anchor
-    r = refs[int(1.45 / h)]
-    assert r.step_index == 1 and r.phase * 0.8 > 0.6
-    new = AnalyticStep(0.3).sample(r.phase * 0.8)
+    r, g = refs[int(1.45 / h)], phases[int(1.45 / h)]
+    assert g.step_index == 1 and g.phase * 0.8 > 0.6
+    new = AnalyticStep(0.3).sample(g.phase * 0.8)
     np.testing.assert_allclose(r.y, mirror(new.y) + np.r_[0.1, np.zeros(8)], atol=1e-9)
 
 
@@ -81,3 +84,35 @@ def test_touchdown_offset_moves_the_anchor_smoothly():
     assert pg.anchor_x_m == 0.25 and pg.anchor_z_m == 0.05
     with pytest.raises(ValueError, match="finite"):
         pg.request(np.nan)
+
+
+class ProtocolOnly:
+    """A library primitive seen through the StepPrimitive protocol alone (no ``evaluate``)."""
+
+    def __init__(self, primitive):
+        self._p = primitive
+        self.step_length_m, self.t_ssp_s, self.duration_s = primitive.step_length_m, primitive.t_ssp_s, \
+            primitive.duration_s
+
+    def sample(self, t_s):
+        return self._p.sample(t_s)
+
+
+@pytest.mark.slow
+def test_a_stand_in_with_the_protocol_alone_drives_the_walking_system(library):
+    from crunner_gym.primitives.source import PrimitiveSource
+    from crunner_gym.rollout import Rollout
+    from crunner_gym.system import WalkingSystem
+
+    real = PrimitiveSource(library)
+    runs = []
+    for source in (real, lambda k: ProtocolOnly(real(k))):
+        system = WalkingSystem(source=source)
+        rollout = Rollout.of(system)
+        rollout.reset()
+        rollout.run(until_s=2.0)
+        runs.append(system.sim.data.qpos.copy())
+    assert not rollout.fell
+    # the same walk; not to the bit: a fresh wrapper per request is not the cached primitive, so the
+    # pattern generator blends a primitive with itself instead of taking it whole
+    np.testing.assert_allclose(runs[0], runs[1], rtol=0, atol=1e-12)
