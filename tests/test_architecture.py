@@ -61,16 +61,18 @@ ALLOWED = {"runtime": {"runtime"}, "optimization": {"runtime", "optimization", "
 
 
 def test_layers_import_only_downwards():
+    assert "crunner_gym.gait.walker" in _graph()           # the checker sees the project's modules
     wrong = sorted(f"{m} imports {dep}" for m, deps in _graph().items() if layer(m) in ALLOWED
                    for dep in deps if layer(dep) not in ALLOWED[layer(m)])
     assert not wrong, "\n".join(wrong)
 
 
 def test_no_cycle_between_packages():
+    graph = _graph()
+    units = {unit(m) for m in graph}
     edges: dict[str, set[str]] = {}
-    for m, deps in _graph().items():
-        edges.setdefault(unit(m), set()).update(unit(d) for d in deps if unit(d) != unit(m)
-                                                and unit(d) in {unit(x) for x in _graph()})
+    for m, deps in graph.items():
+        edges.setdefault(unit(m), set()).update(unit(d) for d in deps if unit(d) != unit(m) and unit(d) in units)
     edges.pop("crunner_gym", None)     # the top-level __init__ only registers the envs
     state: dict[str, int] = {}
 
