@@ -30,6 +30,8 @@ set): each interior entry predicted from the others.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import time
 from pathlib import Path
 
@@ -37,7 +39,9 @@ import numpy as np
 
 from crunner_gym.errors import InputError
 from crunner_gym.io import read_npz, write_npz
+from crunner_gym.sweep import Job, Runner, SweepOptions, job_id
 from learning.dataset import PrimitiveDataset
+from optimization.library import SOLVER_MEMORY_BYTES, make_ocp
 from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
@@ -93,52 +97,66 @@ def heldout_step_lengths(library_step_lengths_m: np.ndarray) -> np.ndarray:
     return 0.5 * (k[:-1] + k[1:])
 
 
-def solve_heldout(library, progress: bool = True) -> dict:
+def _solve_heldout_job(ocp: WalkingOCP, params: dict) -> dict:
+    """Worker (a sweep job, the OCP its worker state): one held-out target from one warm start."""
+    t0 = time.perf_counter()
+    try:
+        sol = ocp.solve(params["target_m"], np.asarray(params["x0"], float))
+    except InfeasibleStepError as exc:
+        return {"feasible": False, "message": str(exc)}
+    return {"feasible": True, "step_length_m": sol.step_length_m, "x": sol.x, "cost": sol.cost,
+            "max_violation": sol.max_violation, "backoff": sol.backoff, "solve_time_s": time.perf_counter() - t0}
+
+
+def solve_heldout(library, progress: bool = True, sweep: SweepOptions | None = None,
+                  results: str | Path | None = None) -> dict:
     """Re-optimize every held-out step length, warm-started from each library neighbour; the
-    feasible optimum of lower cost. Arrays: step_length_m, x, cost, max_violation,
-    backoff (fraction of the bounds of the last solve, :class:`~optimization.ocp.StepSolution`),
-    solve_time_s, warm_start (library k [m] of the winning start); unsolved points skipped."""
-    ocp = WalkingOCP(library.robot_params, library.ocp_config)
+    feasible optimum of lower cost (the lower neighbour's on a tie). Arrays: step_length_m, x,
+    cost, max_violation, backoff (fraction of the bounds of the last solve,
+    :class:`~optimization.ocp.StepSolution`), solve_time_s, warm_start (library k [m] of the
+    winning start); unsolved points skipped, and "failed": the jobs that raised twice.
+
+    The solves are a sweep (:mod:`crunner_gym.sweep`), one job per target and warm start, on
+    ``sweep``'s backend (default: one process per CPU), each worker building the OCP once;
+    ``results``: the sweep's results file (``sweep.resume`` takes finished solves from it)."""
     ks, X = library.step_lengths, library.data["x"]
     targets = heldout_step_lengths(ks)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=2 * len(targets), desc="held-out optima", unit="solve")
+    options = sweep or SweepOptions()
+    if options.progress != progress:
+        options = dataclasses.replace(options, progress=progress)
+    jobs = [Job(job_id(target_m=float(k), warm_start_m=float(ks[j])), _solve_heldout_job,
+                {"target_m": float(k), "warm_start_m": float(ks[j]), "x0": np.asarray(X[j], float)})
+            for i, k in enumerate(targets) for j in (i, i + 1)]
+    with Runner(options, state=functools.partial(make_ocp, library.meta["robot"], library.meta["ocp"]),
+                results=results, context={"library_fingerprint": library.fingerprint},
+                desc="held-out optima", unit="solve", ray_options={"memory": SOLVER_MEMORY_BYTES}) as runner:
+        outcome = runner.run(jobs)
     rows = []
     for i, k in enumerate(targets):
         best = None
         for j in (i, i + 1):
-            t0 = time.perf_counter()
-            try:
-                sol = ocp.solve(k, X[j])
-                if best is None or sol.cost < best[0].cost:
-                    best = (sol, ks[j], time.perf_counter() - t0)
-            except InfeasibleStepError:
-                pass
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix_str(f"k={k:.3f} best={'none' if best is None else f'{best[0].cost:.0f}'}")
+            r = outcome.results.get(jobs[2 * i + (j - i)].id)
+            if r is not None and r["feasible"] and (best is None or r["cost"] < best[0]["cost"]):
+                best = (r, float(ks[j]))
         if best is not None:
             rows.append(best)
-    if bar is not None:
-        bar.close()
     if not rows:
         raise RuntimeError(f"no held-out step length in {targets} m could be re-optimized")
-    return {"step_length_m": np.array([r[0].step_length_m for r in rows]),
-            "x": np.array([r[0].x for r in rows]).reshape(len(rows), -1),
-            "cost": np.array([r[0].cost for r in rows]),
-            "max_violation": np.array([r[0].max_violation for r in rows]),
-            "backoff": np.array([r[0].backoff for r in rows]),
-            "solve_time_s": np.array([r[2] for r in rows]),
-            "warm_start": np.array([r[1] for r in rows])}
+    return {"step_length_m": np.array([r["step_length_m"] for r, _ in rows]),
+            "x": np.array([r["x"] for r, _ in rows]).reshape(len(rows), -1),
+            "cost": np.array([r["cost"] for r, _ in rows]),
+            "max_violation": np.array([r["max_violation"] for r, _ in rows]),
+            "backoff": np.array([r["backoff"] for r, _ in rows]),
+            "solve_time_s": np.array([r["solve_time_s"] for r, _ in rows]),
+            "warm_start": np.array([w for _, w in rows]),
+            "failed": outcome.failed}
 
 
 def save_heldout(arrays: dict, library, path: str | Path = HELDOUT_PATH) -> Path:
     meta = {"format": HELDOUT_FORMAT, "library_fingerprint": library.fingerprint,
             "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "units": {"step_length_m": "m", "cost": "N^2 m^2 s", "solve_time_s": "s", "warm_start": "m"}}
-    return write_npz(path, arrays, meta)
+    return write_npz(path, {k: arrays[k] for k in HELDOUT_ARRAYS}, meta)
 
 
 def load_heldout(library, path: str | Path = HELDOUT_PATH) -> dict:

@@ -127,28 +127,42 @@ def act(model, obs: np.ndarray) -> np.ndarray:
     return action
 
 
-def evaluate(env_id: str, policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int,
-             env_kwargs: dict | None = None) -> dict:
-    """Roll ``policy`` (observation -> action) for one episode on each seed ``seed .. seed+episodes-1``
-    (the env ends it: a fall, or ``episode_s`` seconds): mean return, falls (terminated episodes) and
-    mean CoM distance walked [m]."""
+def episode(env_id: str, policy: Callable[[np.ndarray], np.ndarray], seed: int,
+            env_kwargs: dict | None = None) -> dict:
+    """Roll ``policy`` (observation -> action) for one episode of a fresh env reset with ``seed``
+    (the env ends it: a fall, or ``episode_s`` seconds): {"return", "fell", "distance_m" (CoM)}.
+    A fresh env per episode: the figures of a seed do not depend on the episodes run before it
+    (nor, in a sweep, on which worker ran it)."""
     import gymnasium as gym
 
     import crunner_gym  # noqa: F401
 
-    if episodes <= 0:
-        raise ValueError(f"episodes must be > 0, got {episodes}")
     env = gym.make(env_id, **(env_kwargs or {}))
-    returns, falls, distances_m = [], 0, []
-    for k in range(episodes):
-        obs, info = env.reset(seed=seed + k)
+    try:
+        obs, info = env.reset(seed=seed)
         x0_m, total = info["com_x_m"], 0.0
         terminated = truncated = False
         while not (terminated or truncated):
             obs, reward, terminated, truncated, info = env.step(policy(obs))
             total += reward
-        returns.append(total)
-        falls += int(terminated)
-        distances_m.append(info["com_x_m"] - x0_m)
-    env.close()
-    return {"mean_return": float(np.mean(returns)), "falls": falls, "mean_distance_m": float(np.mean(distances_m))}
+    finally:
+        env.close()
+    return {"return": float(total), "fell": bool(terminated), "distance_m": float(info["com_x_m"] - x0_m)}
+
+
+def summarize(episodes: list[dict]) -> dict:
+    """Mean return, falls and mean CoM distance walked [m] of :func:`episode` results, in their order."""
+    if not episodes:
+        raise ValueError("no episodes to summarize")
+    return {"mean_return": float(np.mean([e["return"] for e in episodes])),
+            "falls": sum(int(e["fell"]) for e in episodes),
+            "mean_distance_m": float(np.mean([e["distance_m"] for e in episodes]))}
+
+
+def evaluate(env_id: str, policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int,
+             env_kwargs: dict | None = None) -> dict:
+    """Roll ``policy`` (observation -> action) for one episode on each seed ``seed .. seed+episodes-1``
+    (:func:`episode`): mean return, falls (terminated episodes) and mean CoM distance walked [m]."""
+    if episodes <= 0:
+        raise ValueError(f"episodes must be > 0, got {episodes}")
+    return summarize([episode(env_id, policy, seed + k, env_kwargs) for k in range(episodes)])

@@ -268,7 +268,7 @@ def test_break_refinement_bisects_the_jump_from_both_neighbours(tmp_path, monkey
     n_free, n_full = ocp.par.n_free, ocp.par.n_full
     calls = []
 
-    def fake_run(chains, robot_map, ocp_map, results, failures, bar):
+    def fake_run(runner, chains, results, failures):
         for label, ks, x0 in chains:
             calls.append((label, list(ks), None if x0 is None else float(x0[0])))
             for k in ks:
@@ -282,6 +282,7 @@ def test_break_refinement_bisects_the_jump_from_both_neighbours(tmp_path, monkey
                        "solve_time_s": 0.0, "backoff": 0.98}
                 if k not in results or cost < results[k][1]["cost"]:
                     results[k] = (label, sol)
+        return []
 
     monkeypatch.setattr(library, "run_chains", fake_run)
     out = library.generate(np.round(np.arange(0.0, 0.451, 0.05), 6), tmp_path / "lib.npz", progress=False,

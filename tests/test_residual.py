@@ -74,9 +74,11 @@ def test_shipped_policy_loads_and_acts():
 
 
 @pytest.mark.slow
-def test_evaluate_command_compares_with_the_zero_action(capsys):
-    assert main(["evaluate", "--episodes", "1", "--seed", "7", "--json"]) == 0
+def test_evaluate_command_compares_with_the_zero_action(capsys, tmp_path):
+    assert main(["evaluate", "--episodes", "1", "--seed", "7", "--out", str(tmp_path), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
+    assert res["failed"] == [] and sorted(json.loads((tmp_path / "episodes.json").read_text())["results"]) == [
+        "controller=policy,seed=7", "controller=zero,seed=7"]
     for who in ("policy", "zero"):
         assert np.isfinite(res[f"{who}_mean_return"]) and res[f"{who}_falls"] in (0, 1)
         assert np.isfinite(res[f"{who}_mean_distance_m"])

@@ -1,5 +1,11 @@
 """``crunner evaluate``: a residual policy (:mod:`learning.residual`) versus the zero action (the
-env's planner alone) on the same episode seeds: mean return, falls, mean CoM distance walked."""
+env's planner alone) on the same episode seeds: mean return, falls, mean CoM distance walked.
+
+The episodes are a sweep (:mod:`crunner_gym.sweep`), one job per (controller, seed), each on a
+fresh env: ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray
+cluster; every episode goes into ``--out``/episodes.json as it ends, ``--resume`` goes on from
+there after an interruption; an episode that fails twice is listed in ``failed`` (the means are
+then over the episodes that ran) and the command exits 1."""
 
 from __future__ import annotations
 
@@ -11,21 +17,77 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", default="CRunnerPush-v0", help="env id (default %(default)s)")
     p.add_argument("--episodes", type=int, default=10, help="episodes per controller (default %(default)s)")
     p.add_argument("--seed", type=int, default=100, help="seed of the first episode; episode k uses seed + k")
+    p.add_argument("--out", default="out/evaluate", help="folder for episodes.json (the results)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from crunner_gym.sweep import add_arguments as add_sweep_arguments
+
+    add_sweep_arguments(p)
 
 
-def run(args: argparse.Namespace) -> dict:
+class _Policy:
+    """A worker's policy (the worker state): the zip's bytes travel from the driver, so a worker
+    on another machine needs no copy of the file; loaded at its first policy episode."""
+
+    def __init__(self, zip_bytes: bytes):
+        self._bytes, self._model = zip_bytes, None
+
+    def get(self):
+        if self._model is None:
+            import tempfile
+            from pathlib import Path
+
+            from learning.residual import load_policy
+
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / "policy.zip"
+                path.write_bytes(self._bytes)
+                self._model = load_policy(path)
+        return self._model
+
+
+def _episode(policy: _Policy, job: dict) -> dict:
+    """One episode (a sweep job) of the policy or of the zero action."""
     import numpy as np
     import torch
 
-    from learning.residual import SHIPPED_POLICY, act, evaluate, load_policy
+    from learning.residual import act, episode
 
     torch.set_num_threads(1)
-    path = SHIPPED_POLICY if args.policy is None else args.policy
+    if job["controller"] == "policy":
+        model = policy.get()
+        return episode(job["env"], lambda obs: act(model, obs), job["seed"])
+    return episode(job["env"], lambda obs: np.zeros(1, dtype=np.float32), job["seed"])
+
+
+def run(args: argparse.Namespace) -> dict:
+    import functools
+    import hashlib
+    from pathlib import Path
+
+    from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
+    from learning.residual import SHIPPED_POLICY, load_policy, summarize
+
+    path = str(SHIPPED_POLICY if args.policy is None else args.policy)
+    if args.episodes <= 0:
+        raise SystemExit(f"episodes must be > 0, got {args.episodes}")
     try:
-        model = load_policy(path)
-        policy = evaluate(args.env, lambda obs: act(model, obs), args.episodes, args.seed)
+        load_policy(path)                # a missing or foreign file is named before any episode runs
     except (FileNotFoundError, ValueError) as e:
         raise SystemExit(str(e))
-    zero = evaluate(args.env, lambda obs: np.zeros(1, dtype=np.float32), args.episodes, args.seed)
-    return {"env": args.env, "episodes": args.episodes, "seed": args.seed, "policy": str(path),
-            **{f"policy_{k}": v for k, v in policy.items()}, **{f"zero_{k}": v for k, v in zero.items()}}
+    zip_bytes = Path(path).read_bytes()
+    jobs = {who: [Job(job_id(controller=who, seed=args.seed + k), _episode,
+                      {"controller": who, "seed": args.seed + k, "env": args.env})
+                  for k in range(args.episodes)] for who in ("policy", "zero")}
+    out = Path(args.out)
+    context = {"command": "evaluate", "env": args.env, "policy": path,
+               "policy_sha256": hashlib.sha256(zip_bytes).hexdigest()[:16]}
+    with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(_Policy, zip_bytes),
+                results=out / "episodes.json", context=context, desc="episodes", unit="episode") as runner:
+        outcome = runner.run(jobs["policy"] + jobs["zero"])
+    figures = {}
+    for who, js in jobs.items():
+        done = [outcome.results[j.id] for j in js if j.id in outcome.results]
+        summary = summarize(done) if done else {"mean_return": None, "falls": None, "mean_distance_m": None}
+        figures.update({f"{who}_{k}": v for k, v in summary.items()})
+    return {"env": args.env, "episodes": args.episodes, "seed": args.seed, "policy": path, **figures,
+            "results": str(out / "episodes.json"), **report(outcome)}

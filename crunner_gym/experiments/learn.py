@@ -10,6 +10,13 @@ given, :func:`optimization.library.find_breaks`) on held-out step lengths agains
 ``--recompute-heldout`` re-solves them, minutes of IPOPT). ``crunner learn --loo``
 is the model selection that needs no held-out set: leave-one-out on the library
 (``--gp-nu`` compares GP kernels).
+
+``--recompute-heldout`` is a sweep (:mod:`crunner_gym.sweep`), one job per held-out step and
+warm start: ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray
+cluster, each worker building the OCP once; every solve goes into ``<cache stem>.sweep.json``
+beside the cache as it finishes, ``--resume`` goes on from there after an interruption, and the
+file is removed once the cache is written. A solve that fails twice is listed in ``failed``
+(the cache is then not rewritten; the command exits 1).
 """
 
 from __future__ import annotations
@@ -32,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--models", default=None, help="model folder (default learning/data)")
     parser.add_argument("--heldout", default=None, help="held-out cache (default learning/data/heldout.npz)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from crunner_gym.sweep import add_arguments as add_sweep_arguments
+
+    add_sweep_arguments(parser.add_argument_group("with --recompute-heldout: where the solves run"))
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -45,6 +55,10 @@ def run(args: argparse.Namespace) -> dict:
         raise SystemExit("--recompute-heldout needs --evaluate")
     if args.loo and args.evaluate:
         raise SystemExit("--loo and --evaluate are two different evaluations; choose one")
+    if (args.ray is not None or args.resume or args.workers is not None) and not args.recompute_heldout:
+        from crunner_gym.errors import InputError
+
+        raise InputError("--workers, --ray and --resume place the held-out solves: they need --recompute-heldout")
     library = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
     models = Path(args.models) if args.models else DATA_DIR
     if args.evaluate:
@@ -125,7 +139,17 @@ def _evaluate(args, library, models, heldout_path) -> dict:
     t0 = time.perf_counter()
     data = PrimitiveDataset.from_library(library)
     if args.recompute_heldout:
-        save_heldout(solve_heldout(library, progress=not args.no_progress), library, heldout_path)
+        from crunner_gym.sweep import options_from_args
+
+        sweep_file = heldout_path.with_name(f"{heldout_path.stem}.sweep.json")
+        solved = solve_heldout(library, progress=not args.no_progress, results=sweep_file,
+                               sweep=options_from_args(args, progress=not args.no_progress))
+        if solved["failed"]:
+            return {"library": str(library.path), "heldout": str(heldout_path), "failed": solved["failed"],
+                    "success": False, "note": f"held-out cache not rewritten; {sweep_file} keeps the finished "
+                                              "solves: rerun with --resume"}
+        save_heldout(solved, library, heldout_path)
+        sweep_file.unlink(missing_ok=True)
     try:
         heldout = load_heldout(library, heldout_path)
     except StaleHeldOutError as exc:
@@ -148,4 +172,4 @@ def _evaluate(args, library, models, heldout_path) -> dict:
             "heldout_step_length_m": heldout["step_length_m"], "heldout_cost": heldout["cost"],
             "heldout_backoff": heldout["backoff"],
             **results, "meets_acceptance": meets, "accepted": any(meets[m] for m in LEARNED),
-            "wall_s": time.perf_counter() - t0}
+            **({"failed": []} if args.recompute_heldout else {}), "wall_s": time.perf_counter() - t0}

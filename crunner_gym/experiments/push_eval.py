@@ -15,6 +15,12 @@ Protocol (fixed, all arguments have these defaults):
 Prints, per controller, the success rate at every signed impulse and the
 largest impulse (per direction) recovered with at least 90 % success (every
 smaller impulse too); writes a PNG plot of success rate versus impulse.
+
+The trials are a sweep (:mod:`crunner_gym.sweep`), one job per (controller, impulse, phase,
+trial): ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray
+cluster; every trial goes into ``--out``/trials.json as it finishes, ``--resume`` goes on
+from there after an interruption; a trial that fails twice is listed in ``failed`` (its
+cell's rate is over the trials that ran) and the command exits 1.
 """
 
 from __future__ import annotations
@@ -33,33 +39,59 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=0.1, help="push duration [s]")
     p.add_argument("--speed", type=float, default=0.175, help="target speed [m/s]")
     p.add_argument("--policy", default=None, help="residual policy for mpc+rl (default: the shipped one)")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes")
-    p.add_argument("--out", default="out/push_eval", help="folder for the plot")
+    p.add_argument("--out", default="out/push_eval", help="folder for the plot and trials.json (the results)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from crunner_gym.sweep import add_arguments as add_sweep_arguments
+
+    add_sweep_arguments(p)
 
 
 def _key(impulse: float) -> str:
     return f"{float(impulse) + 0.0:+.1f}"     # + 0.0: no "-0.0"
 
 
-def _trial(job: tuple) -> tuple:
-    """One push trial; returns (controller, impulse, phase, trial, recovered)."""
+class _Policies:
+    """A worker's residual policy (the worker state): the zip's bytes travel from the driver, so a
+    worker on another machine needs no copy of the file; loaded at its first mpc+rl trial."""
+
+    def __init__(self, zip_bytes: bytes | None = None):
+        self._bytes, self._model = zip_bytes, None
+
+    def get(self):
+        if self._model is None:
+            import tempfile
+
+            from learning.residual import load_policy
+
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / "policy.zip"
+                path.write_bytes(self._bytes)
+                self._model = load_policy(path)
+        return self._model
+
+
+def _trial(policies: _Policies, job: dict) -> dict:
+    """One push trial (a sweep job): {"recovered": not fallen 4 s after the push}."""
     import gymnasium as gym
     import numpy as np
 
     import crunner_gym  # noqa: F401
     from crunner_gym.pushes import Push
 
-    controller, impulse, phase, i, duration, speed, policy_path = job
+    controller, impulse, phase, i = job["controller"], job["impulse_Ns"], job["phase"], job["trial"]
     planner = "mpc" if controller == "mpc+rl" else controller
     # the exact start (no reset noise): the protocol varies the pushed step, not the start
-    env = gym.make("CRunner-v0", step_planner=planner, target_speed_mps=speed, reset_noise_scale=0.0)
+    env = gym.make("CRunner-v0", step_planner=planner, target_speed_mps=job["speed_mps"], reset_noise_scale=0.0)
     model = None
     if controller == "mpc+rl":
-        from learning.residual import act, load_policy
-        model = load_policy(policy_path)
+        import torch
+
+        from learning.residual import act
+        torch.set_num_threads(1)
+        model = policies.get()
     step_s = env.unwrapped.walker.primitive_for(0.0).duration_s
     t_push = (5 + i + phase) * step_s
-    pushes = [Push.from_impulse(impulse, duration, t_push)] if impulse != 0.0 else []
+    pushes = [Push.from_impulse(impulse, job["duration_s"], t_push)] if impulse != 0.0 else []
     obs, _ = env.reset(seed=i, options={"pushes": pushes})
     fell = False
     while env.unwrapped.sim.time < t_push + 4.0:
@@ -68,14 +100,13 @@ def _trial(job: tuple) -> tuple:
         if fell or truncated:
             break
     env.close()
-    return controller, impulse, phase, i, not fell
+    return {"recovered": not fell}
 
 
 def run(args: argparse.Namespace) -> dict:
-    import multiprocessing as mp
-
     import numpy as np
-    from tqdm import tqdm
+
+    from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
 
     controllers = list(args.controllers)
     unknown = set(controllers) - {"none", "heuristic", "mpc", "mpc+rl"}
@@ -88,47 +119,60 @@ def run(args: argparse.Namespace) -> dict:
     if "mpc+rl" in controllers and not Path(policy).exists():
         controllers.remove("mpc+rl")
         skipped["mpc+rl"] = f"no policy at {policy}"
-    if not (args.impulse_max >= 0 and args.impulse_step > 0 and args.trials > 0 and args.workers > 0):
-        raise SystemExit("--impulse-max >= 0, --impulse-step > 0, --trials > 0, --workers > 0 required")
+    if not (args.impulse_max >= 0 and args.impulse_step > 0 and args.trials > 0):
+        raise SystemExit("--impulse-max >= 0, --impulse-step > 0, --trials > 0 required")
     if not all(0.0 <= ph < 1.0 for ph in args.phases):
         raise SystemExit("--phases must lie in [0, 1)")
     mags = np.arange(0.0, args.impulse_max + 1e-9, args.impulse_step)
     impulses = sorted({float(s * m) + 0.0 for m in mags for s in (1.0, -1.0)})
-    jobs = [(c, imp, ph, i, args.duration, args.speed, policy)
+    jobs = [Job(job_id(controller=c, impulse_Ns=imp, phase=float(ph), trial=i), _trial,
+                {"controller": c, "impulse_Ns": imp, "phase": float(ph), "trial": i,
+                 "duration_s": args.duration, "speed_mps": args.speed})
             for c in controllers for imp in impulses for ph in args.phases for i in range(args.trials)]
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(args.workers) as pool:
-        results = list(tqdm(pool.imap_unordered(_trial, jobs), total=len(jobs), desc="push trials"))
+    out = Path(args.out)
+    import functools
+    import hashlib
+
+    zip_bytes = Path(policy).read_bytes() if "mpc+rl" in controllers else None
+    context = {"command": "push-eval", "duration_s": args.duration, "speed_mps": args.speed, "policy": policy,
+               "policy_sha256": None if zip_bytes is None else hashlib.sha256(zip_bytes).hexdigest()[:16]}
+    with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(_Policies, zip_bytes),
+                results=out / "trials.json", context=context, desc="push trials", unit="trial") as runner:
+        outcome = runner.run(jobs)
     table = {}
     for c in controllers:
         rates = {}
         for imp in impulses:
-            ok = [r[4] for r in results if r[0] == c and r[1] == imp]
-            rates[_key(imp)] = float(np.mean(ok))
+            ok = [outcome.results[j.id]["recovered"] for j in jobs
+                  if j.params["controller"] == c and j.params["impulse_Ns"] == imp and j.id in outcome.results]
+            rates[_key(imp)] = float(np.mean(ok)) if ok else None
         largest = {}
         for sign, name in ((1.0, "forward"), (-1.0, "backward")):
             best = 0.0
             for m in mags:
-                if rates[_key(sign * m)] < 0.9:
+                if rates[_key(sign * m)] is None or rates[_key(sign * m)] < 0.9:
                     break
                 best = float(m)
             largest[name] = best
         table[c] = {"success_rate": rates, "largest_90pct_Ns": largest}
-    plot = _plot(table, impulses, Path(args.out))
+    plot = _plot(table, impulses, out)
     return {"protocol": {"impulses_Ns": impulses, "phases": args.phases, "trials": args.trials,
                          "duration_s": args.duration, "speed_mps": args.speed},
-            "controllers": table, "skipped": skipped, "plot": plot}
+            "controllers": table, "skipped": skipped, "plot": plot, "results": str(out / "trials.json"),
+            **report(outcome)}
 
 
 def _plot(table: dict, impulses: list, out: Path) -> str:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
 
     out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(7, 4))
     for c, row in table.items():
-        ax.plot(impulses, [row["success_rate"][_key(i)] for i in impulses], "o-", label=c)
+        rates = [row["success_rate"][_key(i)] for i in impulses]
+        ax.plot(impulses, [np.nan if r is None else r for r in rates], "o-", label=c)
     ax.set_xlabel("push impulse [N s] (+ forward)")
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.05, 1.05)
