@@ -19,7 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="TimeLimit of the soak's episodes (default: the env's own, episode_s = 20 s)")
     p.add_argument("--random-actions", action="store_true",
                    help="soak with uniform random residuals (default: zero, the model-based system)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the resets, the random pushes and actions")
 
 
 def _rss_mb() -> float:
