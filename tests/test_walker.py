@@ -27,7 +27,7 @@ def _walk(library, seconds, planner="mpc", speed=0.175, residual=0.0, generator=
 
     rollout.run(until_s=seconds, observers=[observe])
     assert not rollout.fell, f"fell at t = {sim.time:.2f} s"
-    speed_measured = (x_at[seconds - 1e-3] - x_at[4.0]) / (seconds - 4.0) if 4.0 in x_at else None
+    speed_measured = (x_at[seconds - 1e-3] - x_at[4.0]) / (seconds - 4.0) if seconds > 4.0 else None
     return system, speed_measured, np.array(landings)
 
 
