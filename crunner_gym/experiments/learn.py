@@ -36,8 +36,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gp-nu", type=float, default=1.5, choices=(0.5, 1.5, 2.5),
                         help="Matern smoothness of the GP")
     parser.add_argument("--library", default=None, help="primitive library (default: the shipped one)")
-    parser.add_argument("--models", default=None, help="model folder (default learning/data)")
-    parser.add_argument("--heldout", default=None, help="held-out cache (default learning/data/heldout.npz)")
+    parser.add_argument("--models", default=None,
+                        help="model folder: training writes there (default out/learn), --evaluate reads there "
+                             "(default: the shipped learning/data); the shipped models are replaced only when named")
+    parser.add_argument("--heldout", default=None,
+                        help="held-out cache: --evaluate reads it (default: the shipped learning/data/heldout.npz); "
+                             "--recompute-heldout writes it (default out/learn/heldout.npz)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     from crunner_gym.sweep import add_arguments as add_sweep_arguments
 
@@ -60,9 +64,10 @@ def run(args: argparse.Namespace) -> dict:
 
         raise InputError("--workers, --ray and --resume place the held-out solves: they need --recompute-heldout")
     library = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
-    models = Path(args.models) if args.models else DATA_DIR
+    models = Path(args.models) if args.models else (DATA_DIR if args.evaluate else Path("out/learn"))
     if args.evaluate:
-        return _evaluate(args, library, models, Path(args.heldout) if args.heldout else HELDOUT_PATH)
+        default_heldout = Path("out/learn/heldout.npz") if args.recompute_heldout else HELDOUT_PATH
+        return _evaluate(args, library, models, Path(args.heldout) if args.heldout else default_heldout)
     if args.loo:
         return _leave_one_out(args, library)
     return _train(args, library, models)

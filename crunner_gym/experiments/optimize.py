@@ -5,13 +5,15 @@ and a descending sweep at once, keeping the cheaper optimum per step length (or,
 with ``--one-way``, ascending only, in parallel over contiguous chunks of the
 grid), then ``--refine-breaks`` rounds of bisecting the intervals where the
 optima jump to another branch. The defaults made the shipped library (about
-17 min on 2 cores). It writes
-``optimization/data/primitives.npz`` atomically.
+17 min on 2 cores); it is written atomically to ``--output`` (``out/optimize/primitives.npz``:
+the shipped ``optimization/data/primitives.npz`` is replaced only when named).
 """
 
 from __future__ import annotations
 
 import argparse
+
+from crunner_gym.sweep import add_arguments as add_sweep_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,17 +25,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="with --one-way: parallel solver processes")
     parser.add_argument("--refine-breaks", type=int, default=2,
                         help="rounds of adding the midpoint of every interval where the optima change branch")
-    parser.add_argument("--output", default=None, help="library file (default: the shipped one)")
+    parser.add_argument("--output", default="out/optimize/primitives.npz",
+                        help="library file to write (the shipped optimization/data/primitives.npz is replaced only "
+                             "when named)")
     parser.add_argument("--ocp-config", default=None, help="OCP YAML (default configs/ocp.yaml)")
     parser.add_argument("--rigid", action="store_true",
-                        help="the equivalent rigid robot (tau_m = tau + B ddq); use with --output")
+                        help="the equivalent rigid robot (tau_m = tau + B ddq)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_sweep_arguments(parser, workers=False)     # --ray, --resume; --workers is the one above
 
 
 def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
-    from optimization.library import DEFAULT_LIBRARY, generate
+    from optimization.library import generate
 
     if not (args.spacing > 0 and args.max_step >= 0 and args.refine_breaks >= 0):
         raise SystemExit(f"--spacing must be > 0, --max-step and --refine-breaks >= 0, got "
@@ -42,12 +47,11 @@ def run(args: argparse.Namespace) -> dict:
         raise SystemExit("--workers splits the one-way sweep; with both directions (the default) the two "
                          "sweeps are the two processes: add --one-way or drop --workers")
     grid = np.round(np.arange(0.0, args.max_step + 0.5 * args.spacing, args.spacing), 6)
-    if args.rigid and args.output is None:
-        raise SystemExit("--rigid needs --output (the shipped library is the SEA one)")
-    out = generate(grid, args.output or DEFAULT_LIBRARY, workers=args.workers, progress=not args.no_progress,
+    out = generate(grid, args.output, workers=args.workers, progress=not args.no_progress,
                    bidirectional=not args.one_way, refine_breaks=args.refine_breaks,
-                   ocp_yaml=args.ocp_config, ocp_overrides={"actuation": "rigid"} if args.rigid else None)
+                   ocp_yaml=args.ocp_config, ocp_overrides={"actuation": "rigid"} if args.rigid else None,
+                   ray=args.ray, resume=args.resume)
     return {"written": out["written"], "solved_m": out["solved"],
             "largest_feasible_m": max(out["solved"]) if out["solved"] else None,
             "infeasible": {f"{k:.3f}": v for k, v in out["infeasible"].items()},
-            "sweep": out["sweep"]}
+            "sweep": out["sweep"], "failed": out["failed"], "success": not out["failed"]}
