@@ -31,7 +31,8 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controllers", nargs="+", default=["none", "heuristic", "mpc", "mpc+rl"])
+    p.add_argument("--controllers", nargs="+", default=["none", "heuristic", "mpc", "mpc+rl"],
+                   help="controllers to compare: none, heuristic, mpc, mpc+rl (the MPC with the residual policy)")
     p.add_argument("--impulse-max", type=float, default=60.0, help="largest impulse [N s]")
     p.add_argument("--impulse-step", type=float, default=10.0, help="impulse increment [N s]")
     p.add_argument("--phases", type=float, nargs="+", default=[0.1, 0.4, 0.7], help="gait phases in [0, 1)")

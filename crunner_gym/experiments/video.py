@@ -10,9 +10,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seconds", type=float, default=10.0, help="simulated time [s]")
     p.add_argument("--fps", type=int, default=25,
                    help="frames per second, the env's control rate: it must divide the 1 kHz physics rate")
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=400)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--width", type=int, default=640, help="frame width [px]")
+    p.add_argument("--height", type=int, default=400, help="frame height [px]")
+    p.add_argument("--seed", type=int, default=0, help="seed of the env reset")
     p.add_argument("--out", default="out/video/crunner.mp4", help="mp4 file to write")
 
 
