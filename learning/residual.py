@@ -121,6 +121,25 @@ def load_policy(path: str | Path = SHIPPED_POLICY):
     return PPO.load(path, device="cpu")
 
 
+class PolicyFromBytes:
+    """A residual policy as a sweep worker's state (:mod:`crunner_gym.sweep`): the zip's bytes
+    travel from the driver, so a worker on another machine needs no copy of the file; loaded at
+    its first use (:meth:`get`)."""
+
+    def __init__(self, zip_bytes: bytes | None = None):
+        self._bytes, self._model = zip_bytes, None
+
+    def get(self):
+        if self._model is None:
+            import tempfile
+
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / "policy.zip"
+                path.write_bytes(self._bytes)
+                self._model = load_policy(path)
+        return self._model
+
+
 def act(model, obs: np.ndarray) -> np.ndarray:
     """The policy's deterministic action (shape (1,), within [-1, 1]) for one env observation."""
     action, _ = model.predict(np.asarray(obs), deterministic=True)

@@ -24,28 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_sweep_arguments(p)
 
 
-class _Policy:
-    """A worker's policy (the worker state): the zip's bytes travel from the driver, so a worker
-    on another machine needs no copy of the file; loaded at its first policy episode."""
-
-    def __init__(self, zip_bytes: bytes):
-        self._bytes, self._model = zip_bytes, None
-
-    def get(self):
-        if self._model is None:
-            import tempfile
-            from pathlib import Path
-
-            from learning.residual import load_policy
-
-            with tempfile.TemporaryDirectory() as tmp:
-                path = Path(tmp) / "policy.zip"
-                path.write_bytes(self._bytes)
-                self._model = load_policy(path)
-        return self._model
-
-
-def _episode(policy: _Policy, job: dict) -> dict:
+def _episode(policy, job: dict) -> dict:
     """One episode (a sweep job) of the policy or of the zero action."""
     import numpy as np
     import torch
@@ -65,7 +44,7 @@ def run(args: argparse.Namespace) -> dict:
     from pathlib import Path
 
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
-    from learning.residual import SHIPPED_POLICY, load_policy, summarize
+    from learning.residual import SHIPPED_POLICY, PolicyFromBytes, load_policy, summarize
 
     path = str(SHIPPED_POLICY if args.policy is None else args.policy)
     if args.episodes <= 0:
@@ -81,7 +60,7 @@ def run(args: argparse.Namespace) -> dict:
     out = Path(args.out)
     context = {"command": "evaluate", "env": args.env, "policy": path,
                "policy_sha256": hashlib.sha256(zip_bytes).hexdigest()[:16]}
-    with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(_Policy, zip_bytes),
+    with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, zip_bytes),
                 results=out / "episodes.json", context=context, desc="episodes", unit="episode") as runner:
         outcome = runner.run(jobs["policy"] + jobs["zero"])
     figures = {}

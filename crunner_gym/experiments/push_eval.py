@@ -51,27 +51,7 @@ def _key(impulse: float) -> str:
     return f"{float(impulse) + 0.0:+.1f}"     # + 0.0: no "-0.0"
 
 
-class _Policies:
-    """A worker's residual policy (the worker state): the zip's bytes travel from the driver, so a
-    worker on another machine needs no copy of the file; loaded at its first mpc+rl trial."""
-
-    def __init__(self, zip_bytes: bytes | None = None):
-        self._bytes, self._model = zip_bytes, None
-
-    def get(self):
-        if self._model is None:
-            import tempfile
-
-            from learning.residual import load_policy
-
-            with tempfile.TemporaryDirectory() as tmp:
-                path = Path(tmp) / "policy.zip"
-                path.write_bytes(self._bytes)
-                self._model = load_policy(path)
-        return self._model
-
-
-def _trial(policies: _Policies, job: dict) -> dict:
+def _trial(policies, job: dict) -> dict:
     """One push trial (a sweep job): {"recovered": not fallen 4 s after the push}."""
     import gymnasium as gym
     import numpy as np
@@ -113,7 +93,7 @@ def run(args: argparse.Namespace) -> dict:
     unknown = set(controllers) - {"none", "heuristic", "mpc", "mpc+rl"}
     if unknown:
         raise SystemExit(f"unknown controllers {sorted(unknown)}")
-    from learning.residual import SHIPPED_POLICY
+    from learning.residual import SHIPPED_POLICY, PolicyFromBytes
 
     policy = str(args.policy or SHIPPED_POLICY)
     skipped = {}
@@ -137,7 +117,7 @@ def run(args: argparse.Namespace) -> dict:
     zip_bytes = Path(policy).read_bytes() if "mpc+rl" in controllers else None
     context = {"command": "push-eval", "duration_s": args.duration, "speed_mps": args.speed, "policy": policy,
                "policy_sha256": None if zip_bytes is None else hashlib.sha256(zip_bytes).hexdigest()[:16]}
-    with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(_Policies, zip_bytes),
+    with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, zip_bytes),
                 results=out / "trials.json", context=context, desc="push trials", unit="trial") as runner:
         outcome = runner.run(jobs)
     table = {}
