@@ -42,6 +42,7 @@ class Rollout:
 
     def __init__(self, sim: CRunnerSim, controller: Controller, fall: Fall):
         self.sim, self.controller, self.fall = sim, controller, fall
+        self._dt = float(sim.model.opt.timestep)
         self.pushes = PushSchedule(sim.trunk_body)
         self.fell = False
         self.effort_Nm2s = 0.0      # int tau_m' tau_m dt since the reset (eq. (5)) [N^2 m^2 s]
@@ -63,10 +64,12 @@ class Rollout:
     def tick(self) -> Any:
         """One control tick; sets :attr:`fell`; returns the controller's tick info."""
         sim = self.sim
-        self.pushes.apply(sim.data, sim.time)
+        d = sim.data
+        self.pushes.apply(d, d.time)
         info = self.controller.tick()
-        sim.step(info.tau_m)
-        self.effort_Nm2s += float(info.tau_m @ info.tau_m) * sim.model.opt.timestep
+        tau_m = info.tau_m
+        sim.step(tau_m)
+        self.effort_Nm2s += float(tau_m @ tau_m) * self._dt
         self.qp_infeasible_ticks += int(not info.qp_feasible)
         self.fell = sim.fallen(self.fall.base_height_min_m)
         return info

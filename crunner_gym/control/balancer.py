@@ -30,13 +30,16 @@ so eq. (6) applies to it directly. The compliances are
 and the feedforward is PD+-like: [W_ff; tau_ff] = T^-T (M(y) ddy_d + C(y, dy_d) dy_d),
 i.e. the desired motion's inertial forces in the new coordinates (zero at rest).
 
-The controller's model is the Pinocchio link model; it reads only what the
-robot measures (y, dy) plus the reference.
+The controller's model is the link model (Pinocchio's, as the planar tree of
+:class:`~crunner_gym.primitives.dynamics.PlanarModel`, compiled in
+:mod:`crunner_gym.fast.planar`); it reads only what the robot measures (y, dy)
+plus the reference.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -44,9 +47,11 @@ import pinocchio as pin
 from crunner_gym.control import stiffness
 from crunner_gym.control.params import BalancerConfig, ControllerConfig
 from crunner_gym.control.wrench_qp import WrenchQP
+from crunner_gym.fast import planar
+from crunner_gym.primitives.dynamics import PlanarModel
 from crunner_gym.primitives.reference import Reference
 from crunner_gym.robot.params import RobotParams
-from crunner_gym.robot.pinocchio_model import frame_id, planar_jacobian
+from crunner_gym.robot.pinocchio_model import frame_id
 
 SOLE_FRAMES = ("sole_r", "sole_l")
 
@@ -61,8 +66,7 @@ class ComplianceGains:
     D_foot: np.ndarray
 
 
-@dataclass(frozen=True)
-class BalancerOutput:
+class BalancerOutput(NamedTuple):
     tau: np.ndarray          # (6,) desired link torques, eq. (22) [N m]
     W_bal: np.ndarray        # (2, 3) commanded wrenches of the balancing feet (zero rows: interaction)
     W_int: np.ndarray        # (2, 3) interaction compliance wrenches (zero rows: balancing)
@@ -72,31 +76,21 @@ class BalancerOutput:
     residual: np.ndarray     # (3,) J_bal,u^T W_bal - (requested CoM wrench) [N, N, N m]
 
 
-def task_state(model: pin.Model, data: pin.Data, y: np.ndarray, dy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Task coordinates x = [x_CoM, z_CoM, pitch] and their velocity v_x (forward kinematics at y, dy)."""
-    c = pin.centerOfMass(model, data, y, dy)
-    v = data.vcom[0]
-    return np.array([c[0], c[2], y[2]]), np.array([v[0], v[2], dy[2]])
-
-
-def sole_pose(data: pin.Data, fid: int) -> np.ndarray:
-    """[x, z, pitch] of a sole frame (after updateFramePlacements)."""
-    M = data.oMf[fid]
-    R = M.rotation
-    return np.array([M.translation[0], M.translation[2], np.arctan2(R[0, 2], R[0, 0])])
-
-
 class Balancer:
     """Eq. (18)-(22) for the planar C-Runner; :meth:`compute` once per control tick.
 
-    State: only the QP's warm-start workspaces and the Pinocchio data buffers.
+    The kinematics, the inverse dynamics of the desired motion and the task-coordinate change
+    run compiled on the planar link model read from ``model``
+    (:func:`crunner_gym.fast.planar.balance`); the QP between them
+    (:class:`~crunner_gym.control.wrench_qp.WrenchQP`). State: only the QP's warm-start
+    workspaces.
     """
 
     def __init__(self, config: ControllerConfig, robot: RobotParams, model: pin.Model):
         self.config: BalancerConfig = config.balancer
         self.model = model
-        self.data = model.createData()
-        self.data_ref = model.createData()
+        planar_model = PlanarModel.from_pinocchio(model)
+        self._bodies, self._ancestry, self._soles = planar.pack_model(planar_model)
         self.mass_kg = float(sum(inertia.mass for inertia in model.inertias))
         self.weight_N = -self.mass_kg * float(model.gravity.linear[2])      # m g [N]
         self.soles = tuple(frame_id(model, name) for name in SOLE_FRAMES)
@@ -105,60 +99,56 @@ class Balancer:
         qp = self.config.qp
         self.qp = WrenchQP(self.contact, qp.wrench_weights, qp.fallback_task_weights, qp.fallback_regularization)
         self._m_g0 = np.array([0.0, self.weight_N, 0.0])                   # m g_0 of eq. (19)
+        self._gains: ComplianceGains | None = None
+        self._gains_packed = np.zeros((4, 3, 3))
+        self._out = np.zeros(planar.O_SIZE)
+
+    def reference_com(self, y: np.ndarray, dy: np.ndarray) -> tuple[float, float, float, float]:
+        """CoM x, z [m] and its velocity x, z [m/s] of the link model at (y, dy)."""
+        return planar.com_state(self._bodies, self._ancestry, np.asarray(y, dtype=float), np.asarray(dy, dtype=float))
 
     def compute(self, y: np.ndarray, dy: np.ndarray, ref: Reference, gains: ComplianceGains) -> BalancerOutput:
         """Desired link torques for the measured state (y, dy) [SI] and the reference sample."""
-        model, data = self.model, self.data
         y = np.asarray(y, dtype=float)
         dy = np.asarray(dy, dtype=float)
-        if y.shape != (9,) or dy.shape != (9,) or not (np.isfinite(y).all() and np.isfinite(dy).all()):
-            raise ValueError("y and dy must be finite vectors of length 9")
+        if y.shape != (9,) or dy.shape != (9,):
+            raise ValueError("y and dy must be vectors of length 9")
+        return self.compute_at(y, dy, _ALL, _ALL, ref, gains)
 
-        # PD+ feedforward in the new coordinates: F = M(y) ddy_d + C(y, dy_d) dy_d
-        F = pin.rnea(model, data, y, ref.dy, ref.ddy) - pin.computeGeneralizedGravity(model, data, y)
+    def compute_at(self, ysrc: np.ndarray, dysrc: np.ndarray, y_idx: np.ndarray, dy_idx: np.ndarray,
+                   ref: Reference, gains: ComplianceGains, landing: np.ndarray | None = None) -> BalancerOutput:
+        """:meth:`compute` with y = ysrc[y_idx], dy = dysrc[dy_idx] (e.g. the simulation's qpos
+        and qvel, no copies). ``landing`` (:data:`crunner_gym.fast.planar.L_SIZE`): the eq. (17)
+        landing shift of a swing foot from this tick's kinematics (its x target moves in
+        ``ref.foot_offset``; the shift is :meth:`landing_shift` afterwards)."""
+        if gains is not self._gains:
+            self._gains = gains
+            self._gains_packed = np.stack([gains.K_com, gains.D_com, gains.K_foot, gains.D_foot]).astype(float)
+        out = np.empty(planar.O_SIZE)
+        G = np.empty((3, 6))
+        W_int = np.empty((2, 3))
+        self._out = out
+        bal = ref.balancing
+        n = planar.balance(self._bodies, self._ancestry, self._soles, ysrc, dysrc, y_idx, dy_idx, ref.y, ref.dy,
+                           ref.ddy, bal[0], bal[1], ref.foot_offset, self._gains_packed, self.weight_N,
+                           _NO_LANDING if landing is None else landing, out, G, W_int)
+        W = ref.wrenches
+        if n == 1:
+            G = G[:, :3]
+            W = W[0:1] if bal[0] else W[1:2]
+        res = self.qp.solve_checked(n, G, out[planar.O_W:planar.O_W + 3], W)
+        W_bal = np.empty((2, 3))
+        planar.finish(out, n, res.W, bal[0], W_bal)
+        return BalancerOutput(out[:6], W_bal, W_int, out[planar.O_WX:planar.O_WX + 3],
+                              out[planar.O_ERR:planar.O_ERR + 3], res.feasible, res.residual)
 
-        # measured task state and Jacobians (Pinocchio model at y)
-        x, v_x = task_state(model, data, y, dy)
-        J_com = pin.jacobianCenterOfMass(model, data, y, False)
-        pin.computeJointJacobians(model, data, y)
-        pin.updateFramePlacements(model, data)
-        J_x = np.vstack([J_com[[0, 2]], np.eye(1, 9, 2)])
-        Jxu_inv = np.linalg.inv(J_x[:, :3])
-        J_xl = J_x[:, 3:]
-        W_ff = Jxu_inv.T @ F[:3]
-        tau = F[3:] - J_xl.T @ W_ff                                     # tau_ff
+    def landing_shift(self) -> float:
+        """The landing shift [m] the last :meth:`compute_at` computed (0 without ``landing``)."""
+        return float(self._out[planar.O_SHIFT])
 
-        # desired task state and sole poses (kinematics at y_d)
-        x_d, v_x_d = task_state(model, self.data_ref, ref.y, ref.dy)
-        if not all(ref.balancing):
-            pin.computeJointJacobians(model, self.data_ref, ref.y)
-            pin.updateFramePlacements(model, self.data_ref)
-        W_x = gains.K_com @ (x - x_d) + gains.D_com @ (v_x - v_x_d)
 
-        w = self._m_g0 - W_x + W_ff
-        W_int = np.zeros((2, 3))
-        bal_u, bal_l = [], []
-        for side, fid in enumerate(self.soles):
-            J = planar_jacobian(model, data, fid)
-            J_u, J_l = stiffness.in_task_coordinates(J_x, J)
-            if ref.balancing[side]:
-                bal_u.append(J_u)
-                bal_l.append(J_l)
-                continue
-            x_f_d = sole_pose(self.data_ref, fid) + ref.foot_offset[side]
-            v_f_d = planar_jacobian(model, self.data_ref, fid) @ ref.dy
-            W_int[side] = gains.K_foot @ (sole_pose(data, fid) - x_f_d) + gains.D_foot @ (J @ dy - v_f_d)
-            w -= J_u.T @ W_int[side]
-            tau -= J_l.T @ W_int[side]
-
-        G = np.hstack([J_u.T for J_u in bal_u])
-        W_des = ref.wrenches[[s for s in (0, 1) if ref.balancing[s]]]
-        res = self.qp.solve(G, w, W_des)
-        W_bal = np.zeros((2, 3))
-        for k, side in enumerate(s for s in (0, 1) if ref.balancing[s]):
-            W_bal[side] = res.W[k]
-            tau -= bal_l[k].T @ res.W[k]
-        return BalancerOutput(tau, W_bal, W_int, W_x, x - x_d, res.feasible, res.residual)
+_ALL = np.arange(9, dtype=np.int32)      # the sim's index type (MuJoCo's int32)
+_NO_LANDING = np.full(planar.L_SIZE, -1.0)
 
 
 def compliance_gains(config: BalancerConfig, model: pin.Model, y: np.ndarray,

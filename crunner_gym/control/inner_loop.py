@@ -28,21 +28,25 @@ class InnerLoop:
         self.balancer = Balancer(config, p, self.model)
         self.sea = SeaCascade(config.sea, sim.stiffness, sim.motor_inertia, a.motor_torque_max_Nm,
                               a.motor_speed_max_rad_s, p.simulation.timestep_s)
+        self._y_adr = np.concatenate([sim.base_qpos, sim.joint_qpos])     # y of eq. (1) in qpos
 
-    def compute(self, ref: Reference, gains: ComplianceGains) -> tuple[np.ndarray, BalancerOutput]:
+    def compute(self, ref: Reference, gains: ComplianceGains,
+                landing: np.ndarray | None = None) -> tuple[np.ndarray, BalancerOutput]:
         """Motor torques tau_m (6,) [N m] for this tick, and the balancer's output.
 
         ``ref.dtau``, ``ref.ddtau``: the planned link torque's derivatives (a primitive's), fed
         forward to the SEA cascade with the reference acceleration (eq. (30): theta_d-dot,
-        theta_d-ddot); None at rest."""
-        ref.validate()
-        s, dtau_d, ddtau_d = self.sim, ref.dtau, ref.ddtau
-        q, dq = s.q(), s.dq()
-        y = np.concatenate([s.base_pose(), q])
-        dy = np.concatenate([s.base_velocity(), dq])
-        out = self.balancer.compute(y, dy, ref, gains)
-        ddq_d = None if ddtau_d is None else ref.ddy[3:]
-        return self.sea.compute(out.tau, q, dq, s.theta(), s.dtheta(), dtau_d, ddtau_d, ddq_d), out
+        theta_d-ddot); None at rest. The reference is not validated per tick (build it with
+        :meth:`Reference.validate` or :meth:`Reference.hold` where it comes from outside).
+        ``landing``: the eq. (17) landing shift, see :meth:`Balancer.compute_at`."""
+        s = self.sim
+        d = s.data
+        qpos, qvel = d.qpos, d.qvel
+        out = self.balancer.compute_at(qpos, qvel, self._y_adr, s.link_dof, ref, gains, landing)
+        ddtau_d = ref.ddtau
+        tau_m = self.sea.compute_at(out.tau, qpos, qvel, qpos, qvel, s.joint_qpos, s.joint_dof, s.rotor_qpos,
+                                    s.rotor_dof, ref.dtau, ddtau_d, None if ddtau_d is None else ref.ddy[3:])
+        return tau_m, out
 
     def precompensate(self, ref: Reference, gains: ComplianceGains) -> None:
         """Put the robot at the reference posture at rest with the springs pre-loaded to the

@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from crunner_gym.control.params import SeaGains
+from crunner_gym.fast import tick as kernels
 
 
 class SeaCascade:
@@ -55,6 +56,8 @@ class SeaCascade:
         self.dt = float(dt_s)
         self.integral = np.zeros_like(self.K)    # int (dtheta_c - dtheta) dt [rad]
         self.velocity_command = np.zeros_like(self.K)   # last dtheta_c [rad/s], for logging
+        self._idx = np.arange(len(self.K), dtype=np.int32)   # the sim's index type (MuJoCo's int32)
+        self._zero = np.zeros_like(self.K)
 
     def reset(self) -> None:
         self.integral[:] = 0.0
@@ -68,17 +71,34 @@ class SeaCascade:
         if the caller knows them (a planned trajectory's; default 0); ``ddq_d`` [rad/s^2]
         the desired link acceleration (default 0): ddtheta_d = ddq_d + K^-1 ddtau_d.
         """
+        n = len(self.K)
+        idx = self._idx
+        return self.compute_at(_vector(tau_d, n), *(_vector(v, n) for v in (q, dq, theta, dtheta)), idx, idx, idx, idx,
+                               *(None if v is None else _vector(v, n) for v in (dtau_d, ddtau_d, ddq_d)))
+
+    def compute_at(self, tau_d: np.ndarray, q_: np.ndarray, dq_: np.ndarray, theta_: np.ndarray,
+                   dtheta_: np.ndarray, q_idx: np.ndarray, dq_idx: np.ndarray, theta_idx: np.ndarray,
+                   dtheta_idx: np.ndarray, dtau_d: np.ndarray | None = None, ddtau_d: np.ndarray | None = None,
+                   ddq_d: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`compute` with q, dq, theta, dtheta read at the given indices of ``q_``, ``dq_``,
+        ``theta_``, ``dtheta_`` (e.g. the simulation's qpos and qvel, no copies); the kernel
+        :func:`crunner_gym.fast.tick.sea_cascade`. Unchecked: float vectors of the joints'
+        length (and index arrays within their sources), as :meth:`compute` and the inner loop
+        pass them."""
         g = self.gains
-        Kinv = 1.0 / self.K
-        theta_d = Kinv * tau_d + q                                   # eq. (31)
-        dtheta_d = dq if dtau_d is None else Kinv * dtau_d + dq
-        ddtheta_d = (0.0 if ddtau_d is None else Kinv * ddtau_d) + (0.0 if ddq_d is None else ddq_d)
-        v_c = (g.K_P * (theta_d - theta) + dtheta_d).clip(-self.speed_max, self.speed_max)
-        e_v = v_c - dtheta
-        tau_m = g.K_VP * e_v + g.K_VI * self.integral + self.B * ddtheta_d + tau_d
-        clipped = tau_m.clip(-self.torque_max, self.torque_max)
-        # conditional integration: freeze where the torque is clipped and the error pushes further out
-        grow = (clipped == tau_m) | (np.sign(e_v) != np.sign(tau_m))
-        self.integral += np.where(grow, e_v * self.dt, 0.0)
-        self.velocity_command[:] = v_c
-        return clipped
+        z = self._zero
+        out = np.empty(len(z))
+        kernels.sea_cascade(self.K, self.B, g.K_P, g.K_VP, g.K_VI, self.speed_max, self.torque_max, self.dt, tau_d,
+                            q_, dq_, theta_, dtheta_, q_idx, dq_idx, theta_idx, dtheta_idx,
+                            z if dtau_d is None else dtau_d, z if ddtau_d is None else ddtau_d,
+                            z if ddq_d is None else ddq_d, dtau_d is not None, ddtau_d is not None,
+                            ddq_d is not None, self.integral, self.velocity_command, out)
+        return out
+
+
+def _vector(v, n: int) -> np.ndarray:
+    """A float vector of length ``n`` (the kernel reads n entries)."""
+    v = np.asarray(v, dtype=float)
+    if v.shape != (n,):
+        raise ValueError(f"expected a vector of {n} values, got shape {v.shape}")
+    return v

@@ -38,19 +38,19 @@ fallback's grows with the ticks that needed it) and costs nothing numerically.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import daqp
 import numpy as np
 
 from crunner_gym.control.contact import ContactModel
+from crunner_gym.fast import qp as kernels
 
 _EQ, _INEQ = 5, 0           # DAQP constraint senses
 _DAQP_OPTIMAL = 1           # exit flag of a solved problem (no soft constraints are used)
 
 
-@dataclass(frozen=True)
-class WrenchQPResult:
+class WrenchQPResult(NamedTuple):
     W: np.ndarray          # (n, 3) foot wrenches [N, N, N m], each satisfying eq. (6)
     feasible: bool         # False: eq. (21) could not be met with eq. (6); W is the fallback
     residual: np.ndarray   # (3,) G W - w [N, N, N m]; ~0 when feasible
@@ -79,14 +79,16 @@ class _Workspace:
             raise WrenchQPError(f"DAQP setup failed (exit flag {flag})")
         mutable = (np.asarray(sense) & _IMMUTABLE) == 0
         k = int(np.argmax(mutable)) if mutable.any() else len(mutable)
-        self._mutable = slice(k, None) if mutable[k:].all() else mutable   # the inequality rows
+        if not mutable[k:].all():
+            raise WrenchQPError("the inequality rows must follow the equality rows")
+        self._first_mutable = k          # the inequality rows: k on
         self.fresh = True
         self.log: list[np.ndarray] = []
 
     def solve(self, H, f, A, bu, bl) -> tuple[np.ndarray, int]:
         self.model.update(H=H, f=f, A=A, bupper=bu, blower=bl)
         x, _, flag, info = self.model.solve()
-        self.fresh = flag == _DAQP_OPTIMAL and not info["lam"][self._mutable].any()
+        self.fresh = flag == _DAQP_OPTIMAL and kernels.none_active(info["lam"], self._first_mutable)
         if self.fresh:
             self.log.clear()
         return x, flag
@@ -124,7 +126,7 @@ class WrenchQP:
             bin_ = np.tile(self._b1, n)
             Q = np.diag(np.tile(self._q, n))
             self._data[n] = {
-                "Q": Q, "Ain": Ain, "bin": bin_,
+                "Q": Q, "q": np.tile(self._q, n), "f": np.zeros(3 * n), "Ain": Ain, "bin": bin_,
                 "A": np.vstack([np.zeros((3, 3 * n)), Ain]),            # [G; A_ineq]
                 "bu": np.concatenate([np.zeros(3), bin_]),
                 "bl": np.concatenate([np.zeros(3), np.full(n * nc, -1e30)]),
@@ -149,14 +151,23 @@ class WrenchQP:
         if W_des.shape != (n, 3) or n not in (1, 2) or G.shape != (3, 3 * n) or w.shape != (3,):
             raise ValueError(f"expected G (3, 3n), w (3,), W_des (n, 3) with n in (1, 2); "
                              f"got {G.shape}, {w.shape}, {W_des.shape}")
-        if not (np.isfinite(G).all() and np.isfinite(w).all() and np.isfinite(W_des).all()):
-            raise ValueError("wrench QP data must be finite")
-        d = self._buffers(n)
+        return self.solve_checked(n, G, w, W_des)
+
+    def solve_checked(self, n: int, G: np.ndarray, w: np.ndarray, W_des: np.ndarray) -> WrenchQPResult:
+        """:meth:`solve` for ``n`` feet on float arrays of the right shapes (the balancer's),
+        without the argument checks (non-finite data are still a ValueError)."""
+        d = self._data.get(n)
+        if d is None:
+            d = self._buffers(n)
         wd = W_des.reshape(-1)
-        x, flag = self._solve_exact(n, d, G, w, wd)
-        inputs = None if self._exact[n].fresh else self._log(self._exact[n], None, G, w, wd)
-        if flag == _DAQP_OPTIMAL and np.isfinite(x).all():   # else infeasible (or unsolved): fallback
-            return WrenchQPResult(x.reshape(n, 3), True, G @ x - w)
+        if not kernels.exact_data(G, w, wd, d["q"], d["A"], d["bu"], d["bl"], d["f"]):
+            raise ValueError("wrench QP data must be finite")
+        ws = self._exact[n]
+        x, flag = ws.solve(d["Q"], d["f"], d["A"], d["bu"], d["bl"])
+        inputs = None if ws.fresh else self._log(ws, None, G, w, wd)
+        r = np.empty(3)
+        if kernels.residual(G, x, w, r) and flag == _DAQP_OPTIMAL:   # else infeasible (or unsolved): fallback
+            return WrenchQPResult(x.reshape(n, 3), True, r)
         x, flag, f_fb = self._solve_fallback(n, d, G, w, wd)
         if not self._fallback[n].fresh:
             self._log(self._fallback[n], inputs, G, w, wd)
@@ -170,7 +181,8 @@ class WrenchQP:
                                        np.full(len(d["bin"]), _INEQ, dtype=np.int32))
             if flag != _DAQP_OPTIMAL or not np.isfinite(x).all():
                 x = self._plain_admissible(W_des).reshape(-1)
-        return WrenchQPResult(x.reshape(n, 3), False, G @ x - w)
+        kernels.residual(G, x, w, r)
+        return WrenchQPResult(x.reshape(n, 3), False, r)
 
     @staticmethod
     def _log(ws: _Workspace, inputs: np.ndarray | None, G: np.ndarray, w: np.ndarray, wd: np.ndarray) -> np.ndarray:
@@ -183,12 +195,8 @@ class WrenchQP:
     def _solve_exact(self, n: int, d: dict, G: np.ndarray, w: np.ndarray,
                      wd: np.ndarray) -> tuple[np.ndarray, int]:
         """Eq. (20)-(21) with eq. (6) in the warm-started workspace for ``n`` feet."""
-        Q = d["Q"]
-        f = -(Q @ wd)
-        d["A"][:3] = G
-        d["bu"][:3] = w
-        d["bl"][:3] = w
-        return self._exact[n].solve(Q, f, d["A"], d["bu"], d["bl"])
+        kernels.exact_data(G, w, wd, d["q"], d["A"], d["bu"], d["bl"], d["f"])
+        return self._exact[n].solve(d["Q"], d["f"], d["A"], d["bu"], d["bl"])
 
     def _solve_fallback(self, n: int, d: dict, G: np.ndarray, w: np.ndarray,
                         wd: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:

@@ -20,15 +20,38 @@ weight, so the reference has no jump.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import numpy as np
 
-from crunner_gym.gait.blend import BlendWeight, blend
+from crunner_gym.fast.tick import P_DDTAU, P_DDY, P_DTAU, P_DY, P_SIZE, P_Y, pattern_sample
+from crunner_gym.gait.blend import BlendWeight
 from crunner_gym.primitives.protocol import PrimitiveFor
-from crunner_gym.primitives.reference import Reference, mirror
+from crunner_gym.primitives.reference import Reference, mirror  # noqa: F401  (mirror: re-exported)
 
 RIGHT, LEFT = 0, 1
+
+_new = object.__new__
+_FIELDS = ("y", "dy", "ddy", "wrenches", "balancing", "tau", "dtau", "ddtau", "foot_offset")
+if tuple(f.name for f in dataclasses.fields(Reference)) != _FIELDS:
+    raise ImportError("crunner_gym.gait.pattern.reference is out of date with Reference's fields")
+
+
+def reference(y: np.ndarray, dy: np.ndarray, ddy: np.ndarray, wrenches: np.ndarray, balancing: tuple[bool, bool],
+              tau: np.ndarray | None = None, dtau: np.ndarray | None = None, ddtau: np.ndarray | None = None,
+              foot_offset: np.ndarray | None = None) -> Reference:
+    """``Reference(y, dy, ddy, wrenches, balancing, tau, dtau, ddtau, foot_offset)``, made per tick.
+
+    Reference is a frozen dataclass: its generated ``__init__`` sets each field through
+    ``object.__setattr__`` (about 5 us per object, twice per tick). This makes the same object
+    (same class and fields, equal to the one ``Reference(...)`` makes) by filling its
+    ``__dict__`` at once; for the generator's and the walker's own, well-formed arrays only
+    (anything from outside goes through ``Reference(...)`` and :meth:`Reference.validate`)."""
+    r = _new(Reference)
+    r.__dict__.update(y=y, dy=dy, ddy=ddy, wrenches=wrenches, balancing=balancing, tau=tau, dtau=dtau, ddtau=ddtau,
+                      foot_offset=np.zeros((2, 3)) if foot_offset is None else foot_offset)
+    return r
 
 
 class GaitPhase(NamedTuple):
@@ -46,6 +69,7 @@ class PatternGenerator:
         """``primitive_for(k_m)`` returns the StepPrimitive of step length k (library or learned)."""
         self.primitive_for = primitive_for
         self._step = None
+        self._b = np.zeros(3)        # the blend weight's buffer
 
     def start(self, t_s: float, k_m: float, stance: int, stance_x_m: float, stance_z_m: float = 0.0) -> None:
         """Begin walking at time ``t_s`` with a step of length ``k_m`` (the previous one too)."""
@@ -113,30 +137,38 @@ class PatternGenerator:
         return min(max(t_s - self._t0, 0.0), self._new.duration_s)
 
     def sample(self, t_s: float) -> Reference:
-        """The world-frame reference at ``t_s`` [s] (right leg first), with the contact state."""
+        """The world-frame reference at ``t_s`` [s] (right leg first), with the contact state.
+
+        Blend (eq. (14)), re-anchoring and mirroring run compiled on the primitives' packed
+        rows (:func:`crunner_gym.fast.tick.pattern_sample`)."""
         t_step = self._t_step(t_s)
-        b = self._beta(t_step)
-        a, n = self._old.sample(t_step), self._new.sample(t_step)
-        torques = n.tau is not None and a.tau is not None
-        if self._old is self._new:
-            y, dy, ddy, W = n.y.copy(), n.dy.copy(), n.ddy.copy(), n.wrenches.copy()
-            dtau, ddtau = (n.dtau, n.ddtau) if torques else (None, None)
-        else:
-            y, dy, ddy = blend(b, (a.y, a.dy, a.ddy), (n.y, n.dy, n.ddy))
-            W = b[0] * a.wrenches + (1.0 - b[0]) * n.wrenches
-            dtau = ddtau = None
-            if torques:   # the same product rule as y: tau(t) = beta tau_1 + (1 - beta) tau_2
-                _, dtau, ddtau = blend(b, (a.tau, a.dtau, a.ddtau), (n.tau, n.dtau, n.ddtau))
-        # anchor: from the planned to the measured stance position, with the blend weight
-        shift = self._anchor_to - self._anchor_from
-        y[:2] += self._anchor_to - b[0] * shift
-        dy[:2] -= b[1] * shift
-        ddy[:2] -= b[2] * shift
+        same = self._old is self._new
+        n, n_tau = _row(self._new, t_step)
+        a, a_tau = (n, n_tau) if same else _row(self._old, t_step)
+        torques = n_tau and a_tau
+        out = np.empty(P_SIZE)
+        W = np.empty((2, 3))
+        left = self.stance == LEFT
+        pattern_sample(a, n, same, self._beta._spl, t_step, self._b, self._anchor_to, self._anchor_from, left, torques,
+                       out, W)
         single = t_step < self._new.t_ssp_s
-        balancing = (True, not single)            # [stance, swing]
-        if self.stance == LEFT:
-            y, dy, ddy, W = mirror(y), mirror(dy), mirror(ddy), mirror(W)
-            if dtau is not None:
-                dtau, ddtau = mirror(dtau), mirror(ddtau)
-            balancing = balancing[::-1]
-        return Reference(y, dy, ddy, W, balancing, dtau=dtau, ddtau=ddtau)
+        balancing = (not single, True) if left else (True, not single)     # [right, left]
+        if not torques:
+            return reference(out[P_Y:P_Y + 9], out[P_DY:P_DY + 9], out[P_DDY:P_DDY + 9], W, balancing)
+        return reference(out[P_Y:P_Y + 9], out[P_DY:P_DY + 9], out[P_DDY:P_DDY + 9], W, balancing,
+                         dtau=out[P_DTAU:P_DTAU + 6], ddtau=out[P_DDTAU:P_DDTAU + 6])
+
+
+def _row(prim, t_step: float) -> tuple[np.ndarray, bool]:
+    """A primitive's packed row at ``t_step`` and whether it carries torques: a
+    :class:`~crunner_gym.primitives.primitive.Primitive`'s table row, or any StepPrimitive's
+    sample packed."""
+    row = getattr(prim, "row", None)
+    if row is not None:
+        return row(t_step), True
+    s = prim.sample(t_step)
+    torques = s.tau is not None and s.dtau is not None and s.ddtau is not None
+    z = np.zeros(6)
+    packed = np.concatenate([s.y, s.dy, s.ddy, np.asarray(s.wrenches, dtype=float).reshape(-1),
+                             *((s.tau, s.dtau, s.ddtau) if torques else (z, z, z))]).astype(float)
+    return packed, torques

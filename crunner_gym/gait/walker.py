@@ -5,6 +5,11 @@ Per tick (the physics rate, 1 kHz): the pattern generator's reference
 optional external residual (the RL action), the balancer of eq. (18)-(22)
 with its QP, and the SEA cascade of eq. (30)-(31). At each touchdown the
 step planner (:mod:`crunner_gym.planning.planners`) chooses the next step task k.
+
+The per-tick arithmetic runs in compiled kernels (:mod:`crunner_gym.fast`): the pattern
+sample, the balancer's kinematics pass (which also gives eq. (17)'s CoM terms, so the
+reference's and the robot's CoM are computed once per tick), the QP data, the cascade; the
+planner, the gains of a new contact state and the touchdown logic stay in Python (rare).
 """
 
 from __future__ import annotations
@@ -14,13 +19,13 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-import pinocchio as pin
 
 from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
 from crunner_gym.control.balancer import compliance_gains
 from crunner_gym.control.inner_loop import InnerLoop
 from crunner_gym.control.params import ControllerConfig
-from crunner_gym.gait.pattern import RIGHT, GaitPhase, PatternGenerator
+from crunner_gym.fast.planar import L_ADJUST, L_B0, L_B1, L_MAX, L_RESIDUAL, L_S, L_SIZE, L_SWING
+from crunner_gym.gait.pattern import RIGHT, GaitPhase, PatternGenerator, reference
 from crunner_gym.planning.planners import StepPlanner, Touchdown
 from crunner_gym.primitives.protocol import PrimitiveFor
 from crunner_gym.primitives.reference import Reference
@@ -71,7 +76,7 @@ def load_walking(path: str | Path = DEFAULT_WALKING_YAML) -> WalkingConfig:
     return load(WalkingConfig, path, "walking")
 
 
-@dataclass
+@dataclass(slots=True)
 class TickInfo:
     """What one tick computed (for logging, observations and metrics)."""
 
@@ -101,8 +106,10 @@ class Walker:
         self.planner = planner
         self.inner = InnerLoop(controller, sim)
         self.pattern = PatternGenerator(primitive_for)
-        self._pin_data = self.inner.model.createData()
         self.residual_m = 0.0
+        a = config.adjustment      # eq. (17) parameters of the balancer's landing-shift pass
+        self._landing = np.zeros(L_SIZE)
+        self._landing[[L_B0, L_B1, L_MAX, L_ADJUST]] = a.b0, a.b1, a.max_m, float(planner.adjusts_landing)
 
     # ---- episode -------------------------------------------------------------------------
     def reset(self) -> None:
@@ -167,30 +174,24 @@ class Walker:
             self._balancing = balancing
             self._gains = compliance_gains(self.controller.balancer, self.inner.model, ref.y,
                                            balancing, sim.stiffness)
-        if not in_dsp:
-            self._shift = self._landing_shift(ref)
+        landing = None
+        if not in_dsp:      # eq. (17) + residual, from the balancer's kinematics pass (planar.balance)
             s = min(1.0, gait.phase * pattern.current.duration_s / pattern.current.t_ssp_s)
-            offset[swing, 0] = (3 * s ** 2 - 2 * s ** 3) * self._shift   # 0 at lift-off to the full shift
+            landing = self._landing
+            landing[L_SWING], landing[L_S], landing[L_RESIDUAL] = swing, 3 * s ** 2 - 2 * s ** 3, self.residual_m
         wrenches = ref.wrenches if balancing == ref.balancing else np.where(
             np.array(balancing)[:, None], ref.wrenches, 0.0)
-        bref = Reference(ref.y, ref.dy, ref.ddy, wrenches, balancing, dtau=ref.dtau, ddtau=ref.ddtau,
+        bref = reference(ref.y, ref.dy, ref.ddy, wrenches, balancing, dtau=ref.dtau, ddtau=ref.ddtau,
                          foot_offset=offset)
-        tau_m, out = self.inner.compute(bref, self._gains)
+        tau_m, out = self.inner.compute(bref, self._gains, landing)
+        if landing is not None:
+            self._shift = self.inner.balancer.landing_shift()
         return TickInfo(ref, gait, tau_m, out.tau, out.W_bal, out.feasible, self._shift, touchdown)
 
     def reference_com(self, ref: Reference) -> tuple[np.ndarray, float]:
         """The reference's CoM [x, z] [m] and horizontal CoM velocity [m/s] (link model)."""
-        c = pin.centerOfMass(self.inner.model, self._pin_data, ref.y, ref.dy)
-        return c[[0, 2]], float(self._pin_data.vcom[0][0])
-
-    def _landing_shift(self, ref: Reference) -> float:
-        """Eq. (17) (when the planner adjusts landings) plus the residual, bounded by ``adjustment.max_m``."""
-        a = self.config.adjustment
-        shift = self.residual_m
-        if self.planner.adjusts_landing:
-            c_d, v_d = self.reference_com(ref)
-            shift += a.b0 * (self.sim.com()[0] - c_d[0]) + a.b1 * (self.sim.com_velocity()[0] - v_d)
-        return float(np.clip(shift, -a.max_m, a.max_m))
+        cx, cz, vx, _ = self.inner.balancer.reference_com(ref.y, ref.dy)
+        return np.array([cx, cz]), vx
 
     def _nominal_next(self, k_now: float) -> float:
         c = self.config

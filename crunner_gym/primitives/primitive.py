@@ -10,20 +10,31 @@ swapped (q_r <-> q_l, wrenches swapped) and shifted by k in x.
 x, z, pitch and q), q, dq, ddq, tau (link torque, eq. (2)/(9)), dtau, ddtau, theta, dtheta
 (motor side, eq. (3)), tau_m (motor torque, eq. (10)) and the per-foot wrench
 W = [f_x, f_z, tau_y] (right, left; floor on foot, world axes, moment about +y at
-the sole point below the ankle). Exact: the same formulas as the OCP, with
-Taylor arithmetic in time (:mod:`crunner_gym.primitives.jet`).
+the sole point below the ankle). Exact: the same formulas as the OCP
+(:func:`crunner_gym.primitives.step.walking_step`, Taylor arithmetic in time,
+:mod:`crunner_gym.primitives.jet`), compiled per sample (:mod:`crunner_gym.fast.tabulate`).
 
 :meth:`Primitive.sample` serves :class:`crunner_gym.primitives.StepPrimitive`
-(one instant, a :class:`~crunner_gym.primitives.reference.Reference`); it tabulates the step once on a 1 ms grid and
-answers from the table on grid instants, evaluating exactly elsewhere.
+(one instant, a :class:`~crunner_gym.primitives.reference.Reference`); it tabulates the step once on a 1 ms grid
+(:attr:`Primitive.table`, packed rows the pattern generator's kernel reads) and answers from the table on grid
+instants, evaluating exactly elsewhere.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from crunner_gym.fast import tabulate
+from crunner_gym.fast.planar import pack_model
+from crunner_gym.fast.tick import R_DDTAU, R_DDY, R_DTAU, R_DY, R_TAU, R_W, R_Y
 from crunner_gym.primitives.reference import Reference
-from crunner_gym.primitives.step import SeaBiped, StepParameterization, walking_step
+from crunner_gym.primitives.step import SeaBiped, StepParameterization
+
+
+def pack(s: dict, i: int = 0) -> np.ndarray:
+    """One packed row (:data:`crunner_gym.fast.tick.ROW` layout) of an :meth:`Primitive.evaluate` result."""
+    return np.concatenate([s["y"][i], s["dy"][i], s["ddy"][i], s["wrench"][i].reshape(-1), s["tau"][i],
+                           s["dtau"][i], s["ddtau"][i]])
 
 
 class Primitive:
@@ -36,30 +47,71 @@ class Primitive:
         self.step_length_m, self.controls, self.par, self.robot = float(step_length_m), controls, par, robot
         self.figures = figures
         self.duration_s, self.t_ssp_s = par.duration_s, par.ssp_s
-        self._table = None
+        self._packed = None
+        self._inertia = np.ascontiguousarray(robot.motor_inertia, dtype=float)
+
+    @property
+    def table(self) -> np.ndarray:
+        """The step on the 1 ms grid, one packed row per instant (:data:`crunner_gym.fast.tick.ROW`
+        layout: y, dy, ddy, wrenches, tau, dtau, ddtau), tabulated on first use."""
+        if self._packed is None:
+            n = int(round(self.duration_s / self.TABLE_DT_S))
+            s = self.evaluate(np.linspace(0.0, self.duration_s, n + 1))
+            self._packed = np.ascontiguousarray(np.concatenate(
+                [s["y"], s["dy"], s["ddy"], s["wrench"].reshape(-1, 6), s["tau"], s["dtau"], s["ddtau"]], axis=1))
+        return self._packed
+
+    def row(self, t_s: float) -> np.ndarray:
+        """The packed row at ``t_s`` [s]: the table's on grid instants, else evaluated exactly."""
+        table = self.table
+        i = t_s / self.TABLE_DT_S
+        j = int(round(i))
+        if abs(i - j) < 1e-6 and 0 <= j < len(table):
+            return table[j]
+        return pack(self.evaluate(t_s))
 
     def sample(self, t_s: float) -> Reference:
         """The step at one instant ``t_s`` [s], in its own frame (the StepPrimitive protocol)."""
-        if self._table is None:
-            n = int(round(self.duration_s / self.TABLE_DT_S))
-            self._table = self.evaluate(np.linspace(0.0, self.duration_s, n + 1))
-        i = t_s / self.TABLE_DT_S
-        j = int(round(i))
-        s, idx = (self._table, j) if abs(i - j) < 1e-6 and 0 <= j < len(self._table["t"]) else (self.evaluate(t_s), 0)
-        return Reference(s["y"][idx].copy(), s["dy"][idx].copy(), s["ddy"][idx].copy(), s["wrench"][idx].copy(),
-                         tau=s["tau"][idx].copy(), dtau=s["dtau"][idx].copy(), ddtau=s["ddtau"][idx].copy())
+        r = self.row(t_s).copy()
+        return Reference(r[R_Y:R_Y + 9], r[R_DY:R_DY + 9], r[R_DDY:R_DDY + 9], r[R_W:R_W + 6].reshape(2, 3),
+                         tau=r[R_TAU:R_TAU + 6], dtau=r[R_DTAU:R_DTAU + 6], ddtau=r[R_DDTAU:R_DDTAU + 6])
 
     def evaluate(self, t) -> dict:
-        """All quantities at times ``t`` [s] (scalar or array within [0, T]); arrays (len(t), ...)."""
+        """All quantities at times ``t`` [s] (scalar or array within [0, T]); arrays (len(t), ...).
+
+        :func:`crunner_gym.primitives.step.walking_step`'s formulas per sample time, compiled
+        (:func:`crunner_gym.fast.tabulate.samples`)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         if t.ndim != 1 or not np.all(np.isfinite(t)) or t.min() < 0.0 or t.max() > self.duration_s + 1e-12:
             raise ValueError(f"sample times must lie in [0, {self.duration_s}] s")
-        out = walking_step(self.robot, *self.par.jets(self.controls, t))
-        y = np.array([[v.deriv(k) for v in out["y"]] for k in range(3)], dtype=float).transpose(0, 2, 1)
-        W = np.array([[w.c[0] for w in Wf] for Wf in out["W"]], dtype=float).transpose(2, 0, 1)
-        tr = lambda v: np.array(v, dtype=float).T  # noqa: E731
-        tau, tau_m, ddq = tr([v.c[0] for v in out["tau"]]), tr(out["tau_m"]), y[2][:, 3:]
+        base, swing, alpha = self.par.coefficients(self.controls, t)
+        bodies, soles, legs, gravity, compliance = _robot_arrays(self.robot)
+        P = len(t)
+        y = np.empty((3, P, 9))
+        tau, dtau, tau_m, theta, dtheta = (np.empty((P, 6)) for _ in range(5))
+        W = np.empty((P, 2, 3))
+        tabulate.samples(bodies, soles, legs, gravity, base, swing, alpha, compliance, self._inertia, y, tau, dtau,
+                         tau_m, theta, dtheta, W)
+        ddq = y[2][:, 3:]
         ddtau = self.robot.stiffness * ((tau_m - tau) / self.robot.motor_inertia - ddq)   # eq. (10) solved for tau-ddot
         return {"t": t, "y": y[0], "dy": y[1], "ddy": y[2], "q": y[0][:, 3:], "dq": y[1][:, 3:],
-                "ddq": ddq, "tau": tau, "dtau": tr([v.deriv(1) for v in out["tau"]]), "ddtau": ddtau,
-                "theta": tr(out["theta"]), "dtheta": tr(out["dtheta"]), "tau_m": tau_m, "wrench": W}
+                "ddq": ddq, "tau": tau, "dtau": dtau, "ddtau": ddtau,
+                "theta": theta, "dtheta": dtheta, "tau_m": tau_m, "wrench": W}
+
+
+_ROBOTS: dict[int, tuple] = {}
+
+
+def _robot_arrays(robot: SeaBiped) -> tuple:
+    """The planar model of ``robot`` packed for the tabulation kernel (kept per robot object)."""
+    hit = _ROBOTS.get(id(robot))
+    if hit is None or hit[0] is not robot:
+        m = robot.model
+        bodies, _, soles = pack_model(m)
+        legs = np.array([m.segment_lengths(side) for side in (0, 1)], dtype=float)
+        compliance = np.array([0.0 if robot.rigid else 1.0 / robot.stiffness[i] for i in range(6)])
+        hit = (robot, (bodies, soles, legs, float(m.gravity), compliance))
+        if len(_ROBOTS) > 16:
+            _ROBOTS.clear()
+        _ROBOTS[id(robot)] = hit
+    return hit[1]

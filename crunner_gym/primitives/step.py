@@ -139,6 +139,9 @@ class StepParameterization:
         self.shift, self.const = shift, const
         self.n_free = self.S.shape[1]
 
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_basis_cache"}
+
     def full(self, x, k: float):
         """Full control vector S x + k shift + const (NumPy or casadi x)."""
         return self.S @ x + k * self.shift + self.const
@@ -151,19 +154,38 @@ class StepParameterization:
 
     def basis_stack(self, t) -> tuple[np.ndarray, np.ndarray]:
         """Taylor-coefficient basis: E (len(t), d_order + 1, n) for the order-4 jets of base and
-        swing, and Ea (len(t), 3, na) for the order-2 jet of alpha (alpha = 1 before t_ssp)."""
+        swing, and Ea (len(t), 3, na) for the order-2 jet of alpha (alpha = 1 before t_ssp).
+        The last few sample grids' bases are kept (every primitive of a library is tabulated on
+        the same 1 ms grid)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        key = (t.shape, t.tobytes())
+        cache = self.__dict__.setdefault("_basis_cache", {})
+        hit = cache.get(key)
+        if hit is not None:
+            return hit
         fact = [1.0, 1.0, 2.0, 6.0, 24.0]
         E = np.stack([self.spline.basis(t, nu) / fact[nu] for nu in range(5)], axis=1)
         Ea = np.stack([self.alpha_spline.basis(t, nu) / fact[nu] for nu in range(3)], axis=1)
+        E.flags.writeable = Ea.flags.writeable = False      # shared by every caller of this grid
+        if len(cache) >= 4:
+            cache.pop(next(iter(cache)))
+        cache[key] = (E, Ea)
         return E, Ea
+
+    def coefficients(self, full, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Taylor coefficients at times ``t`` from a full NumPy control vector: base and swing
+        foot (3 channels, 5 coefficients, len(t)) and alpha (3, len(t))."""
+        base, swing, alpha = self.split(full)
+        E, Ea = self.basis_stack(t)
+        P, n = E.shape[0], E.shape[2]
+        bs = E.reshape(P * 5, n) @ np.concatenate([base, swing], axis=1)            # (P * 5, 6)
+        bs = np.ascontiguousarray(bs.reshape(P, 5, 6).transpose(2, 1, 0))           # (6, 5, P)
+        return bs[:3], bs[3:], np.ascontiguousarray((Ea.reshape(P * 3, -1) @ alpha).reshape(P, 3).T)
 
     def jets(self, full, t) -> tuple[list[Jet], list[Jet], Jet]:
         """Base, swing-foot and alpha jets at times ``t`` from a full NumPy control vector."""
-        base, swing, alpha = self.split(full)
-        E, Ea = self.basis_stack(t)
-        bj = [Jet(list((E @ base[:, ch]).T)) for ch in range(3)]
-        sj = [Jet(list((E @ swing[:, ch]).T)) for ch in range(3)]
-        return bj, sj, Jet(list((Ea @ alpha).T))
+        bc, sc, ac = self.coefficients(full, t)
+        return [Jet(list(bc[ch])) for ch in range(3)], [Jet(list(sc[ch])) for ch in range(3)], Jet(list(ac))
 
 
 def _solve_spd(M: list[list], rhs: list) -> list:

@@ -20,22 +20,16 @@ not limited by the mechanism. Every tick a limit is hit is counted in
 
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
+from crunner_gym.fast import tick as kernels
 from crunner_gym.robot.mjcf import (BASE_JOINTS, FOOT_GEOMS, LINK_JOINTS, ROTOR_JOINTS,
                                     SOLE_SITES, build_mjcf)
 from crunner_gym.robot.params import JOINTS, RobotParams, load_robot
-
-
-def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
-    """An evenly strided index array as a slice; other arrays unchanged."""
-    step = np.diff(idx)
-    if len(idx) > 1 and np.all(step == step[0]) and step[0] > 0:
-        return slice(int(idx[0]), int(idx[-1]) + 1, int(step[0]))
-    return idx
 
 
 @dataclass
@@ -83,14 +77,15 @@ class CRunnerSim:
         self.total_mass_kg = float(np.sum(m.body_mass))
         self._torque_max, self._speed_max = a.motor_torque_max_Nm, a.motor_speed_max_rad_s
         self._deflection_max = a.link_torque_max_Nm / self.stiffness   # [rad]
-        # strided index sets become slices (views, no copies) in the per-tick drive
-        self._rotor_v, self._rotor_p, self._joint_p = (_as_slice(i) for i in (self.rotor_dof, self.rotor_qpos,
-                                                                               self.joint_qpos))
         self.limit_counts = LimitCounts()
         self.motor_torque_applied = np.zeros(6)                                  # tau_m [N m]
         self._f6 = np.zeros(6)
         self._jac_com = np.zeros((3, m.nv))
         self._step_split = self.params.simulation.integrator != "RK4"
+        self._base_z_adr = int(self.base_qpos[1])
+        self._no_geoms = np.zeros((0, 2), dtype=np.int32)
+        self._geom_view = None
+        self._geom_checks = 0
         mujoco.mj_forward(m, self.data)
 
     # ---- state setting -------------------------------------------------------------------
@@ -112,34 +107,34 @@ class CRunnerSim:
 
     # ---- stepping ------------------------------------------------------------------------
     def drive(self, tau_m_cmd: np.ndarray) -> np.ndarray:
-        """Motor drive: torque saturation and speed limiter; counts limit ticks. Returns tau_m."""
+        """Motor drive: torque saturation and speed limiter; counts limit ticks. Returns tau_m
+        (compiled: :func:`crunner_gym.fast.tick.drive`)."""
         cmd = np.asarray(tau_m_cmd, dtype=float)
-        if cmd.shape != (6,) or not np.isfinite(cmd).all():
-            raise ValueError(f"motor torque must be 6 finite numbers, got {tau_m_cmd!r}")
-        tau_m = np.clip(cmd, -self._torque_max, self._torque_max)
-        d, counts = self.data, self.limit_counts
-        dtheta = d.qvel[self._rotor_v]
-        over_speed = np.abs(dtheta) > self._speed_max
-        over_link = np.abs(d.qpos[self._rotor_p] - d.qpos[self._joint_p]) > self._deflection_max
-        sat = tau_m != cmd
-        if over_speed.any():
-            tau_m[over_speed & (tau_m * dtheta > 0.0)] = 0.0    # the drive cannot push faster
-            counts.motor_speed += 1
-            counts.per_joint["motor_speed"] += over_speed
-        if sat.any():
-            counts.motor_torque += 1
-            counts.per_joint["motor_torque"] += sat
-        if over_link.any():
-            counts.link_torque += 1
-            counts.per_joint["link_torque"] += over_link
+        tau_m = np.empty(6)
+        flags = -1 if cmd.shape != (6,) else kernels.drive(
+            cmd, self.data.qpos, self.data.qvel, self.rotor_qpos, self.rotor_dof, self.joint_qpos,
+            self._torque_max, self._speed_max, self._deflection_max, *self._per_joint, tau_m)
+        if flags:
+            if flags < 0:
+                raise ValueError(f"motor torque must be 6 finite numbers, got {tau_m_cmd!r}")
+            counts = self.limit_counts
+            counts.motor_torque += flags & 1
+            counts.motor_speed += (flags >> 1) & 1
+            counts.link_torque += (flags >> 2) & 1
         return tau_m
+
+    @property
+    def _per_joint(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        pj = self.limit_counts.per_joint
+        return pj["motor_torque"], pj["motor_speed"], pj["link_torque"]
 
     def step(self, tau_m_cmd: np.ndarray, n_substeps: int = 1) -> None:
         """Advance the physics by ``n_substeps`` timesteps holding the motor torque command."""
         m, d = self.model, self.data
         for _ in range(n_substeps):
-            self.motor_torque_applied[:] = self.drive(tau_m_cmd)
-            d.ctrl[:] = self.motor_torque_applied
+            applied = self.drive(tau_m_cmd)
+            self.motor_torque_applied[:] = applied
+            d.ctrl[:] = applied
             if self._step_split:
                 mujoco.mj_step2(m, d)
                 mujoco.mj_step1(m, d)
@@ -230,8 +225,11 @@ class CRunnerSim:
 
     def in_contact(self) -> np.ndarray:
         """Per foot (right, left): touching the floor."""
-        con = self.data.contact[: self.data.ncon]
-        return np.array([bool(np.any((con.geom1 == g) | (con.geom2 == g))) for g in self.foot_geom])
+        n = self.data.ncon
+        out = np.zeros(2, dtype=bool)
+        if n:
+            kernels.feet_in_contact(self._contact_geoms(n), self.foot_geom, out)
+        return out
 
     def non_foot_contact(self) -> bool:
         """Any robot part other than a foot touching the floor or terrain (a fall)."""
@@ -240,10 +238,35 @@ class CRunnerSim:
 
     def fallen(self, base_height_min_m: float) -> bool:
         """A fall: a non-foot contact, the base (hip axis) below ``base_height_min_m`` [m]
-        (``configs/walking.yaml``'s ``fall``), or a non-finite state (the simulation diverged)."""
+        (``configs/walking.yaml``'s ``fall``), or a non-finite state (the simulation diverged);
+        compiled (:func:`crunner_gym.fast.tick.fallen`)."""
         d = self.data
-        return (self.non_foot_contact() or not float(d.qpos[self.base_qpos[1]]) >= base_height_min_m
-                or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()))
+        n = d.ncon
+        g = self._contact_geoms(n) if n else self._no_geoms
+        return kernels.fallen(d.qpos, d.qvel, g, n, self._is_body_geom, self._base_z_adr, float(base_height_min_m))
+
+    def _contact_geoms(self, n: int) -> np.ndarray:
+        """The geom pairs (n, 2) of the current contacts, without building MuJoCo's contact list
+        objects (two of them cost ~5 us a tick): the list lives at the start of MjData's arena, a
+        fixed address, so one strided view over the arena serves every tick. The address is
+        checked again every 1024 calls and the view rebuilt if it ever moved."""
+        d = self.data
+        view = self._geom_view
+        self._geom_checks += 1
+        if view is None or view[0] is not d or (self._geom_checks & 1023 == 0 and
+                                                d.contact.geom.__array_interface__["data"][0] != view[1]):
+            g = d.contact.geom                         # (ncon, 2) view, row stride sizeof(mjContact)
+            ptr, stride = g.__array_interface__["data"][0], g.strides[0]
+            rows = max((int(d.narena) - stride) // stride, 1)
+            buf = (ctypes.c_byte * (rows * stride)).from_address(ptr)
+            arr = np.lib.stride_tricks.as_strided(np.frombuffer(buf, dtype=np.int32), (rows, 2), (stride, g.strides[1]))
+            view = self._geom_view = (d, ptr, arr, buf)
+        return view[2][:n]
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_geom_view"] = None             # a view into this MjData's memory: made again on use
+        return state
 
     def motor_power(self) -> np.ndarray:
         """Motor mechanical power theta_dot * tau_m [W] per joint."""

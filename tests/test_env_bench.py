@@ -1,0 +1,35 @@
+"""``crunner env-bench``: its figures (kept keys, tick_us, the profile, the vector envs), on tiny runs."""
+
+import json
+
+import pytest
+
+from crunner_gym.cli import main
+
+KEPT = ("env_steps_per_s", "env_rtf", "walker2d_rtf", "rtf_ratio_to_walker2d")
+
+
+def _bench(capsys, *argv):
+    assert main(["env-bench", "--json", "--cpu", "-1", *argv]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_env_bench_reports_tick_and_profile(capsys):
+    res = _bench(capsys, "--steps", "3", "--ticks", "200", "--profile")
+    for key in (*KEPT, "tick_us", "tick_cpu_us", "env_rtf_cpu", "compile_s"):
+        assert res[key] > 0, key
+    prof = res["profile"]
+    parts = {"pushes", "pattern", "tabulation", "gains", "planner", "balancer", "qp", "sea", "drive", "mj_step",
+             "fall", "rest", "total"}
+    assert set(prof) == parts
+    assert prof["total"]["mean_us"] > 0 and prof["mj_step"]["mean_us"] > 0 and prof["qp"]["mean_us"] > 0
+    assert sum(v["mean_us"] for k, v in prof.items() if k != "total") == pytest.approx(prof["total"]["mean_us"])
+
+
+@pytest.mark.slow
+def test_env_bench_vector_envs(capsys):
+    res = _bench(capsys, "--steps", "4", "--ticks", "50", "--workers", "2")
+    assert res["workers"] == 2
+    for key in ("one_worker_steps_per_s", "vector_steps_per_s", "vector_speedup",
+                "sb3_one_worker_steps_per_s", "sb3_vector_steps_per_s", "sb3_vector_speedup"):
+        assert res[key] > 0, key
