@@ -42,6 +42,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("crunner_gym.experiments.train", "train the PPO residual on step placement over the planner"),
     "evaluate": ("crunner_gym.experiments.evaluate", "a residual policy versus the zero action (the planner alone) on the same seeds"),
     "stand": ("crunner_gym.experiments.stand", "balance in double and single support, then pushes, through the SEA inner loop"),
+    "gait-variants": ("crunner_gym.experiments.gait_variants", "posture, CoM motion, stance load and CoT of primitive libraries"),
 }
 
 

@@ -11,7 +11,11 @@ subject to, on the solve grid:
   the link torque |tau| <= tau_max; the joint limits (knee >= knee_min_rad, off
   the stretched-leg singularity);
 * the swing foot (heel and toe) above the floor in single support, and at
-  least ``clearance_m`` above it during the forward swing.
+  least ``clearance_m`` above it during the forward swing;
+* optionally (``shaping``, :class:`crunner_gym.primitives.ocp_config.Shaping`; all off by
+  default, the paper's OCP): a band on the trunk pitch, on the CoM height about its step
+  mean, an upper bound on the total normal force (:data:`SHAPING_GROUPS`), and a positive
+  link-work term added to the cost.
 
 Eq. (8), (12), (13), the impact-invariant touch-down and cyclicity hold by
 construction of the parameterisation. Every bound is tightened by
@@ -39,7 +43,8 @@ import casadi as ca
 import numpy as np
 
 from crunner_gym.control.contact import ContactModel
-from crunner_gym.robot.params import RobotParams, load_robot
+from crunner_gym.primitives.dynamics import com
+from crunner_gym.robot.params import GRAVITY_M_S2, RobotParams, load_robot
 from crunner_gym.primitives.jet import Jet
 from crunner_gym.primitives.ocp_config import OcpConfig, load_ocp_config, parameterization
 from crunner_gym.primitives.step import SeaBiped, StepParameterization, walking_step
@@ -86,6 +91,12 @@ class Bounds:
     dtheta_max: float
     contact: ContactModel
     clearance_m: float
+    # the optional shaping bounds (inf = off): |pitch - pitch_center| <= pitch_max,
+    # |z_CoM - mean z_CoM| <= com_z_half_range, f_z,r + f_z,l <= f_z_total_max
+    pitch_center_rad: float = 0.0
+    pitch_max_rad: float = np.inf
+    com_z_half_range_m: float = np.inf
+    f_z_total_max_N: float = np.inf
 
     @classmethod
     def build(cls, p: RobotParams, cfg: OcpConfig, backoff: float = 1.0) -> "Bounds":
@@ -95,26 +106,69 @@ class Bounds:
         lower[[1, 4]] = np.maximum(lower[[1, 4]], cfg.knee_min_rad)
         upper = np.array([r.upper for r in lim] * 2)
         shrink = (1.0 - backoff) * 0.5 * (upper - lower)           # each joint bound moves inward
+        sh = cfg.shaping
+        off = lambda v, scale: backoff * scale * v if v > 0.0 else np.inf  # noqa: E731  (0 = no bound)
         return cls(lower + shrink, upper - shrink, backoff * a.link_torque_max_Nm,
                    backoff * a.motor_torque_max_Nm,
                    backoff * mg.motor_speed_fraction * a.motor_speed_max_rad_s,
                    ContactModel.from_foot(p.foot, cop_fraction=backoff * mg.cop_fraction,
                                           friction_fraction=backoff * mg.friction_fraction),
-                   cfg.swing.clearance_m / backoff)
+                   cfg.swing.clearance_m / backoff, sh.pitch_center_rad, off(sh.pitch_max_rad, 1.0),
+                   off(sh.com_z_range_m, 0.5), off(sh.normal_force_max_bw, p.total_mass_kg * GRAVITY_M_S2))
 
 
 GROUPS = ("q_rad", "tau_Nm", "tau_m_Nm", "dtheta_rad_s", "contact_r_N", "contact_l_N", "swing_z_m")
+# the optional shaping constraints, each present only when its bound is on (cfg.shaping):
+# trunk pitch, CoM height minus its time mean over the step, total normal force
+SHAPING_GROUPS = ("pitch_rad", "com_z_m", "f_z_total_N")
+CENTERED = ("com_z_m",)      # groups constrained about their time mean over the step
+GROUP_ROWS = {"q_rad": 6, "tau_Nm": 6, "tau_m_Nm": 6, "dtheta_rad_s": 6, "contact_r_N": 5, "contact_l_N": 5,
+              "swing_z_m": 2, "pitch_rad": 1, "com_z_m": 1, "f_z_total_N": 1}   # rows per grid point
 
 
-def constraint_values(out: dict, A) -> dict:
+def shaping_groups(cfg: OcpConfig) -> tuple[str, ...]:
+    """The shaping groups whose bound is on in ``cfg`` (SHAPING_GROUPS order)."""
+    sh = cfg.shaping
+    on = {"pitch_rad": sh.pitch_max_rad > 0.0, "com_z_m": sh.com_z_range_m > 0.0,
+          "f_z_total_N": sh.normal_force_max_bw > 0.0}
+    return tuple(g for g in SHAPING_GROUPS if on[g])
+
+
+def time_mean_weights(t: np.ndarray) -> np.ndarray:
+    """Trapezoid weights w with sum_i w_i v(t_i) the time mean of v over [t_0, t_-1]."""
+    t = np.asarray(t, dtype=float)
+    w, dt = np.zeros_like(t), np.diff(t)
+    w[:-1] += 0.5 * dt
+    w[1:] += 0.5 * dt
+    return w / (t[-1] - t[0])
+
+
+def constraint_values(out: dict, A, model=None) -> dict:
     """The constrained quantities of a step evaluation (lists of rows), keyed by GROUPS;
-    ``A``: the contact rows of eq. (6) (``ContactModel.A``, NumPy or casadi)."""
+    ``A``: the contact rows of eq. (6) (``ContactModel.A``, NumPy or casadi). With the planar
+    ``model`` (:class:`~crunner_gym.primitives.dynamics.PlanarModel`) also the SHAPING_GROUPS,
+    com_z_m as the plain CoM height (the constraint subtracts its time mean)."""
     W = [[w.c[0] for w in Wf] for Wf in out["W"]]
     rows = lambda Wf: [sum(A[r, j] * Wf[j] for j in range(3)) for r in range(A.shape[0])]  # noqa: E731
-    return {"q_rad": [v.c[0] for v in out["y"][3:]], "tau_Nm": [v.c[0] for v in out["tau"]],
+    vals = {"q_rad": [v.c[0] for v in out["y"][3:]], "tau_Nm": [v.c[0] for v in out["tau"]],
             "tau_m_Nm": list(out["tau_m"]), "dtheta_rad_s": list(out["dtheta"]),
             "contact_r_N": rows(W[0]), "contact_l_N": rows(W[1]),
             "swing_z_m": [out["swing_heel_z"], out["swing_toe_z"]]}
+    if model is not None:
+        vals.update({"pitch_rad": [out["y"][2].c[0]], "com_z_m": [com(model, out["kin"])[1].c[0]],
+                     "f_z_total_N": [W[0][1] + W[1][1]]})
+    return vals
+
+
+def positive_link_power(out: dict, smoothing_W: float | None = None):
+    """sum_j max(q-dot_j tau_j, 0) [W] of a step evaluation; with ``smoothing_W`` the smooth
+    sum_j (sqrt(P_j^2 + s^2) - s) / 2 of the cost term (equal in the time integral over a
+    cyclic step, where the link powers sum to zero)."""
+    P = [q.deriv(1) * tau.c[0] for q, tau in zip(out["y"][3:], out["tau"])]
+    if smoothing_W is None:
+        return sum(np.maximum(p, 0.0) for p in P)
+    s = float(smoothing_W)
+    return sum(0.5 * (np.sqrt(p * p + s * s) - s) for p in P)
 
 
 def constraint_bounds(b: Bounds, cfg: OcpConfig, t: np.ndarray) -> dict:
@@ -133,6 +187,12 @@ def constraint_bounds(b: Bounds, cfg: OcpConfig, t: np.ndarray) -> dict:
     window = (t >= lo * cfg.timing.ssp_s) & (t <= hi * cfg.timing.ssp_s)
     z_lo[window] = b.clearance_m
     out["swing_z_m"] = (np.vstack([z_lo, z_lo]), np.full((2, n), np.inf))
+    if b.pitch_max_rad < np.inf:
+        out["pitch_rad"] = full(b.pitch_center_rad - b.pitch_max_rad, b.pitch_center_rad + b.pitch_max_rad, 1)
+    if b.com_z_half_range_m < np.inf:
+        out["com_z_m"] = full(-b.com_z_half_range_m, b.com_z_half_range_m, 1)
+    if b.f_z_total_max_N < np.inf:
+        out["f_z_total_N"] = full(-np.inf, b.f_z_total_max_N, 1)
     return out
 
 
@@ -152,6 +212,7 @@ class WalkingOCP:
         self.t_solve = np.linspace(0.0, T, int(round(n)) + 1)
         self.t_check = np.linspace(0.0, T, int(round(n)) * self.cfg.grid.check_refinement + 1)
         self.true_bounds = Bounds.build(self.params, self.cfg, 1.0)
+        self.groups = GROUPS + shaping_groups(self.cfg)     # every constraint group of this OCP
         self._solver = None
 
     # -- evaluation with NumPy --------------------------------------------------------------
@@ -161,10 +222,17 @@ class WalkingOCP:
 
     def constrained(self, controls: np.ndarray, t: np.ndarray) -> tuple[dict, dict, dict]:
         """(step evaluation, constrained values, their true (lower, upper) bounds) at ``t`` [s],
-        keyed by GROUPS (:func:`constraint_values`, :func:`constraint_bounds`)."""
+        keyed by GROUPS and the active shaping groups (:func:`constraint_values`,
+        :func:`constraint_bounds`; com_z_m about its time mean on ``t``)."""
         out = self.evaluate(controls, t)
-        return (out, constraint_values(out, self.true_bounds.contact.A),
-                constraint_bounds(self.true_bounds, self.cfg, t))
+        vals = constraint_values(out, self.true_bounds.contact.A, self.robot.model)
+        vals = {g: vals[g] for g in self.groups}
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        for g in CENTERED:
+            if g in vals and len(t) > 1:
+                v = np.array(vals[g], dtype=float).reshape(len(vals[g]), -1)
+                vals[g] = list(v - (v @ time_mean_weights(t))[:, None])
+        return out, vals, constraint_bounds(self.true_bounds, self.cfg, t)
 
     def check(self, controls: np.ndarray, t: np.ndarray | None = None) -> tuple[dict, dict]:
         """Smallest slack per constraint group with the true bounds (negative = violated) and
@@ -172,7 +240,7 @@ class WalkingOCP:
         t = self.t_check if t is None else t
         out, vals, bounds = self.constrained(controls, t)
         margins = {}
-        for g in GROUPS:
+        for g in self.groups:
             v = np.array(vals[g], dtype=float).reshape(len(vals[g]), -1)
             lo, hi = bounds[g]
             slack = np.minimum(v - lo, hi - v)
@@ -185,7 +253,8 @@ class WalkingOCP:
         peaks = {"tau": float(np.max(np.abs(np.array(vals["tau_Nm"])))) / a.link_torque_max_Nm,
                  "tau_m": float(np.max(np.abs(tau_m))) / a.motor_torque_max_Nm,
                  "dtheta": float(np.max(np.abs(np.array(out["dtheta"])))) / a.motor_speed_max_rad_s}
-        return margins, {"cost": cost, "peaks": peaks}
+        link_work = float(np.trapezoid(positive_link_power(out), t))
+        return margins, {"cost": cost, "peaks": peaks, "link_work_J": link_work}
 
     # -- initial guess --------------------------------------------------------------------
     def initial_guess(self, k: float) -> np.ndarray:
@@ -222,12 +291,17 @@ class WalkingOCP:
         A_half = Bounds.build(self.params, self.cfg, 0.5).contact.A
         A = ca.DM(A1) + 2.0 * (1.0 - b_sym) * ca.DM(A_half - A1)
 
+        groups, sh = self.groups, self.cfg.shaping
+
         def point(alpha: Jet | None, name: str):
             out = walking_step(self.robot, [Jet([cb[r, ch] for r in range(5)]) for ch in range(3)],
                                [Jet([cs[r, ch] for r in range(5)]) for ch in range(3)], alpha)
-            vals = constraint_values(out, A)
-            rows = ca.vertcat(*[v for g in GROUPS for v in vals[g]])
-            return ca.Function(name, [cb, cs, caj, b_sym], [rows, sum(v * v for v in out["tau_m"])])
+            vals = constraint_values(out, A, self.robot.model if len(groups) > len(GROUPS) else None)
+            rows = ca.vertcat(*[v for g in groups for v in vals[g]])
+            integrand = sum(v * v for v in out["tau_m"])                  # eq. (5)
+            if sh.link_work_weight > 0.0:                                  # optional energy term
+                integrand = integrand + sh.link_work_weight * positive_link_power(out, sh.link_work_smoothing_W)
+            return ca.Function(name, [cb, cs, caj, b_sym], [rows, integrand])
 
         f_ssp = point(None, "ssp_point")        # single support: the closed form (alpha = 1)
         f_dsp = point(Jet([caj[r] for r in range(3)]), "dsp_point")
@@ -245,6 +319,7 @@ class WalkingOCP:
         R2, C2 = f_dsp.map(N - n_ssp)(CB[:, 3 * n_ssp:], CS[:, 3 * n_ssp:], CA[:, n_ssp:],
                                       ca.repmat(b, 1, N - n_ssp))
         R, C2 = ca.horzcat(R1, R2), ca.horzcat(C1, C2)
+        R = self._center_rows(R, t)
         lo, hi = self._solve_bounds(1.0)
         idx = np.flatnonzero((np.isfinite(lo) | np.isfinite(hi)).T.ravel())       # column-major, as vec(R)
         g = ca.vec(R)[idx.tolist()]
@@ -259,10 +334,25 @@ class WalkingOCP:
         solver = ca.nlpsol("walking_ocp", "ipopt", {"x": x, "p": ca.vertcat(k, b), "f": f, "g": g}, opts)
         self._solver = (solver, idx)
 
+    def _center_rows(self, R, t: np.ndarray):
+        """``R`` (every constraint row x len(t), casadi) with the rows of the CENTERED groups
+        replaced by themselves minus their time mean over the step."""
+        centered = [g for g in CENTERED if g in self.groups]
+        if not centered:
+            return R
+        starts = np.cumsum([0] + [GROUP_ROWS[g] for g in self.groups])
+        first = {g: int(starts[i]) for i, g in enumerate(self.groups)}
+        w = ca.DM(time_mean_weights(t))
+        rows = [R[i, :] for i in range(R.shape[0])]
+        for g in centered:
+            for i in range(first[g], first[g] + GROUP_ROWS[g]):
+                rows[i] = rows[i] - ca.mtimes(rows[i], w)
+        return ca.vertcat(*rows)
+
     def _solve_bounds(self, backoff: float) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) of every constraint row on the solve grid, bounds scaled by ``backoff``."""
         bounds = constraint_bounds(Bounds.build(self.params, self.cfg, backoff), self.cfg, self.t_solve)
-        return np.vstack([bounds[g][0] for g in GROUPS]), np.vstack([bounds[g][1] for g in GROUPS])
+        return (np.vstack([bounds[g][0] for g in self.groups]), np.vstack([bounds[g][1] for g in self.groups]))
 
     def solve(self, step_length_m: float, x0: np.ndarray | None = None) -> StepSolution:
         """Solve for step length ``step_length_m`` [m] (warm start ``x0``, else the simple guess).

@@ -115,6 +115,7 @@ Arguments
     ``terrain``           "flat", "seesaw" or a                         "flat" (Seesaw-v0:
                           :class:`~crunner_gym.terrain.Seesaw`          "seesaw")
     ``generator``         a learned primitive generator or its folder   None: interpolation
+    ``library``           a PrimitiveLibrary or its .npz file           None: the shipped one
     ``walking``           WalkingConfig or mapping of fields to change  configs/walking.yaml
     ``controller``        ControllerConfig or mapping                   configs/controller.yaml
     ``planner``           PlannerConfig or mapping                      configs/planner.yaml
@@ -194,6 +195,7 @@ from crunner_gym.gait.walker import Walker, WalkingConfig, load_walking
 from crunner_gym.planning.mpc import PlannerConfig
 from crunner_gym.planning.planners import PLANNERS
 from crunner_gym.primitives.generators import Generator
+from crunner_gym.primitives.library import PrimitiveLibrary
 from crunner_gym.pushes import Push, PushSchedule, RandomPushes
 from crunner_gym.rollout import Rollout
 from crunner_gym.system import WalkingSystem
@@ -250,6 +252,7 @@ class CRunnerEnv(gym.Env):
                  pushes: RandomPushes | None = None, randomization: Randomization | None = None,
                  reset_noise_scale: float = 5e-3, terrain: str | Seesaw = "flat",
                  generator: Generator | str | Path | None = None,
+                 library: PrimitiveLibrary | str | Path | None = None,
                  walking: WalkingConfig | dict | None = None, controller: ControllerConfig | dict | None = None,
                  planner: PlannerConfig | dict | None = None,
                  w_progress: float = 10.0, w_alive: float = 1.0, w_effort: float = 1e-6, w_fall: float = 50.0,
@@ -280,6 +283,7 @@ class CRunnerEnv(gym.Env):
                             f"got {type(terrain).__name__}")
         self.terrain = terrain
         _instance("generator", generator, (Generator, str, Path), "a Generator or a generator folder (str or Path)")
+        _instance("library", library, (PrimitiveLibrary, str, Path), "a PrimitiveLibrary or a library file (str or Path)")
         _instance("walking", walking, (WalkingConfig, dict), "a WalkingConfig or a mapping of fields to change")
         _instance("controller", controller, (ControllerConfig, dict),
                   "a ControllerConfig or a mapping of fields to change")
@@ -299,7 +303,7 @@ class CRunnerEnv(gym.Env):
                    if v is not None}
         walking_cfg = with_overrides(walking_cfg, changes, "walking") if changes else walking_cfg
         self.system = WalkingSystem(walking=walking_cfg, controller=controller, planner=planner,
-                                    generator=generator, terrain=terrain_obj)
+                                    library=library, generator=generator, terrain=terrain_obj)
         self.rollout = Rollout.of(self.system)
 
         # -- ranges that need the model

@@ -7,12 +7,22 @@ grid), then ``--refine-breaks`` rounds of bisecting the intervals where the
 optima jump to another branch. The defaults made the shipped library (about
 17 min on 2 cores); it is written atomically to ``--output`` (``out/optimize/primitives.npz``:
 the shipped ``optimization/data/primitives.npz`` is replaced only when named).
+
+``--ocp-set KEY=VALUE`` (repeatable) changes one key of the OCP YAML, dotted for nested
+blocks, the value read as YAML: e.g. ``--ocp-set shaping.pitch_max_rad=0.1745`` for a
+trunk-pitch band of 10 degrees (issue [fidelity] items 3-4).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 
+import yaml
+
+from crunner_gym.config import load_yaml
+from crunner_gym.errors import InputError
+from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML
 from crunner_gym.sweep import add_arguments as add_sweep_arguments
 
 
@@ -29,10 +39,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="library file to write (the shipped optimization/data/primitives.npz is replaced only "
                              "when named)")
     parser.add_argument("--ocp-config", default=None, help="OCP YAML (default configs/ocp.yaml)")
+    parser.add_argument("--ocp-set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one OCP key, dotted for nested blocks, value parsed as YAML "
+                             "(repeatable; e.g. shaping.pitch_max_rad=0.1745)")
     parser.add_argument("--rigid", action="store_true",
                         help="the equivalent rigid robot (tau_m = tau + B ddq)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_sweep_arguments(parser, workers=False)     # --ray, --resume; --workers is the one above
+
+
+def ocp_overrides(settings: list[str], base: dict) -> dict:
+    """The top-level OCP keys changed by ``KEY=VALUE`` settings (dotted keys into nested blocks
+    of ``base``, the YAML mapping), each with its whole merged value; InputError on a bad one."""
+    merged, touched = copy.deepcopy(base), []
+    for item in settings:
+        key, sep, text = item.partition("=")
+        parts = key.strip().split(".")
+        if not sep or not all(parts):
+            raise InputError(f"--ocp-set expects KEY=VALUE (dotted key), got {item!r}")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise InputError(f"--ocp-set {item!r}: value is not YAML ({exc})") from exc
+        node = merged
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise InputError(f"--ocp-set {item!r}: {part} is not a block")
+        node[parts[-1]] = value
+        touched.append(parts[0])
+    return {k: merged[k] for k in dict.fromkeys(touched)}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -47,9 +83,12 @@ def run(args: argparse.Namespace) -> dict:
         raise SystemExit("--workers splits the one-way sweep; with both directions (the default) the two "
                          "sweeps are the two processes: add --one-way or drop --workers")
     grid = np.round(np.arange(0.0, args.max_step + 0.5 * args.spacing, args.spacing), 6)
+    overrides = ocp_overrides(args.ocp_set, load_yaml(args.ocp_config or DEFAULT_OCP_YAML))
+    if args.rigid:
+        overrides["actuation"] = "rigid"
     out = generate(grid, args.output, workers=args.workers, progress=not args.no_progress,
                    bidirectional=not args.one_way, refine_breaks=args.refine_breaks,
-                   ocp_yaml=args.ocp_config, ocp_overrides={"actuation": "rigid"} if args.rigid else None,
+                   ocp_yaml=args.ocp_config, ocp_overrides=overrides or None,
                    ray=args.ray, resume=args.resume)
     return {"written": out["written"], "solved_m": out["solved"],
             "largest_feasible_m": max(out["solved"]) if out["solved"] else None,

@@ -18,6 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float, default=None, help="target speed [m/s] (default: configs/walking.yaml)")
     p.add_argument("--planner", choices=("mpc", "heuristic", "none"), default=None,
                    help="step planner (default: configs/walking.yaml)")
+    p.add_argument("--library", default=None, help="primitive library file (default: the shipped one)")
     p.add_argument("--start-min", type=float, default=0.8, help="nearest obstacle start [m]")
     p.add_argument("--start-max", type=float, default=1.2, help="farthest obstacle start [m]")
     p.add_argument("--beyond", type=float, default=0.5, help="CoM distance past the plank's end to count [m]")
@@ -34,7 +35,7 @@ def trial(seed: int, args) -> dict:
     rng = np.random.default_rng(seed)
     seesaw = Seesaw(x_start_m=float(rng.uniform(args.start_min, args.start_max)))
     overrides = {k: v for k, v in (("target_speed_mps", args.speed), ("step_planner", args.planner)) if v is not None}
-    system = WalkingSystem(walking=overrides, terrain=seesaw)
+    system = WalkingSystem(walking=overrides, terrain=seesaw, library=args.library)
     sim = system.sim
     rollout = Rollout.of(system)
     rollout.reset()

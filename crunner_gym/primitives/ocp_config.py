@@ -7,7 +7,7 @@ library stores the mapping it was made with, validated into :class:`OcpConfig`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -91,6 +91,48 @@ class IpoptConfig:
 
 
 @dataclass(frozen=True)
+class Shaping:
+    """Optional shaping of the gait beyond the paper's OCP (issue [fidelity] items 3-4).
+
+    Every default is off and reproduces the paper's OCP exactly (eq. (5)-(13)): a bound of 0
+    is the documented sentinel for "no bound", a weight of 0 for "no term". Libraries written
+    before the block existed load with these defaults, i.e. as the OCP they were made with.
+
+    * ``pitch_max_rad`` > 0: |trunk pitch - ``pitch_center_rad``| <= pitch_max_rad along the
+      whole step (pitch + = leaning forward; 0 = upright);
+    * ``com_z_range_m`` > 0: |z_CoM(t) - mean_t z_CoM| <= com_z_range_m / 2, so the CoM's
+      vertical excursion (max - min) over the step is at most com_z_range_m;
+    * ``normal_force_max_bw`` > 0: f_z,right + f_z,left <= normal_force_max_bw m g (a bound on
+      the CoM's upward acceleration, z-ddot <= (bound - 1) g); >= 1, since the mean is m g;
+    * ``link_work_weight`` > 0 [N^2 m^2 s / J]: the cost becomes Gamma of eq. (5) plus this
+      times the positive link work sum_j int max(q-dot_j tau_j, 0) dt, evaluated as
+      sum_j int (sqrt(P_j^2 + s^2) - s) / 2 dt with s = ``link_work_smoothing_W`` (exact for a
+      cyclic step, where the link powers sum to zero net work). The library's ``cost`` stays
+      Gamma of eq. (5).
+    """
+
+    pitch_max_rad: float = nonnegative(default=0.0)
+    pitch_center_rad: float = 0.0
+    com_z_range_m: float = nonnegative(default=0.0)
+    normal_force_max_bw: float = nonnegative(default=0.0)
+    link_work_weight: float = nonnegative(default=0.0)
+    link_work_smoothing_W: float = positive(default=1.0)
+
+    def __post_init__(self) -> None:
+        if 0.0 < self.normal_force_max_bw < 1.0:
+            raise ValueError(f"normal_force_max_bw must be 0 (off) or >= 1 (the mean normal force is m g), "
+                             f"got {self.normal_force_max_bw}")
+        if abs(self.pitch_center_rad) >= 1.5:
+            raise ValueError(f"pitch_center_rad must lie within +-1.5 rad, got {self.pitch_center_rad}")
+
+    @property
+    def active(self) -> bool:
+        """Whether anything differs from the paper's OCP."""
+        return any(v > 0.0 for v in (self.pitch_max_rad, self.com_z_range_m, self.normal_force_max_bw,
+                                     self.link_work_weight))
+
+
+@dataclass(frozen=True)
 class OcpConfig:
     timing: Timing
     spline: SplineConfig
@@ -102,6 +144,7 @@ class OcpConfig:
     ipopt: IpoptConfig
     cost_scale: float = positive()
     actuation: Literal["sea", "rigid"] = "sea"   # rigid: the equivalent stiff robot (item 6 of the issue)
+    shaping: Shaping = field(default_factory=Shaping)   # optional posture/energy shaping; default off
 
     @property
     def duration_s(self) -> float:

@@ -1,0 +1,124 @@
+"""The optional gait shaping of the walking OCP (issue [fidelity] items 3-4) and ``crunner
+gait-variants``: the defaults are the paper's OCP, unchanged for the shipped library; a trunk
+pitch band is honoured on the fine grid; the command's JSON contract."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from crunner_gym.cli import main
+from crunner_gym.config import ConfigError, from_mapping, load_yaml
+from crunner_gym.errors import InputError
+from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, Shaping, load_ocp_config, parameterization
+from crunner_gym.primitives.library import PrimitiveLibrary
+
+
+def test_default_ocp_config_is_unchanged_by_the_shaping_block(library):
+    stored = library.meta["ocp"]
+    assert "shaping" not in stored                 # the shipped library predates the block
+    cfg = from_mapping(OcpConfig, stored, "ocp")
+    assert cfg == load_ocp_config()                # configs/ocp.yaml (with its all-off block) is the same OCP
+    assert cfg.shaping == Shaping() and not cfg.shaping.active
+    assert all(v == 0.0 for k, v in dataclasses.asdict(cfg.shaping).items() if k != "link_work_smoothing_W")
+    par, shipped = parameterization(cfg), library.par
+    assert (par.n_free, par.n_full) == (library.meta["n_free"], library.meta["n_full"])
+    assert np.array_equal(par.S, shipped.S) and np.array_equal(par.shift, shipped.shift)
+    assert np.array_equal(par.const, shipped.const)
+    # the same parameters give the same step as stored
+    i = int(np.argmin(np.abs(library.step_lengths - 0.15)))
+    assert np.allclose(par.full(library.data["x"][i], library.step_lengths[i]), library.data["controls"][i])
+
+
+def test_default_ocp_has_exactly_the_paper_constraints(library):
+    pytest.importorskip("casadi")
+    from optimization.ocp import GROUPS, WalkingOCP
+
+    ocp = WalkingOCP(library.robot_params, library.ocp_config)
+    assert ocp.groups == GROUPS
+    lo, hi = ocp._solve_bounds(1.0)
+    assert lo.shape == (36, len(ocp.t_solve))     # 6 + 6 + 6 + 6 + 5 + 5 + 2 rows per grid point
+    b = ocp.true_bounds
+    assert np.isinf([b.pitch_max_rad, b.com_z_half_range_m, b.f_z_total_max_N]).all()
+
+
+def test_shaping_bounds_are_checked_on_the_fine_grid(library):
+    pytest.importorskip("casadi")
+    from optimization.ocp import GROUPS, WalkingOCP
+
+    i = int(np.argmin(np.abs(library.step_lengths - 0.15)))
+    controls = library.data["controls"][i]
+    base, figs = WalkingOCP(library.robot_params, library.ocp_config).check(controls)
+    cfg = dataclasses.replace(library.ocp_config, shaping=Shaping(pitch_max_rad=np.radians(10.0), com_z_range_m=0.02,
+                                                                  normal_force_max_bw=1.3))
+    ocp = WalkingOCP(library.robot_params, cfg)
+    assert ocp.groups == GROUPS + ("pitch_rad", "com_z_m", "f_z_total_N")
+    margins, figs2 = ocp.check(controls)
+    assert {g: margins[g] for g in GROUPS} == base and figs2["cost"] == figs["cost"]
+    e = library.primitive(library.step_lengths[i]).evaluate(ocp.t_check)
+    weight = library.robot.model.total_mass * 9.81
+    # the shipped gait leans 13-26 deg, its CoM moves 7 cm and the stance foot carries 1.9 m g
+    assert margins["pitch_rad"] == pytest.approx(np.radians(10.0) - np.max(np.abs(e["y"][:, 2])), abs=1e-9)
+    assert margins["pitch_rad"] < -0.2 and margins["com_z_m"] < -0.02
+    assert margins["f_z_total_N"] == pytest.approx(1.3 * weight - e["wrench"][:, :, 1].sum(axis=1).max(), rel=1e-6)
+    with pytest.raises(ConfigError):
+        from_mapping(OcpConfig, {**load_yaml(DEFAULT_OCP_YAML), "shaping": {"normal_force_max_bw": 0.5}}, "ocp")
+
+
+def test_ocp_set_overrides_dotted_keys():
+    from crunner_gym.experiments.optimize import ocp_overrides
+
+    base = load_yaml(DEFAULT_OCP_YAML)
+    out = ocp_overrides(["shaping.pitch_max_rad=0.1745", "guess.hip_height_m=0.82"], base)
+    assert set(out) == {"shaping", "guess"}
+    assert out["shaping"] == {**base["shaping"], "pitch_max_rad": 0.1745}
+    assert out["guess"]["hip_height_m"] == 0.82 and out["guess"]["lift_m"] == base["guess"]["lift_m"]
+    assert base["shaping"]["pitch_max_rad"] == 0.0                 # the base mapping is not changed
+    from_mapping(OcpConfig, {**base, **out}, "ocp")
+    with pytest.raises(InputError, match="KEY=VALUE"):
+        ocp_overrides(["no_equals_sign"], base)
+    with pytest.raises(InputError, match="not a block"):
+        ocp_overrides(["shaping.pitch_max_rad.x=1"], base)
+
+
+@pytest.mark.slow
+def test_pitch_bound_is_active_in_a_solved_variant(library):
+    pytest.importorskip("casadi")
+    from optimization.ocp import WalkingOCP
+
+    bound = np.radians(10.0)
+    cfg = dataclasses.replace(library.ocp_config, shaping=Shaping(pitch_max_rad=bound))
+    ocp = WalkingOCP(library.robot_params, cfg)
+    sol = ocp.solve(0.15)
+    margins, figs = ocp.check(sol.controls)
+    tol = cfg.grid.check_tol
+    assert min(margins.values()) >= -tol, margins
+    e = library.primitive_from_parameters(0.15, sol.x).evaluate(ocp.t_check)
+    pitch = np.abs(e["y"][:, 2])
+    assert pitch.max() <= bound + tol
+    assert pitch.max() >= 0.95 * bound * sol.backoff      # the band is active: the free optimum leans 25 deg
+    assert sol.cost > 0.999 * library.data["cost"][int(np.argmin(np.abs(library.step_lengths - 0.15)))]
+
+
+def test_gait_variants_json_contract(capsys, library):
+    assert main(["gait-variants", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["walked"] is False and len(res["libraries"]) == 1
+    lib = res["libraries"][0]
+    assert lib["n_entries"] == len(library.step_lengths) == len(lib["entries"])
+    assert lib["feasible_step_m"] == [0.0, pytest.approx(float(library.step_lengths[-1]))]
+    assert lib["shaping"] == dataclasses.asdict(Shaping())
+    i = int(np.argmin(np.abs(library.step_lengths - 0.15)))
+    assert lib["cost_at"] == pytest.approx(float(library.data["cost"][i]))
+    keys = {"step_length_m", "cost", "peak_abs_pitch_deg", "com_z_excursion_m", "peak_f_z_bw", "peak_f_z_total_bw",
+            "link_work_J", "link_work_per_joint_J", "mech_work_J", "cot_link_planned", "knee_min_deg"}
+    for row, k, cost in zip(lib["entries"], library.step_lengths, library.data["cost"]):
+        assert keys <= set(row) and row["step_length_m"] == pytest.approx(float(k))
+        assert row["cost"] == pytest.approx(float(cost))
+        assert 0.0 < row["com_z_excursion_m"] < 0.3 and 1.0 < row["peak_f_z_bw"] < 3.0
+        assert row["link_work_J"] == pytest.approx(sum(row["link_work_per_joint_J"]))
+        assert (row["cot_link_planned"] is None) == (k == 0.0)
+    row = lib["entries"][i]
+    assert 20.0 < row["peak_abs_pitch_deg"] < 30.0          # the shipped gait's forward lean at 0.15 m
+    assert lib["peak_abs_pitch_deg"] == pytest.approx(max(r["peak_abs_pitch_deg"] for r in lib["entries"]))
