@@ -115,7 +115,7 @@ class Recorder:
         if unknown:
             raise ValueError(f"unknown channels {unknown}; choose from {sorted(CHANNELS)}")
         self.system, self.channels = system, tuple(channels)
-        self._meter = EnergyMeter(system.sim.params.electrical)
+        self._meter = EnergyMeter(system.sim.params.electrical, system.realism.power_electronics)
         self._rows: dict[str, list] = {c: [] for c in self.channels}
 
     def __call__(self, info: TickInfo) -> None:

@@ -25,6 +25,7 @@ from crunner_gym.primitives.library import PrimitiveLibrary
 from crunner_gym.primitives.protocol import PrimitiveFor
 from crunner_gym.primitives.source import PrimitiveSource
 from crunner_gym.robot.params import RobotParams, load_robot
+from crunner_gym.robot.realism import Realism, resolve_realism
 from crunner_gym.robot.sim import CRunnerSim
 from crunner_gym.terrain import Seesaw
 
@@ -35,14 +36,19 @@ class WalkingSystem:
     def __init__(self, walking: WalkingConfig | dict | None = None, controller: ControllerConfig | dict | None = None,
                  planner: PlannerConfig | dict | None = None, robot: RobotParams | None = None,
                  library: PrimitiveLibrary | str | Path | None = None, generator: Generator | str | Path | None = None,
-                 terrain: Seesaw | None = None, source: PrimitiveFor | None = None):
+                 terrain: Seesaw | None = None, source: PrimitiveFor | None = None,
+                 realism: Realism | str | dict | None = None, realism_seed: int = 0):
         """``walking``, ``controller``, ``planner``: configurations (objects, or mappings of the
         fields to change in ``configs/walking.yaml``, ``controller.yaml``, ``planner.yaml``);
         ``robot``: the simulated robot (default ``configs/robot.yaml``), checked against the
         library's; ``library``: a library or its file (default the shipped one); ``generator``:
         a learned generator or its folder (default: interpolation between the library's
         entries); ``source``: any step length -> primitive callable instead of library and
-        generator (e.g. a test's stand-in); ``terrain``: unmodelled terrain (the see-saw)."""
+        generator (e.g. a test's stand-in); ``terrain``: unmodelled terrain (the see-saw);
+        ``realism``: the plant's and the sensors' non-idealities (a profile of
+        ``configs/realism.yaml``, a mapping of the fields to change from the ideal robot, or a
+        :class:`~crunner_gym.robot.realism.Realism`; default ideal), their noise seeded by
+        ``realism_seed``."""
         self.walking = with_overrides(load_walking(), walking, "walking")
         self.controller = with_overrides(load_controller(), controller, "controller")
         self.planner_config = with_overrides(load_planner_config(), planner, "planner")
@@ -55,6 +61,8 @@ class WalkingSystem:
             source = PrimitiveSource(self.library, generator)
         self.source = source
         self.terrain = terrain
+        self.realism = resolve_realism(realism)
+        self.realism_seed = realism_seed
         self.nominal_robot = robot if robot is not None else load_robot()
         if self.library is not None:
             self.library.check_robot(self.nominal_robot)
@@ -63,7 +71,8 @@ class WalkingSystem:
     def rebuild(self, robot: RobotParams) -> None:
         """(Re)build the plant and everything derived from it (controller model, gains, planner,
         walker) for ``robot``, e.g. a randomized variant of the nominal one; the primitives stay."""
-        self.sim = CRunnerSim(robot, self.terrain.xml() if self.terrain is not None else "")
+        self.sim = CRunnerSim(robot, self.terrain.xml() if self.terrain is not None else "", self.realism,
+                              self.realism_seed)
         self.planner: StepPlanner = make_planner(self.walking.step_planner, self.planner_config,
                                                  self.sim.total_mass_kg, robot.foot)
         self.walker = Walker(self.sim, self.source, self.walking, self.controller, self.planner)

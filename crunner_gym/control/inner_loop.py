@@ -2,7 +2,9 @@
 
 Reads only what the robot's sensors give (link q, dq; motor theta, dtheta;
 base pose and velocity) through :class:`~crunner_gym.robot.sim.CRunnerSim`'s
-named queries, and returns the motor torque command for ``sim.step``.
+named queries (:meth:`~crunner_gym.robot.sim.CRunnerSim.sensed`: the measured state,
+with the sensing non-idealities of :mod:`crunner_gym.robot.realism` when they are on),
+and returns the motor torque command for ``sim.step``.
 """
 
 from __future__ import annotations
@@ -40,8 +42,7 @@ class InnerLoop:
         :meth:`Reference.validate` or :meth:`Reference.hold` where it comes from outside).
         ``landing``: the eq. (17) landing shift, see :meth:`Balancer.compute_at`."""
         s = self.sim
-        d = s.data
-        qpos, qvel = d.qpos, d.qvel
+        qpos, qvel = s.sensed()
         out = self.balancer.compute_at(qpos, qvel, self._y_adr, s.link_dof, ref, gains, landing)
         ddtau_d = ref.ddtau
         tau_m = self.sea.compute_at(out.tau, qpos, qvel, qpos, qvel, s.joint_qpos, s.joint_dof, s.rotor_qpos,

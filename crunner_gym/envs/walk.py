@@ -66,7 +66,8 @@ Starting State
     ``reset(seed=s)`` and the actions determine the episode. Random pushes are drawn at reset for
     the whole episode; ``reset(options={"pushes": [Push, ...]})`` adds given ones (the only
     option; another key is a ``ValueError``), :meth:`CRunnerEnv.schedule_push` adds one during
-    the episode. The draws come from ``np_random`` in this order: robot, pushes, noise.
+    the episode. The draws come from ``np_random`` in this order: robot, pushes, noise, and with
+    noisy sensing (``realism``) the seed of the sensors' noise.
 
 Episode End
     Terminated on a fall (``configs/walking.yaml``'s ``fall``, one criterion for every rollout):
@@ -116,6 +117,11 @@ Arguments
                           :class:`~crunner_gym.terrain.Seesaw`          "seesaw")
     ``generator``         a learned primitive generator or its folder   None: interpolation
     ``library``           a PrimitiveLibrary or its .npz file           None: the shipped one
+    ``realism``           actuator and sensing non-idealities           None: "ideal" (none)
+                          (:mod:`crunner_gym.robot.realism`): a
+                          profile of configs/realism.yaml ("ideal",
+                          "realistic"), a mapping of the fields to
+                          change from the ideal robot, or a Realism
     ``walking``           WalkingConfig or mapping of fields to change  configs/walking.yaml
     ``controller``        ControllerConfig or mapping                   configs/controller.yaml
     ``planner``           PlannerConfig or mapping                      configs/planner.yaml
@@ -170,7 +176,9 @@ Version History
     - forces written into ``data.xfrc_applied`` act (pushes no longer overwrite them);
     - pickling and deep copies (mid-episode too); ``step`` before ``reset`` raises
       ``ResetNeeded``;
-    - rendering: sky gradient, coloured legs, a closer tracking camera.
+    - rendering: sky gradient, coloured legs, a closer tracking camera;
+    - ``realism``: motor friction, torque-sensing noise and bias, encoder quantization, control
+      latency, torque lag, base-estimate noise (default none: the states are those without it).
 """
 
 from __future__ import annotations
@@ -197,6 +205,7 @@ from crunner_gym.planning.planners import PLANNERS
 from crunner_gym.primitives.generators import Generator
 from crunner_gym.primitives.library import PrimitiveLibrary
 from crunner_gym.pushes import Push, PushSchedule, RandomPushes
+from crunner_gym.robot.realism import Realism
 from crunner_gym.rollout import Rollout
 from crunner_gym.system import WalkingSystem
 from crunner_gym.terrain import Seesaw
@@ -254,7 +263,7 @@ class CRunnerEnv(gym.Env):
                  generator: Generator | str | Path | None = None,
                  library: PrimitiveLibrary | str | Path | None = None,
                  walking: WalkingConfig | dict | None = None, controller: ControllerConfig | dict | None = None,
-                 planner: PlannerConfig | dict | None = None,
+                 planner: PlannerConfig | dict | None = None, realism: Realism | str | dict | None = None,
                  w_progress: float = 10.0, w_alive: float = 1.0, w_effort: float = 1e-6, w_fall: float = 50.0,
                  render_mode: str | None = None, width: int = 480, height: int = 320):
         # -- types and ranges that need no model
@@ -288,6 +297,8 @@ class CRunnerEnv(gym.Env):
         _instance("controller", controller, (ControllerConfig, dict),
                   "a ControllerConfig or a mapping of fields to change")
         _instance("planner", planner, (PlannerConfig, dict), "a PlannerConfig or a mapping of fields to change")
+        _instance("realism", realism, (Realism, str, dict),
+                  "a profile name of configs/realism.yaml, a mapping of fields to change or a Realism")
         self.weights = {name: _nonnegative(f"w_{name}", w) for name, w in
                         (("progress", w_progress), ("alive", w_alive), ("effort", w_effort), ("fall", w_fall))}
         if render_mode is not None and render_mode not in RENDER_MODES:
@@ -303,7 +314,7 @@ class CRunnerEnv(gym.Env):
                    if v is not None}
         walking_cfg = with_overrides(walking_cfg, changes, "walking") if changes else walking_cfg
         self.system = WalkingSystem(walking=walking_cfg, controller=controller, planner=planner,
-                                    library=library, generator=generator, terrain=terrain_obj)
+                                    library=library, generator=generator, terrain=terrain_obj, realism=realism)
         self.rollout = Rollout.of(self.system)
 
         # -- ranges that need the model
@@ -401,6 +412,8 @@ class CRunnerEnv(gym.Env):
             pushes += self.random_pushes.sample(rng, self.episode_s)
         self.rollout.reset(pushes)
         self._reset_noise(rng)
+        if self.system.realism.noisy:
+            self.sim.seed_realism(int(rng.integers(2 ** 63)))
         self._last_tick = None
         self._elapsed_steps = 0
         self._needs_reset = False

@@ -40,6 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=0.1, help="push duration [s]")
     p.add_argument("--speed", type=float, default=0.175, help="target speed [m/s]")
     p.add_argument("--library", default=None, help="primitive library file (default: the shipped one)")
+    p.add_argument("--realism", default="ideal", help="non-idealities: a profile of configs/realism.yaml")
     p.add_argument("--policy", default=None, help="residual policy for mpc+rl (default: the shipped one)")
     p.add_argument("--out", default="out/push_eval", help="folder for the plot and trials.json (the results)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -64,7 +65,7 @@ def _trial(policies, job: dict) -> dict:
     planner = "mpc" if controller == "mpc+rl" else controller
     # the exact start (no reset noise): the protocol varies the pushed step, not the start
     env = gym.make("CRunner-v0", step_planner=planner, target_speed_mps=job["speed_mps"], reset_noise_scale=0.0,
-                   library=job["library"])
+                   library=job["library"], realism=job["realism"])
     model = None
     if controller == "mpc+rl":
         import torch
@@ -110,11 +111,15 @@ def run(args: argparse.Namespace) -> dict:
         from crunner_gym.primitives.library import PrimitiveLibrary
 
         PrimitiveLibrary(args.library)      # a missing or corrupt file: its named error before any trial
+    from crunner_gym.robot.realism import load_realism
+
+    load_realism(args.realism)              # an unknown profile: its named error before any trial
     mags = np.arange(0.0, args.impulse_max + 1e-9, args.impulse_step)
     impulses = sorted({float(s * m) + 0.0 for m in mags for s in (1.0, -1.0)})
     jobs = [Job(job_id(controller=c, impulse_Ns=imp, phase=float(ph), trial=i), _trial,
                 {"controller": c, "impulse_Ns": imp, "phase": float(ph), "trial": i,
-                 "duration_s": args.duration, "speed_mps": args.speed, "library": args.library})
+                 "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
+                 "realism": args.realism})
             for c in controllers for imp in impulses for ph in args.phases for i in range(args.trials)]
     out = Path(args.out)
     import functools
@@ -122,7 +127,7 @@ def run(args: argparse.Namespace) -> dict:
 
     zip_bytes = Path(policy).read_bytes() if "mpc+rl" in controllers else None
     context = {"command": "push-eval", "duration_s": args.duration, "speed_mps": args.speed, "policy": policy,
-               "library": args.library,
+               "library": args.library, "realism": args.realism,
                "policy_sha256": None if zip_bytes is None else hashlib.sha256(zip_bytes).hexdigest()[:16]}
     with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, zip_bytes),
                 results=out / "trials.json", context=context, desc="push trials", unit="trial") as runner:
@@ -145,7 +150,8 @@ def run(args: argparse.Namespace) -> dict:
         table[c] = {"success_rate": rates, "largest_90pct_Ns": largest}
     plot = _plot(table, impulses, out)
     return {"protocol": {"impulses_Ns": impulses, "phases": args.phases, "trials": args.trials,
-                         "duration_s": args.duration, "speed_mps": args.speed, "library": args.library},
+                         "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
+                         "realism": args.realism},
             "controllers": table, "skipped": skipped, "plot": plot, "results": str(out / "trials.json"),
             **report(outcome)}
 

@@ -8,11 +8,19 @@ balancer, SEA cascade; no step planner unless asked), one constant step length
 at a time, from the primitive's lift-off state with the springs preloaded to
 the planned link torque (theta = q + K^-1 tau), and reports which speeds each
 library walks without falling.
+
+``--realism PROFILE`` replays on the robot with that profile's non-idealities
+(``configs/realism.yaml``, noise seeded by ``--seed``); ``--each`` also replays on the ideal
+robot and with each of the profile's non-idealities alone, and writes the table of the speed
+limits (fastest planned speed walked, slowest that fell, per library) as a plot (``--plot``).
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+PAPER_RIGID_LIMIT_MPS = 0.1      # [paper] sec. VIII: rigid-optimal walking not possible above 0.1 m/s
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,9 +31,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=6.0, help="walking time per run [s]")
     parser.add_argument("--planner", choices=("none", "heuristic"), default="none",
                         help="none: pure replay through the balancer; heuristic: with eq. (17)")
+    parser.add_argument("--realism", default="ideal", help="non-idealities: a profile of configs/realism.yaml")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the non-idealities' noise")
+    parser.add_argument("--each", action="store_true",
+                        help="also the ideal robot and each non-ideality of the profile alone: table and plot")
+    parser.add_argument("--plot", default="out/rigid_compare/speed_limits.png", help="the --each plot (PNG)")
 
 
-def _walk(lib, k: float, duration_s: float, planner: str) -> dict:
+def _walk(lib, k: float, duration_s: float, planner: str, realism, seed: int) -> dict:
     from crunner_gym.primitives.source import LibraryEntries
     from crunner_gym.rollout import Rollout
     from crunner_gym.system import WalkingSystem
@@ -34,7 +47,7 @@ def _walk(lib, k: float, duration_s: float, planner: str) -> dict:
     prim = source(k)
     hold_k = {"step_planner": planner, "start_step_length_m": prim.step_length_m,
               "target_speed_mps": prim.step_length_m / prim.duration_s, "max_step_change_m": 1e-9}
-    system = WalkingSystem(walking=hold_k, robot=lib.robot_params, source=source)
+    system = WalkingSystem(walking=hold_k, robot=lib.robot_params, source=source, realism=realism, realism_seed=seed)
     sim = system.sim
     rollout = Rollout.of(system)
     rollout.reset()       # the springs preloaded to the planned link torque, also for rigid primitives
@@ -47,18 +60,74 @@ def _walk(lib, k: float, duration_s: float, planner: str) -> dict:
             "limit_ticks": sim.limit_counts.as_dict()}
 
 
-def run(args: argparse.Namespace) -> dict:
+def _compare(libraries: dict, realism, args: argparse.Namespace, label: str) -> dict:
+    """Each library's runs, one per step length, on the robot with ``realism``."""
     from tqdm import tqdm
 
-    from crunner_gym.primitives.library import DEFAULT_LIBRARY, PrimitiveLibrary
-
     out = {}
-    rigid = args.rigid_library or DEFAULT_LIBRARY.parent / "primitives_rigid.npz"
-    for name, path in (("sea", args.sea_library or DEFAULT_LIBRARY), ("rigid", rigid)):
-        lib = PrimitiveLibrary(path)
-        runs = [_walk(lib, float(k), args.duration, args.planner)
-                for k in tqdm(lib.step_lengths, desc=f"{name} primitives", unit="step length")]
+    for name, (path, lib) in libraries.items():
+        runs = [_walk(lib, float(k), args.duration, args.planner, realism, args.seed)
+                for k in tqdm(lib.step_lengths, desc=f"{label}: {name} primitives", unit="step length")]
         ok = [r["planned_speed_m_s"] for r in runs if r["walked"]]
         out[name] = {"library": str(path), "actuation": lib.ocp_config.actuation, "runs": runs,
                      "fastest_walked_m_s": max(ok) if ok else None}
     return out
+
+
+def _limits(result: dict) -> dict:
+    """Per library: the fastest planned speed walked and the slowest that fell [m/s] (None: none)."""
+    out = {}
+    for name, r in result.items():
+        fell = [run["planned_speed_m_s"] for run in r["runs"] if not run["walked"]]
+        out[name] = {"fastest_walked_m_s": r["fastest_walked_m_s"], "slowest_fall_m_s": min(fell) if fell else None}
+    return out
+
+
+def run(args: argparse.Namespace) -> dict:
+    from crunner_gym.primitives.library import DEFAULT_LIBRARY, PrimitiveLibrary
+    from crunner_gym.robot.realism import DYNAMIC_BLOCKS, Realism, load_realism
+
+    realism = load_realism(args.realism)      # an unknown profile: its named error before any run
+    rigid = args.rigid_library or DEFAULT_LIBRARY.parent / "primitives_rigid.npz"
+    libraries = {name: (path, PrimitiveLibrary(path))
+                 for name, path in (("sea", args.sea_library or DEFAULT_LIBRARY), ("rigid", rigid))}
+    out = _compare(libraries, realism, args, args.realism)
+    out.update({"realism": args.realism, "realism_on": list(realism.blocks_on), "seed": args.seed,
+                "limits": _limits(out), "paper_rigid_limit_m_s": PAPER_RIGID_LIMIT_MPS})
+    if args.each:
+        cases = {"ideal": Realism()} if realism.blocks_on else {}
+        cases.update({f"{b} alone": realism.only(b) for b in DYNAMIC_BLOCKS if getattr(realism, b).enabled})
+        table = {label: _limits(_compare(libraries, r, args, label)) for label, r in cases.items()}
+        table[args.realism] = out["limits"]
+        out["by_nonideality"] = table
+        out["plot"] = _plot(table, Path(args.plot))
+    return out
+
+
+def _plot(table: dict, path: Path) -> str:
+    """Fastest walked (bars) and slowest fallen (x) planned speed per case and library, beside the paper's limit."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    labels = list(table)
+    y = np.arange(len(labels))
+    fig, ax = plt.subplots(figsize=(8, 0.5 * len(labels) + 1.5))
+    for j, (name, colour) in enumerate((("sea", "tab:blue"), ("rigid", "tab:red"))):
+        walked = [table[c][name]["fastest_walked_m_s"] or 0.0 for c in labels]
+        fell = [table[c][name]["slowest_fall_m_s"] for c in labels]
+        ax.barh(y + 0.2 - 0.4 * j, walked, height=0.38, color=colour, alpha=0.7,
+                label=f"{name}-optimal: fastest walked")
+        ax.plot([np.nan if f is None else f for f in fell], y + 0.2 - 0.4 * j, "x", color=colour, ms=9,
+                label=f"{name}-optimal: slowest fall")
+    ax.axvline(PAPER_RIGID_LIMIT_MPS, color="k", ls="--", label="paper: rigid-optimal limit")
+    ax.set_yticks(y, labels)
+    ax.set_xlabel("planned speed [m/s]")
+    ax.set_title("rigid- vs SEA-optimal primitives on the SEA robot")
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return str(path)

@@ -5,12 +5,16 @@ walks ``--distance`` metres (paper: about 18 m) at ``--speed`` (paper:
 0.175 m/s; Fig. 7: 0.31 m/s). Cost of transport three ways
 (:mod:`crunner_gym.metrics`), measured once the robot has reached its
 speed (after ``--warmup-s``), beside the paper's 0.13 / 1.21 / 3.16.
+``--realism PROFILE`` walks the robot with the non-idealities of that profile of
+``configs/realism.yaml`` (default ``ideal``: none), their noise seeded by ``--seed``; the
+electric CoT then includes the profile's power-electronics losses.
 Figures like the paper's Fig. 5-8 are written as PNG files into ``--out``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
@@ -28,10 +32,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-s", type=float, default=None, help="give up after this simulated time [s]")
     p.add_argument("--out", default="out/walk", help="folder for the PNG figures")
     p.add_argument("--no-plots", action="store_true", help="write no figures")
+    p.add_argument("--realism", default="ideal", help="non-idealities: a profile of configs/realism.yaml")
+    p.add_argument("--seed", type=int, default=0, help="seed of the non-idealities' noise")
 
 
-def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, log=False, library_path=None):
-    """Walk; returns (figures, (recorded channels, first MPC plan after the warm-up) or None)."""
+def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, log=False, library_path=None,
+         realism="ideal", seed=0):
+    """Walk (``realism``: a profile name or :class:`~crunner_gym.robot.realism.Realism`, its noise
+    seeded by ``seed``); returns (figures, (recorded channels, first MPC plan after the warm-up) or None)."""
     import numpy as np
 
     from crunner_gym.metrics import EnergyMeter
@@ -39,13 +47,14 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
     from crunner_gym.system import WalkingSystem
 
     overrides = {k: v for k, v in (("target_speed_mps", speed_mps), ("step_planner", planner_name)) if v is not None}
-    system = WalkingSystem(walking=overrides, generator=generator_path, library=library_path)
+    system = WalkingSystem(walking=overrides, generator=generator_path, library=library_path, realism=realism,
+                           realism_seed=seed)
     cfg, sim = system.walking, system.sim
     if not cfg.target_speed_mps > 0 or not distance_m > 0:
         raise SystemExit("--speed and --distance must be > 0")
     rollout = Rollout.of(system)
     rollout.reset()
-    meter = EnergyMeter(sim.params.electrical)
+    meter = EnergyMeter(sim.params.electrical, system.realism.power_electronics)
     dt = sim.model.opt.timestep
     max_s = max_s if max_s is not None else warmup_s + 3.0 * distance_m / cfg.target_speed_mps
     x_start = sim.com()[0]
@@ -55,7 +64,7 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
         if sim.time >= warmup_s:
             warm.setdefault("x", sim.com()[0])
             warm.setdefault("t", sim.time)
-            meter.add(dt, sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied)
+            meter.add(dt, sim.dq(), sim.spring_torque(), sim.dtheta(), sim.motor_torque_applied, sim.friction_torque())
             plan = system.planner.plan
             if log and info.touchdown and plan is not None and plan.success and sim.time > warmup_s:
                 warm.setdefault("plan", (sim.time, plan, system.planner.mpc))
@@ -71,6 +80,8 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
     walked = distance - (warm["x"] - x_start) if "x" in warm else 0.0
     reached = distance >= distance_m
     figures = {"success": reached and not rollout.fell, "reached": reached,
+               "realism": realism if isinstance(realism, str) else dataclasses.asdict(realism),
+               "realism_on": list(system.realism.blocks_on), "seed": seed,
                "target_speed_mps": cfg.target_speed_mps, "step_planner": cfg.step_planner,
                "distance_m": distance, "time_s": sim.time, "fell": rollout.fell,
                "mean_speed_mps": walked / (sim.time - warm["t"]) if "t" in warm and sim.time > warm["t"] else 0.0}
@@ -163,7 +174,7 @@ def plot(rec: dict, plan, out: Path) -> list[str]:
 
 def run(args: argparse.Namespace) -> dict:
     figures, logged = walk(args.speed, args.distance, args.planner, args.generator, args.warmup_s, args.max_s,
-                           log=not args.no_plots, library_path=args.library)
+                           log=not args.no_plots, library_path=args.library, realism=args.realism, seed=args.seed)
     if logged is not None and len(logged[0]["t_s"]) > 10:
         figures["plots"] = plot(*logged, Path(args.out))
     return figures

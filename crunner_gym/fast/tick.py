@@ -1,5 +1,6 @@
 """Compiled per-tick kernels: pattern sampling with the eq. (14) blend weight, the SEA cascade of
-eq. (30)-(31), the motor drive limits and the fall check.
+eq. (30)-(31), the motor drive limits and the fall check; the non-idealities of
+:mod:`crunner_gym.robot.realism` (delay line and torque lag, rotor friction, sensing).
 
 Each does, operation for operation, what the NumPy formulation of its caller's docstring says
 (elementwise IEEE arithmetic in the same order, no fused multiply-adds), so its results are
@@ -180,6 +181,65 @@ def drive(cmd, qpos, qvel, rotor_p, rotor_v, joint_p, torque_max, speed_max, def
 
 
 @nb.njit(cache=True)
+def delay_lag(cmd, line, slot, alpha, lag, out):
+    """The command ``cmd`` through a delay line and a first-order lag
+    (:class:`crunner_gym.robot.realism.Actuation`): ``line`` (N + 1, n) the ring of the last
+    commands, ``slot`` [write index, primed]; ``lag`` the lag's state, updated by
+    ``alpha`` = 1 - exp(-dt / T) (1: no lag); ``out`` the torque for the drive. Unprimed, the
+    line and the lag start at ``cmd``. Returns False (touching nothing) for a non-finite command."""
+    for v in cmd:
+        if not np.isfinite(v):
+            return False
+    n = line.shape[0]
+    if slot[1] == 0:
+        for j in range(n):
+            line[j, :] = cmd
+        lag[:] = cmd
+        slot[0], slot[1] = 0, 1
+    w = slot[0]
+    line[w, :] = cmd
+    r = w + 1 if w + 1 < n else 0          # the oldest entry: written N ticks ago (this one for N = 0)
+    for i in range(cmd.shape[0]):
+        if alpha >= 1.0:
+            lag[i] = line[r, i]
+        else:
+            lag[i] += alpha * (line[r, i] - lag[i])
+        out[i] = lag[i]
+    slot[0] = r
+    return True
+
+
+@nb.njit(cache=True)
+def rotor_friction(qvel, rotor_v, coulomb, viscous, out):
+    """Friction on each rotor at its velocity qvel[rotor_v[i]]: -(coulomb sign(v) + viscous v) [N m]."""
+    for i in range(out.shape[0]):
+        v = qvel[rotor_v[i]]
+        out[i] = -(coulomb * np.sign(v) + viscous * v)
+
+
+@nb.njit(cache=True)
+def sense(qpos, qvel, base_p, base_v, joint_p, rotor_p, K, draw, base_std, torque_std, torque_bias, link_res,
+          motor_res, mqpos, mqvel):
+    """What the controller reads (:class:`crunner_gym.robot.realism.Sensors`) into ``mqpos``,
+    ``mqvel``: the true state, the base pose and velocity plus ``base_std * draw[:6]``, link and
+    rotor positions rounded to multiples of ``link_res``, ``motor_res`` (0: exact), the rotor's
+    plus (``torque_bias`` + ``torque_std * draw[6 + i]``) / K[i] (the spring-torque error)."""
+    mqpos[:] = qpos
+    mqvel[:] = qvel
+    for i in range(3):
+        mqpos[base_p[i]] += base_std[i] * draw[i]
+        mqvel[base_v[i]] += base_std[3 + i] * draw[3 + i]
+    for i in range(joint_p.shape[0]):
+        q, th = qpos[joint_p[i]], qpos[rotor_p[i]]
+        if link_res > 0.0:
+            q = link_res * np.round(q / link_res)
+        if motor_res > 0.0:
+            th = motor_res * np.round(th / motor_res)
+        mqpos[joint_p[i]] = q
+        mqpos[rotor_p[i]] = th + (torque_bias + torque_std * draw[6 + i]) / K[i]
+
+
+@nb.njit(cache=True)
 def fallen(qpos, qvel, geoms, ncon, is_body_geom, base_z_adr, base_height_min):
     """A non-foot robot geom in contact (``geoms``: the contacts' geom pairs), the base below
     ``base_height_min``, or a non-finite state."""
@@ -222,6 +282,11 @@ def warm_up() -> None:
                 True, True, True, np.zeros(6), np.zeros(6), np.zeros(6))
     n = np.zeros(6, dtype=np.int64)
     drive(z6, np.zeros(20), np.zeros(20), i6, i6, i6, 1.0, 1.0, np.ones(6), n, n, n, np.zeros(6))
+    line, slot = np.zeros((3, 6)), np.zeros(2, dtype=np.int64)
+    delay_lag(z6, line, slot, 0.5, np.zeros(6), np.zeros(6))
+    rotor_friction(np.zeros(20), i6, 1.0, 1.0, np.zeros(6))
+    sense(np.zeros(20), np.zeros(20), i6[:3], i6[:3], i6, i6, np.ones(6), np.zeros(12), np.zeros(6), 1.0, 1.0,
+          1e-3, 1e-3, np.zeros(20), np.zeros(20))
     for g in (np.zeros((4, 4), dtype=np.int32)[:, :2], np.zeros((0, 2), dtype=np.int32)):   # contacts' pairs; none
         fallen(np.zeros(20), np.zeros(20), g, 0, np.zeros(4, dtype=np.bool_), 1, 0.5)
         feet_in_contact(g, np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_))

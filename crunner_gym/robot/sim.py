@@ -16,6 +16,11 @@ cannot push its rotor beyond +-theta_dot_max (at the speed limit, torque in
 the direction of motion is cut, braking torque passes); the link torque is
 not limited by the mechanism. Every tick a limit is hit is counted in
 :attr:`CRunnerSim.limit_counts`, never silent.
+
+Non-idealities (:mod:`crunner_gym.robot.realism`, off by default): with a ``realism`` that
+has them, the command passes the delay line and the torque lag before the drive limits, rotor
+friction acts through ``qfrc_applied`` on the rotor dofs, and :meth:`CRunnerSim.sensed` (what
+the controller reads) is the measured state instead of the true one. Off, none of it runs.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from crunner_gym.fast import tick as kernels
 from crunner_gym.robot.mjcf import (BASE_JOINTS, FOOT_GEOMS, LINK_JOINTS, ROTOR_JOINTS,
                                     SOLE_SITES, build_mjcf)
 from crunner_gym.robot.params import JOINTS, RobotParams, load_robot
+from crunner_gym.robot.realism import Actuation, Realism, Sensors
 
 
 @dataclass
@@ -50,7 +56,9 @@ class LimitCounts:
 class CRunnerSim:
     """MuJoCo plant of the C-Runner SEA biped."""
 
-    def __init__(self, params: RobotParams | None = None, terrain_xml: str = ""):
+    def __init__(self, params: RobotParams | None = None, terrain_xml: str = "", realism: Realism | None = None,
+                 seed: int = 0):
+        """``realism``: the non-idealities (default none); ``seed``: of their noise (:meth:`seed_realism`)."""
         self.params = params if params is not None else load_robot()
         self.xml = build_mjcf(self.params, terrain_xml)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
@@ -86,7 +94,16 @@ class CRunnerSim:
         self._no_geoms = np.zeros((0, 2), dtype=np.int32)
         self._geom_view = None
         self._geom_checks = 0
+        self.realism = realism if realism is not None else Realism()
+        self.actuation = Actuation(self.realism, m.opt.timestep) if self.realism.actuates else None
+        self.sensors = Sensors(self.realism, m.nq, m.nv, self.base_qpos, self.base_dof, self.joint_qpos,
+                               self.rotor_qpos, self.stiffness, seed) if self.realism.senses else None
         mujoco.mj_forward(m, self.data)
+
+    def seed_realism(self, seed: int) -> None:
+        """Restart the sensing noise from ``seed`` (nothing to seed without sensing noise)."""
+        if self.sensors is not None:
+            self.sensors.seed(seed)
 
     # ---- state setting -------------------------------------------------------------------
     def set_state(self, base: np.ndarray, q: np.ndarray, theta: np.ndarray | None = None,
@@ -103,6 +120,8 @@ class CRunnerSim:
                 d.qvel[idx] = v
         self.motor_torque_applied[:] = 0.0
         self.limit_counts = LimitCounts()
+        if self.actuation is not None:
+            self.actuation.reset()
         mujoco.mj_forward(self.model, d)
 
     # ---- stepping ------------------------------------------------------------------------
@@ -131,8 +150,14 @@ class CRunnerSim:
     def step(self, tau_m_cmd: np.ndarray, n_substeps: int = 1) -> None:
         """Advance the physics by ``n_substeps`` timesteps holding the motor torque command."""
         m, d = self.model, self.data
+        act = self.actuation
         for _ in range(n_substeps):
-            applied = self.drive(tau_m_cmd)
+            if act is None:
+                applied = self.drive(tau_m_cmd)
+            else:               # delay line and torque lag before the drive; friction on the rotors
+                applied = self.drive(act.command(tau_m_cmd))
+                if act.has_friction:
+                    d.qfrc_applied[self.rotor_dof] = act.friction(d.qvel, self.rotor_dof)
             self.motor_torque_applied[:] = applied
             d.ctrl[:] = applied
             if self._step_split:
@@ -146,6 +171,14 @@ class CRunnerSim:
     @property
     def time(self) -> float:
         return float(self.data.time)
+
+    def sensed(self) -> tuple[np.ndarray, np.ndarray]:
+        """(qpos, qvel) as the controller's sensors read them: the simulation's own arrays, or
+        with sensing non-idealities their measured copies (fresh noise each call: one call a tick)."""
+        d = self.data
+        if self.sensors is None:
+            return d.qpos, d.qvel
+        return self.sensors.read(d.qpos, d.qvel)
 
     def q(self) -> np.ndarray:
         """Link joint angles [rad]."""
@@ -271,6 +304,10 @@ class CRunnerSim:
     def motor_power(self) -> np.ndarray:
         """Motor mechanical power theta_dot * tau_m [W] per joint."""
         return self.dtheta() * self.motor_torque_applied
+
+    def friction_torque(self) -> np.ndarray:
+        """Rotor friction torque [N m] per joint acting this tick (zero without motor friction)."""
+        return np.zeros(6) if self.actuation is None else self.actuation.friction_Nm.copy()
 
     def link_power(self) -> np.ndarray:
         """Link-side power q_dot * tau [W] per joint."""
