@@ -7,6 +7,8 @@ library stores the mapping it was made with, validated into :class:`OcpConfig`.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -154,6 +156,24 @@ class OcpConfig:
 def load_ocp_config(path: str | Path = DEFAULT_OCP_YAML) -> OcpConfig:
     """Load and validate ``configs/ocp.yaml``."""
     return load(OcpConfig, path, "ocp")
+
+
+def with_ssp(cfg: OcpConfig, ssp_s: float) -> OcpConfig:
+    """``cfg`` for a step of single-support duration ``ssp_s`` [s], time-scaled as a whole: the
+    double support, the knot interval and the solve grid scale by ``ssp_s / cfg.timing.ssp_s``,
+    so every step has the same knots per phase, the same number of parameters and the same
+    grid points (issue [recovery]: primitives over step length x duration; a primitive is then
+    a function of the phase t / duration). ``with_ssp(cfg, cfg.timing.ssp_s) == cfg``."""
+    ssp_s = float(ssp_s)
+    if not (math.isfinite(ssp_s) and ssp_s > 0.0):
+        raise ValueError(f"ssp_s must be a positive duration [s], got {ssp_s}")
+    scale = ssp_s / cfg.timing.ssp_s
+    if scale == 1.0:
+        return cfg
+    return dataclasses.replace(
+        cfg, timing=Timing(ssp_s, cfg.timing.dsp_s * scale),
+        spline=dataclasses.replace(cfg.spline, knot_interval_s=cfg.spline.knot_interval_s * scale),
+        grid=dataclasses.replace(cfg.grid, solve_dt_s=cfg.grid.solve_dt_s * scale))
 
 
 def parameterization(cfg: OcpConfig) -> StepParameterization:
