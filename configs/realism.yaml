@@ -29,12 +29,14 @@ profiles:
       ticks: 2                      # [estimate] 1 kHz: sensor read, bus and drive update, 2 ms in all
     torque_lag:
       time_constant_s: 0.001        # [estimate] current loop and drive filter, ~160 Hz torque bandwidth
-    base_estimate:                  # white noise on the base state the controller reads (per 1 kHz sample)
+    base_estimate:                  # noise on the base state the controller reads (std per component)
       # [paper] Fig. 7: "the measured foot positions are distorted by sensor noise in the base coordinates"
       position_std_m: 0.002         # [estimate] kinematic/IMU fusion, x and z
       pitch_std_rad: 0.002          # [estimate] IMU attitude, ~0.1 deg
       velocity_std_mps: 0.02        # [estimate] x and z
-      pitch_rate_std_rad_s: 0.01    # [estimate] gyro noise at 1 kHz
+      pitch_rate_std_rad_s: 0.01    # [estimate] gyro noise
+      correlation_time_s: 0.02      # [estimate] an estimator's output (IMU + leg kinematics, ~8 Hz bandwidth),
+                                    # not white: 0 would draw fresh noise every 1 ms tick
     power_electronics:              # losses between the supply and the motors (electric CoT only)
       # [paper] sec. VIII-A: the electric CoT of 3.16 accounts "for losses in the power electronics"
       # and excludes sensing and computation; no loss figures given

@@ -82,7 +82,7 @@ def test_encoder_quantization_is_a_staircase_of_the_set_resolution():
     sim = CRunnerSim()
     res_link, res_motor = 2 * np.pi / 2 ** 14, 2 * np.pi / 2 ** 16
     sensors = Sensors(Realism(encoders=Encoders(res_link, res_motor)), sim.model.nq, sim.model.nv, sim.base_qpos,
-                      sim.base_dof, sim.joint_qpos, sim.rotor_qpos, sim.stiffness)
+                      sim.base_dof, sim.joint_qpos, sim.rotor_qpos, sim.stiffness, DT)
     qpos = sim.data.qpos.copy()
     levels = set()
     for q in np.linspace(0.1, 0.1 + 20 * res_link, 401):
@@ -127,7 +127,7 @@ def test_sensing_noise_has_the_set_std_and_bias_and_is_seeded():
 
     def draws(seed, n=20000):
         s = Sensors(realism, sim.model.nq, sim.model.nv, sim.base_qpos, sim.base_dof, sim.joint_qpos,
-                    sim.rotor_qpos, sim.stiffness, seed)
+                    sim.rotor_qpos, sim.stiffness, DT, seed)
         tau, base = [], []
         for _ in range(n):
             mq, mv = s.read(sim.data.qpos, sim.data.qvel)
@@ -145,6 +145,19 @@ def test_sensing_noise_has_the_set_std_and_bias_and_is_seeded():
     again, _ = draws(7, 50)
     other, _ = draws(8, 50)
     assert np.array_equal(again, tau_err[:50]) and not np.array_equal(other, again)
+
+
+def test_correlated_base_noise_keeps_its_std_and_has_the_set_correlation_time():
+    sim = CRunnerSim()
+    tau_c = 0.01
+    realism = resolve_realism({"base_estimate": {"velocity_std_mps": 0.02, "correlation_time_s": tau_c}})
+    s = Sensors(realism, sim.model.nq, sim.model.nv, sim.base_qpos, sim.base_dof, sim.joint_qpos, sim.rotor_qpos,
+                sim.stiffness, DT, seed=3)
+    v = np.array([s.read(sim.data.qpos, sim.data.qvel)[1][sim.base_dof[0]] for _ in range(100000)])
+    v -= sim.base_velocity()[0]
+    assert v.std() == pytest.approx(0.02, rel=0.05)
+    lag1 = np.corrcoef(v[:-1], v[1:])[0, 1]
+    assert lag1 == pytest.approx(math.exp(-DT / tau_c), abs=0.005)
 
 
 def test_power_electronics_losses_in_the_electric_power():

@@ -75,11 +75,16 @@ def _compare(libraries: dict, realism, args: argparse.Namespace, label: str) -> 
 
 
 def _limits(result: dict) -> dict:
-    """Per library: the fastest planned speed walked and the slowest that fell [m/s] (None: none)."""
+    """Per library [m/s]: the planned speeds walked and fallen, the fastest walked, the slowest
+    fallen, and the fastest below which every speed walked (None: none)."""
     out = {}
     for name, r in result.items():
+        walked = [run["planned_speed_m_s"] for run in r["runs"] if run["walked"]]
         fell = [run["planned_speed_m_s"] for run in r["runs"] if not run["walked"]]
-        out[name] = {"fastest_walked_m_s": r["fastest_walked_m_s"], "slowest_fall_m_s": min(fell) if fell else None}
+        below = [v for v in walked if not fell or v < min(fell)]
+        out[name] = {"fastest_walked_m_s": r["fastest_walked_m_s"], "slowest_fall_m_s": min(fell) if fell else None,
+                     "walks_every_speed_up_to_m_s": max(below) if below else None,
+                     "walked_m_s": walked, "fell_m_s": fell}
     return out
 
 
@@ -105,28 +110,28 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def _plot(table: dict, path: Path) -> str:
-    """Fastest walked (bars) and slowest fallen (x) planned speed per case and library, beside the paper's limit."""
+    """Per case and library, each planned speed walked (dot) or fallen (cross), beside the paper's limit."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     path.parent.mkdir(parents=True, exist_ok=True)
     labels = list(table)
-    y = np.arange(len(labels))
-    fig, ax = plt.subplots(figsize=(8, 0.5 * len(labels) + 1.5))
-    for j, (name, colour) in enumerate((("sea", "tab:blue"), ("rigid", "tab:red"))):
-        walked = [table[c][name]["fastest_walked_m_s"] or 0.0 for c in labels]
-        fell = [table[c][name]["slowest_fall_m_s"] for c in labels]
-        ax.barh(y + 0.2 - 0.4 * j, walked, height=0.38, color=colour, alpha=0.7,
-                label=f"{name}-optimal: fastest walked")
-        ax.plot([np.nan if f is None else f for f in fell], y + 0.2 - 0.4 * j, "x", color=colour, ms=9,
-                label=f"{name}-optimal: slowest fall")
+    fig, ax = plt.subplots(figsize=(9, 0.6 * len(labels) + 1.5))
+    for i, case in enumerate(labels):
+        for j, (name, colour) in enumerate((("sea", "tab:blue"), ("rigid", "tab:red"))):
+            y = i + 0.15 - 0.3 * j
+            row = table[case][name]
+            first = i == 0
+            ax.plot(row["walked_m_s"], [y] * len(row["walked_m_s"]), "o", color=colour, ms=5,
+                    label=f"{name}-optimal: walked" if first else None)
+            ax.plot(row["fell_m_s"], [y] * len(row["fell_m_s"]), "x", color="k" if j else "tab:purple", ms=9, mew=2,
+                    label=f"{name}-optimal: fell" if first else None)
     ax.axvline(PAPER_RIGID_LIMIT_MPS, color="k", ls="--", label="paper: rigid-optimal limit")
-    ax.set_yticks(y, labels)
+    ax.set_yticks(range(len(labels)), labels)
     ax.set_xlabel("planned speed [m/s]")
     ax.set_title("rigid- vs SEA-optimal primitives on the SEA robot")
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -7,14 +7,14 @@ walks ``--distance`` metres (paper: about 18 m) at ``--speed`` (paper:
 speed (after ``--warmup-s``), beside the paper's 0.13 / 1.21 / 3.16.
 ``--realism PROFILE`` walks the robot with the non-idealities of that profile of
 ``configs/realism.yaml`` (default ``ideal``: none), their noise seeded by ``--seed``; the
-electric CoT then includes the profile's power-electronics losses.
+electric CoT then includes the profile's power-electronics losses; ``--only BLOCK`` keeps that
+non-ideality of the profile alone.
 Figures like the paper's Fig. 5-8 are written as PNG files into ``--out``.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from pathlib import Path
 
@@ -33,6 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/walk", help="folder for the PNG figures")
     p.add_argument("--no-plots", action="store_true", help="write no figures")
     p.add_argument("--realism", default="ideal", help="non-idealities: a profile of configs/realism.yaml")
+    p.add_argument("--only", default=None,
+                   help="keep only this non-ideality of the profile (a block of configs/realism.yaml, e.g. latency)")
     p.add_argument("--seed", type=int, default=0, help="seed of the non-idealities' noise")
 
 
@@ -80,7 +82,6 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
     walked = distance - (warm["x"] - x_start) if "x" in warm else 0.0
     reached = distance >= distance_m
     figures = {"success": reached and not rollout.fell, "reached": reached,
-               "realism": realism if isinstance(realism, str) else dataclasses.asdict(realism),
                "realism_on": list(system.realism.blocks_on), "seed": seed,
                "target_speed_mps": cfg.target_speed_mps, "step_planner": cfg.step_planner,
                "distance_m": distance, "time_s": sim.time, "fell": rollout.fell,
@@ -173,8 +174,12 @@ def plot(rec: dict, plan, out: Path) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> dict:
+    from crunner_gym.robot.realism import load_realism
+
+    realism = load_realism(args.realism) if args.only is None else load_realism(args.realism).only(args.only)
     figures, logged = walk(args.speed, args.distance, args.planner, args.generator, args.warmup_s, args.max_s,
-                           log=not args.no_plots, library_path=args.library, realism=args.realism, seed=args.seed)
+                           log=not args.no_plots, library_path=args.library, realism=realism, seed=args.seed)
+    figures["realism"] = args.realism if args.only is None else f"{args.realism}: {args.only} alone"
     if logged is not None and len(logged[0]["t_s"]) > 10:
         figures["plots"] = plot(*logged, Path(args.out))
     return figures

@@ -218,17 +218,21 @@ def rotor_friction(qvel, rotor_v, coulomb, viscous, out):
 
 
 @nb.njit(cache=True)
-def sense(qpos, qvel, base_p, base_v, joint_p, rotor_p, K, draw, base_std, torque_std, torque_bias, link_res,
-          motor_res, mqpos, mqvel):
+def sense(qpos, qvel, base_p, base_v, joint_p, rotor_p, K, draw, base_ab, base_noise, base_std, torque_std,
+          torque_bias, link_res, motor_res, mqpos, mqvel):
     """What the controller reads (:class:`crunner_gym.robot.realism.Sensors`) into ``mqpos``,
-    ``mqvel``: the true state, the base pose and velocity plus ``base_std * draw[:6]``, link and
+    ``mqvel``: the true state, the base pose and velocity plus ``base_std * n`` with the noise
+    state n = ``base_noise`` updated to a n + b draw[:6] ((a, b) = ``base_ab``), link and
     rotor positions rounded to multiples of ``link_res``, ``motor_res`` (0: exact), the rotor's
     plus (``torque_bias`` + ``torque_std * draw[6 + i]``) / K[i] (the spring-torque error)."""
     mqpos[:] = qpos
     mqvel[:] = qvel
+    a, b = base_ab[0], base_ab[1]
+    for i in range(6):
+        base_noise[i] = a * base_noise[i] + b * draw[i]
     for i in range(3):
-        mqpos[base_p[i]] += base_std[i] * draw[i]
-        mqvel[base_v[i]] += base_std[3 + i] * draw[3 + i]
+        mqpos[base_p[i]] += base_std[i] * base_noise[i]
+        mqvel[base_v[i]] += base_std[3 + i] * base_noise[3 + i]
     for i in range(joint_p.shape[0]):
         q, th = qpos[joint_p[i]], qpos[rotor_p[i]]
         if link_res > 0.0:
@@ -285,8 +289,8 @@ def warm_up() -> None:
     line, slot = np.zeros((3, 6)), np.zeros(2, dtype=np.int64)
     delay_lag(z6, line, slot, 0.5, np.zeros(6), np.zeros(6))
     rotor_friction(np.zeros(20), i6, 1.0, 1.0, np.zeros(6))
-    sense(np.zeros(20), np.zeros(20), i6[:3], i6[:3], i6, i6, np.ones(6), np.zeros(12), np.zeros(6), 1.0, 1.0,
-          1e-3, 1e-3, np.zeros(20), np.zeros(20))
+    sense(np.zeros(20), np.zeros(20), i6[:3], i6[:3], i6, i6, np.ones(6), np.zeros(12), np.array([0.5, 0.8]),
+          np.zeros(6), np.zeros(6), 1.0, 1.0, 1e-3, 1e-3, np.zeros(20), np.zeros(20))
     for g in (np.zeros((4, 4), dtype=np.int32)[:, :2], np.zeros((0, 2), dtype=np.int32)):   # contacts' pairs; none
         fallen(np.zeros(20), np.zeros(20), g, 0, np.zeros(4, dtype=np.bool_), 1, 0.5)
         feet_in_contact(g, np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_))

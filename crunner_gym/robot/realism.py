@@ -11,7 +11,7 @@ put it where it acts physically, both run compiled (:mod:`crunner_gym.fast.tick`
   ``tau_f = -(c sign(theta-dot) + b theta-dot)`` acts on each rotor beside the motor torque;
 - :class:`Sensors`, between the plant and the controller
   (:meth:`~crunner_gym.robot.sim.CRunnerSim.sensed`): what the controller reads is the state with
-  white noise on the base estimate (pose and velocity), the link and motor positions quantized to
+  noise on the base estimate (pose and velocity; white or with a correlation time), the link and motor positions quantized to
   their encoders' resolution (to the nearest step), and the spring-torque error (bias + white
   noise) in the measured deflection, theta_meas = Q(theta) + (bias + noise) / K, so the measured
   torque K (theta_meas - q_meas) carries it. The joint and rotor velocities are read exact.
@@ -100,12 +100,16 @@ class TorqueLag:
 
 @dataclass(frozen=True)
 class BaseEstimate:
-    """White noise per tick on the base state the controller reads: x and z, pitch, their rates."""
+    """Noise on the base state the controller reads (x and z, pitch, their rates): per component a
+    first-order Gauss-Markov process of the given standard deviation and correlation time (an
+    estimator's output), n_k = a n_(k-1) + sqrt(1 - a^2) std w_k, a = exp(-dt / correlation_time_s);
+    correlation time 0: white noise, a fresh draw each tick."""
 
     position_std_m: float = nonnegative(default=0.0)
     pitch_std_rad: float = nonnegative(default=0.0)
     velocity_std_mps: float = nonnegative(default=0.0)
     pitch_rate_std_rad_s: float = nonnegative(default=0.0)
+    correlation_time_s: float = nonnegative(default=0.0)
 
     @property
     def enabled(self) -> bool:
@@ -252,11 +256,15 @@ class Sensors:
     non-idealities (compiled: :func:`crunner_gym.fast.tick.sense`), fresh noise each call."""
 
     def __init__(self, realism: Realism, nq: int, nv: int, base_qpos: np.ndarray, base_dof: np.ndarray,
-                 joint_qpos: np.ndarray, rotor_qpos: np.ndarray, stiffness: np.ndarray, seed: int = 0):
+                 joint_qpos: np.ndarray, rotor_qpos: np.ndarray, stiffness: np.ndarray, dt_s: float, seed: int = 0):
         e, t = realism.encoders, realism.torque_sensing
         self.link_resolution_rad, self.motor_resolution_rad = e.link_resolution_rad, e.motor_resolution_rad
         self.torque_std_Nm, self.torque_bias_Nm = t.noise_std_Nm, t.bias_Nm
-        self.base_std = np.array(realism.base_estimate.stds)
+        b = realism.base_estimate
+        self.base_std = np.array(b.stds)
+        a = 0.0 if b.correlation_time_s == 0.0 else math.exp(-dt_s / b.correlation_time_s)
+        self.base_ab = np.array([a, math.sqrt(1.0 - a * a)])       # n_k = a n_(k-1) + b w_k
+        self.base_noise = np.zeros(6)                              # n, in standard deviations
         self._idx = (base_qpos, base_dof, joint_qpos, rotor_qpos)      # indices into qpos, qvel
         self._K = np.asarray(stiffness, dtype=float)
         self._draw = np.zeros(6 + len(self._K))          # base (6), then one per joint
@@ -265,13 +273,15 @@ class Sensors:
         self.seed(seed)
 
     def seed(self, seed: int) -> None:
-        """Restart the noise from ``seed``."""
+        """Restart the noise from ``seed`` (a correlated base noise from its stationary distribution)."""
         self.rng = np.random.default_rng(seed)
+        self.base_noise[:] = self.rng.standard_normal(6) if self.base_ab[0] > 0.0 else 0.0
 
     def read(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The measured (qpos, qvel) of the true ones (arrays of this object, overwritten next call)."""
         if self._stochastic:
             self.rng.standard_normal(out=self._draw)
-        kernels.sense(qpos, qvel, *self._idx, self._K, self._draw, self.base_std, self.torque_std_Nm,
+        kernels.sense(qpos, qvel, *self._idx, self._K, self._draw, self.base_ab, self.base_noise, self.base_std,
+                      self.torque_std_Nm,
                       self.torque_bias_Nm, self.link_resolution_rad, self.motor_resolution_rad, self.qpos, self.qvel)
         return self.qpos, self.qvel

@@ -97,7 +97,7 @@ class CRunnerSim:
         self.realism = realism if realism is not None else Realism()
         self.actuation = Actuation(self.realism, m.opt.timestep) if self.realism.actuates else None
         self.sensors = Sensors(self.realism, m.nq, m.nv, self.base_qpos, self.base_dof, self.joint_qpos,
-                               self.rotor_qpos, self.stiffness, seed) if self.realism.senses else None
+                               self.rotor_qpos, self.stiffness, m.opt.timestep, seed) if self.realism.senses else None
         mujoco.mj_forward(m, self.data)
 
     def seed_realism(self, seed: int) -> None:
