@@ -1,21 +1,26 @@
-"""The PPO residual of :mod:`learning.residual`: a short SB3 run trains, saves and loads; the
-same seed gives the same policy; the shipped policy loads and acts; ``crunner evaluate``."""
+"""The residual of :mod:`learning.residual`: hyperparameters from the Zoo-layout YAML files, short
+PPO and SAC runs that train, evaluate on held-out seeds, save the policy with its VecNormalize
+statistics, checkpoint and resume; the same seed gives the same policy; the shipped policy
+loads and acts; learning curves; ``crunner train`` and ``crunner evaluate``."""
 
-import importlib.util
 import json
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+import yaml
 
 import crunner_gym  # noqa: F401  (registers the ids)
 from crunner_gym.cli import main
-from learning.residual import PPO_KWARGS, SHIPPED_POLICY, act, load_policy, train
+from crunner_gym.errors import InputError
+from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, PolicyFromBytes, act, learning_curves, load_hyperparams,
+                               load_policy, policy_files, train)
 
 ENV = "CRunnerPush-v0"
 SHORT = {"max_episode_steps": 16}                        # 1.6 s episodes: a short run completes some
-TINY = {"n_steps": 64, "batch_size": 64, "n_epochs": 2}  # 128 env steps per rollout with 2 envs
+TINY = {"n_steps": 64, "batch_size": 64, "n_epochs": 2}  # 64 env steps per rollout and env
+QUICK = dict(env_kwargs=SHORT, checkpoint_steps=128, eval_freq=128, eval_episodes=1, tensorboard=False)
 
 
 def _observations(n=8, seed=5):
@@ -30,47 +35,121 @@ def _observations(n=8, seed=5):
     return np.array(out)
 
 
-def _parameters(model):
-    return torch.cat([p.detach().flatten() for p in model.policy.parameters()]).numpy()
+def _parameters(policy):
+    return torch.cat([p.detach().flatten() for p in policy.model.policy.parameters()]).numpy()
+
+
+def test_hyperparameter_files_in_the_zoo_layout(tmp_path):
+    for algo in ("ppo", "sac"):
+        for env_id in ("CRunnerPush-v0", "CRunner-v0"):
+            hp = load_hyperparams(algo, env_id)
+            assert hp["n_envs"] >= 1 and hp["n_timesteps"] > 0 and hp["policy"] == "MlpPolicy"
+            assert hp["normalize"] == {"norm_obs": True, "norm_reward": False}
+            assert not set(hp["kwargs"]) & {"n_envs", "n_timesteps", "policy", "normalize"}
+    with pytest.raises(InputError, match="no hyperparameters for 'CRunnerPus-v0'"):
+        load_hyperparams("ppo", "CRunnerPus-v0")
+    with pytest.raises(InputError, match="algo must be one of"):
+        load_hyperparams("a2c", ENV)
+    with pytest.raises(InputError, match="no hyperparameter file"):
+        load_hyperparams("ppo", ENV, tmp_path / "nope.yml")
+    bad = tmp_path / "bad.yml"
+    bad.write_text(yaml.safe_dump({ENV: {"n_envs": 0, "n_timesteps": 10}}))
+    with pytest.raises(InputError, match="n_envs must be a positive integer"):
+        load_hyperparams("ppo", ENV, bad)
+    bad.write_text(yaml.safe_dump({ENV: {"n_envs": 1, "n_timesteps": 10, "normalize": "yes"}}))
+    with pytest.raises(InputError, match="normalize must be"):
+        load_hyperparams("ppo", ENV, bad)
 
 
 @pytest.mark.slow
-def test_short_training_saves_loads_and_predicts_the_same(tmp_path):
-    model, fig = train(ENV, 384, seed=0, n_envs=2, out=tmp_path, env_kwargs=SHORT, ppo_kwargs=TINY,
-                       checkpoint_steps=128)
-    assert fig["steps"] == 384 and fig["final_episodes_averaged"] > 0 and np.isfinite(fig["final_mean_episode_reward"])
-    log_std = model.policy.log_std.detach().numpy()
-    assert np.abs(log_std - PPO_KWARGS["policy_kwargs"]["log_std_init"]).max() > 1e-6   # gradient steps were taken
-    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [
+def test_short_ppo_run_saves_evaluates_and_loads(tmp_path):
+    policy, fig = train("ppo", ENV, 0, tmp_path, total_steps=384, n_envs=1, hyperparams=TINY, **QUICK)
+    assert fig["steps"] == 384 and fig["algo"] == "ppo" and fig["final_episodes_averaged"] > 0
+    log_std = policy.model.policy.log_std.detach().numpy()
+    assert np.abs(log_std - (-3.0)).max() > 1e-6                     # gradient steps were taken
+    assert sorted(p.name for p in (tmp_path / "checkpoints").glob("*.zip")) == [
         f"residual_{n}_steps.zip" for n in (128, 256, 384)]
+    assert (tmp_path / "checkpoints" / "residual_vecnormalize_384_steps.pkl").is_file()
+    rows = json.loads((tmp_path / "evaluations.json").read_text())
+    assert [r["steps"] for r in rows] == [128, 256, 384] and fig["final_eval"] == rows[-1]
+    assert all(0.0 <= r["success_rate"] <= 1.0 and np.isfinite(r["mean_return"]) for r in rows)
+    assert (tmp_path / "best" / "policy.zip").is_file() and (tmp_path / "vecnormalize.pkl").is_file()
     loaded = load_policy(tmp_path / "policy.zip")
-    np.testing.assert_array_equal(_parameters(loaded), _parameters(model))
+    assert loaded.normalization is not None and not loaded.normalization.training
+    np.testing.assert_array_equal(_parameters(loaded), _parameters(policy))
     obs = _observations()
-    trained = np.array([act(model, o) for o in obs])
+    trained = np.array([act(policy, o) for o in obs])
     np.testing.assert_array_equal(np.array([act(loaded, o) for o in obs]), trained)
+    # the statistics are applied: the raw model on raw observations acts differently
+    raw = np.array([loaded.model.predict(o, deterministic=True)[0] for o in obs])
+    assert not np.array_equal(raw, trained)
     assert trained.shape == (len(obs), 1) and np.all(np.abs(trained) <= 1.0)
+    shipped = PolicyFromBytes(policy_files(tmp_path / "policy.zip")).get()     # how sweep workers get it
+    np.testing.assert_array_equal(np.array([act(shipped, o) for o in obs]), trained)
+    meta = json.loads((tmp_path / "train.json").read_text())
+    assert meta["command"].startswith("crunner train --algo ppo") and meta["hyperparams"]["kwargs"]["n_steps"] == 64
 
 
 @pytest.mark.slow
-def test_same_seed_same_policy(tmp_path):
-    a, _ = train(ENV, 128, seed=3, n_envs=2, out=tmp_path / "a", env_kwargs=SHORT, ppo_kwargs=TINY)
-    b, _ = train(ENV, 128, seed=3, n_envs=2, out=tmp_path / "b", env_kwargs=SHORT, ppo_kwargs=TINY)
+def test_same_seed_same_policy_and_resume_goes_on(tmp_path):
+    a, _ = train("ppo", ENV, 3, tmp_path / "a", total_steps=128, n_envs=1, hyperparams=TINY, **QUICK)
+    b, _ = train("ppo", ENV, 3, tmp_path / "b", total_steps=128, n_envs=1, hyperparams=TINY, **QUICK)
     np.testing.assert_array_equal(_parameters(a), _parameters(b))
+    # an interrupted run (only 128 of 256 steps) continues from its checkpoint
+    c, fig = train("ppo", ENV, 3, tmp_path / "a", total_steps=256, n_envs=1, hyperparams=TINY, resume=True, **QUICK)
+    assert fig["resumed_from_steps"] == 128 and fig["steps"] == 256
+    assert [r["steps"] for r in json.loads((tmp_path / "a" / "evaluations.json").read_text())] == [128, 256]
+    assert not np.array_equal(_parameters(c), _parameters(a))
+
+
+@pytest.mark.slow
+def test_short_sac_run_in_two_processes(tmp_path):
+    policy, fig = train("sac", ENV, 0, tmp_path, total_steps=128, n_envs=2,
+                        hyperparams={"learning_starts": 32, "buffer_size": 1000, "batch_size": 32}, **QUICK)
+    assert fig["steps"] == 128 and fig["n_envs"] == 2
+    loaded = load_policy(tmp_path / "policy.zip")
+    assert type(loaded.model).__name__ == "SAC"
+    obs = _observations(3)
+    np.testing.assert_array_equal(np.array([act(loaded, o) for o in obs]), np.array([act(policy, o) for o in obs]))
 
 
 @pytest.mark.slow
 def test_shipped_policy_loads_and_acts():
-    model = load_policy()
+    policy = load_policy()
     meta = json.loads((SHIPPED_POLICY.parent / "train.json").read_text())
     assert meta["env"] == ENV and meta["command"].startswith("crunner train") and meta["wall_s"] > 0
     env = gym.make(ENV)
-    assert model.observation_space.shape == env.observation_space.shape
+    assert policy.observation_space.shape == env.observation_space.shape
     obs, _ = env.reset(seed=0)
     for _ in range(5):
-        action = act(model, obs)
+        action = act(policy, obs)
         assert action.shape == (1,) and np.all(np.isfinite(action)) and env.action_space.contains(action)
         obs, *_ = env.step(action)
     env.close()
+
+
+def test_learning_curves_over_seeds(tmp_path):
+    for seed, offset in ((0, 0.0), (1, 5.0)):
+        rows = [{"steps": s, "mean_return": s / 100 + offset, "success_rate": min(1.0, s / 400)}
+                for s in (100, 200, 300 + 100 * seed)]
+        (tmp_path / f"seed_{seed}").mkdir()
+        (tmp_path / f"seed_{seed}" / "evaluations.json").write_text(json.dumps(rows))
+    png = learning_curves({f"seed {s}": tmp_path / f"seed_{s}" for s in (0, 1)}, tmp_path / "curves.png")
+    assert (tmp_path / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.endswith("curves.png")
+    with pytest.raises(FileNotFoundError, match="evaluations.json"):
+        learning_curves({"x": tmp_path / "nope"}, tmp_path / "c.png")
+
+
+@pytest.mark.slow
+def test_train_command_writes_the_run_and_its_curves(capsys, tmp_path):
+    hp = tmp_path / "ppo.yml"
+    hp.write_text(yaml.safe_dump({ENV: {**load_hyperparams("ppo", ENV)["kwargs"], **TINY, "n_envs": 1,
+                                        "n_timesteps": 64, "policy": "MlpPolicy", "normalize": True}}))
+    assert main(["train", "--hyperparams", str(hp), "--eval-freq", "64", "--eval-episodes", "1",
+                 "--out", str(tmp_path / "run"), "--no-tensorboard", "--no-progress", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["steps"] == 64 and res["n_envs"] == 1 and res["final_eval"]["steps"] == 64
+    assert (tmp_path / "run" / "curves.png").is_file() and res["curves"].endswith("curves.png")
 
 
 @pytest.mark.slow
@@ -87,13 +166,13 @@ def test_evaluate_command_compares_with_the_zero_action(capsys, tmp_path):
 def test_bad_input_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match=str(tmp_path / "nope.zip")):
         load_policy(tmp_path / "nope.zip")
+    (tmp_path / "junk.zip").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a stable-baselines3 policy"):
+        load_policy(tmp_path / "junk.zip")
     with pytest.raises(ValueError, match="total_steps"):
-        train(ENV, 0, seed=0, n_envs=1, out=tmp_path)
+        train("ppo", ENV, 0, tmp_path, total_steps=0, n_envs=1)
     with pytest.raises(SystemExit, match="nope.zip"):
         main(["evaluate", "--policy", str(tmp_path / "nope.zip")])
-
-
-@pytest.mark.skipif(importlib.util.find_spec("tensorboard") is not None, reason="tensorboard is installed")
-def test_tensorboard_without_the_package_says_so(tmp_path):
-    with pytest.raises(SystemExit, match="tensorboard package"):
-        main(["train", "--steps", "1", "--out", str(tmp_path), "--tensorboard", str(tmp_path / "tb")])
+    assert main(["train", "--steps", "0", "--out", str(tmp_path)]) == 2
+    assert main(["train", "--env", "CRunnerPus-v0", "--out", str(tmp_path)]) == 2
+    assert EVAL_SEED0 >= 10**6          # held-out seeds far from the training and push-eval seeds

@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> dict:
     from pathlib import Path
 
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
-    from learning.residual import SHIPPED_POLICY, PolicyFromBytes, load_policy, summarize
+    from learning.residual import SHIPPED_POLICY, PolicyFromBytes, load_policy, policy_files, summarize
 
     path = str(SHIPPED_POLICY if args.policy is None else args.policy)
     if args.episodes <= 0:
@@ -53,14 +53,14 @@ def run(args: argparse.Namespace) -> dict:
         load_policy(path)                # a missing or foreign file is named before any episode runs
     except (FileNotFoundError, ValueError) as e:
         raise SystemExit(str(e))
-    zip_bytes = Path(path).read_bytes()
+    files = policy_files(path)
     jobs = {who: [Job(job_id(controller=who, seed=args.seed + k), _episode,
                       {"controller": who, "seed": args.seed + k, "env": args.env})
                   for k in range(args.episodes)] for who in ("policy", "zero")}
     out = Path(args.out)
     context = {"command": "evaluate", "env": args.env, "policy": path,
-               "policy_sha256": hashlib.sha256(zip_bytes).hexdigest()[:16]}
-    with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, zip_bytes),
+               "policy_sha256": hashlib.sha256(files["policy.zip"]).hexdigest()[:16]}
+    with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, files),
                 results=out / "episodes.json", context=context, desc="episodes", unit="episode") as runner:
         outcome = runner.run(jobs["policy"] + jobs["zero"])
     figures = {}

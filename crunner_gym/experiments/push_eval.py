@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> dict:
     unknown = set(controllers) - {"none", "heuristic", "mpc", "mpc+rl"}
     if unknown:
         raise SystemExit(f"unknown controllers {sorted(unknown)}")
-    from learning.residual import SHIPPED_POLICY, PolicyFromBytes
+    from learning.residual import SHIPPED_POLICY, PolicyFromBytes, policy_files
 
     policy = str(args.policy or SHIPPED_POLICY)
     skipped = {}
@@ -125,11 +125,11 @@ def run(args: argparse.Namespace) -> dict:
     import functools
     import hashlib
 
-    zip_bytes = Path(policy).read_bytes() if "mpc+rl" in controllers else None
+    files = policy_files(policy) if "mpc+rl" in controllers else None
     context = {"command": "push-eval", "duration_s": args.duration, "speed_mps": args.speed, "policy": policy,
                "library": args.library, "realism": args.realism,
-               "policy_sha256": None if zip_bytes is None else hashlib.sha256(zip_bytes).hexdigest()[:16]}
-    with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, zip_bytes),
+               "policy_sha256": None if files is None else hashlib.sha256(files["policy.zip"]).hexdigest()[:16]}
+    with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, files),
                 results=out / "trials.json", context=context, desc="push trials", unit="trial") as runner:
         outcome = runner.run(jobs)
     table = {}

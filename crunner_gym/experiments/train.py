@@ -1,108 +1,124 @@
-"""``crunner train``: train the PPO residual on step placement (:mod:`learning.residual`) and save
-it as an SB3 zip, with ``train.json`` (command, seed, steps, wall time) beside it, into ``--out``
-(default ``out/train``; the shipped policy in ``learning/data/residual`` is replaced only when
-``--out`` names that folder).
+"""``crunner train``: train the residual on step placement with PPO or SAC (:mod:`learning.residual`).
 
-``--seeds N [N ...]``: one training run per seed, each a job of a sweep (:mod:`crunner_gym.sweep`)
-into its own subfolder ``--out``/seed_N: ``--workers`` local processes (default one per CPU), or
-``--ray ADDRESS`` on a Ray cluster; ``--out``/seeds.json records each finished run, ``--resume``
-skips those (an interrupted run starts over: a PPO run is not resumed mid-way); a run that fails
-twice is listed in ``failed`` and the command exits 1."""
+Hyperparameters from ``configs/rl/<algo>.yml`` (RL Baselines3 Zoo's layout; ``--hyperparams``
+another file); ``--steps`` and ``--n-envs`` default to its ``n_timesteps`` and ``n_envs``. Each
+run's folder has the policy with its VecNormalize statistics, ``train.json``, the held-out
+evaluations (``evaluations.json``, every ``--eval-freq`` env steps on ``--eval-episodes``
+seeds training never sees), ``best/``, ``checkpoints/`` and TensorBoard logs in ``tb/``
+(``tensorboard --logdir OUT``). ``curves.png`` in ``--out``: held-out return and push-recovery
+success versus env steps. Default ``--out`` is ``out/train``: the shipped policy in
+``learning/data/residual`` is replaced only when ``--out`` names that folder.
+
+``--resume``: continue an interrupted run from its last checkpoint. ``--seeds N [N ...]``: one
+run per seed, each a job of a sweep (:mod:`crunner_gym.sweep`) into ``--out``/seed_N
+(``--workers`` local processes, default one per CPU, or ``--ray ADDRESS``); ``--out``/seeds.json
+records each finished run, ``--resume`` skips those and continues the others from their
+checkpoints; ``curves.png`` shows the mean and spread over the seeds and ``best_seed`` is the run
+whose final policy did best on the held-out evaluation (success rate, then return)."""
 
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import shlex
+from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--env", default="CRunnerPush-v0", help="env id (default %(default)s)")
-    p.add_argument("--steps", type=int, default=25000, help="env steps, all envs together (default %(default)s)")
+    p.add_argument("--algo", choices=("ppo", "sac"), default="ppo", help="SB3 algorithm")
+    p.add_argument("--env", default="CRunnerPush-v0", help="env id")
+    p.add_argument("--hyperparams", default=None, metavar="FILE",
+                   help="hyperparameter YAML (default configs/rl/<algo>.yml)")
+    p.add_argument("--steps", type=int, default=None, help="env steps, all envs together (default: the file's "
+                                                           "n_timesteps)")
     p.add_argument("--seed", type=int, default=None, help="seed of the policy and the episodes (default 0)")
     p.add_argument("--seeds", type=int, nargs="+", default=None, metavar="N",
                    help="train one policy per seed, in parallel, into --out/seed_N (instead of --seed)")
-    p.add_argument("--n-envs", type=int, default=2, help="envs in the DummyVecEnv (default %(default)s)")
+    p.add_argument("--n-envs", type=int, default=None, help="envs, each in its own process (default: the file's "
+                                                            "n_envs)")
     p.add_argument("--out", default="out/train", help="output folder")
-    p.add_argument("--checkpoint-steps", type=int, default=2000, help="env steps between checkpoints")
-    p.add_argument("--tensorboard", default=None, metavar="DIR", help="TensorBoard log folder (needs tensorboard)")
+    p.add_argument("--checkpoint-steps", type=int, default=10000, help="env steps between checkpoints")
+    p.add_argument("--eval-freq", type=int, default=10000, help="env steps between held-out evaluations")
+    p.add_argument("--eval-episodes", type=int, default=10, help="held-out episodes per evaluation")
+    p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     from crunner_gym.sweep import add_arguments as add_sweep_arguments
 
-    add_sweep_arguments(p.add_argument_group("with --seeds: where the runs go"))
-
-
-def _command(args, seed: int, out) -> str:
-    return (f"crunner train --env {args.env} --steps {args.steps} --seed {seed} "
-            f"--n-envs {args.n_envs} --checkpoint-steps {args.checkpoint_steps}"
-            + f" --out {shlex.quote(str(out))}")
+    add_sweep_arguments(p.add_argument_group("with --seeds: where the runs go (--resume also for one run)"))
 
 
 def _train_one(job: dict) -> dict:
-    """One training run (in this process, or a sweep job): the figures, also in out/train.json."""
+    """One training run (in this process, or a sweep job): its figures (also in train.json)."""
     import torch
 
-    from pathlib import Path
-
-    from crunner_gym.io import write_text_atomic
     from learning.residual import train
 
-    torch.set_num_threads(1)    # a tiny MLP: threads only contend with the simulation
-    _, figures = train(job["env"], job["steps"], job["seed"], job["n_envs"], job["out"],
-                       checkpoint_steps=job["checkpoint_steps"], tensorboard_dir=job["tensorboard"],
-                       progress_bar=job["progress"])
-    figures["command"] = job["command"]
+    torch.set_num_threads(1)    # a small MLP: threads only contend with the simulation
+    _, figures = train(job["algo"], job["env"], job["seed"], job["out"], total_steps=job["steps"],
+                       n_envs=job["n_envs"], hyperparams_file=job["hyperparams"],
+                       checkpoint_steps=job["checkpoint_steps"], eval_freq=job["eval_freq"],
+                       eval_episodes=job["eval_episodes"], tensorboard=job["tensorboard"], resume=job["resume"],
+                       progress_bar=job["progress"], command=job["command"])
     figures["node"] = platform.node()   # on a cluster without a shared --out: where the policy is
-    write_text_atomic(json.dumps(figures, indent=1), Path(job["out"]) / "train.json")
     return figures
 
 
-def _job(args, seed: int, out, progress: bool) -> dict:
-    from pathlib import Path
-
-    tb = args.tensorboard
-    if tb is not None and args.seeds is not None:
-        tb = str(Path(tb) / f"seed_{seed}")
-    return {"env": args.env, "steps": args.steps, "seed": seed, "n_envs": args.n_envs, "out": str(out),
-            "checkpoint_steps": args.checkpoint_steps, "tensorboard": tb, "progress": progress,
-            "command": _command(args, seed, out)}
+def _job(args, seed: int, out: Path, progress: bool) -> dict:
+    command = (f"crunner train --algo {args.algo} --env {args.env} --seed {seed} --out {shlex.quote(str(out))}"
+               + "".join(f" --{name.replace('_', '-')} {v}" for name, v in
+                         (("steps", args.steps), ("n_envs", args.n_envs), ("hyperparams", args.hyperparams))
+                         if v is not None))
+    return {"algo": args.algo, "env": args.env, "seed": seed, "out": str(out), "steps": args.steps,
+            "n_envs": args.n_envs, "hyperparams": args.hyperparams, "checkpoint_steps": args.checkpoint_steps,
+            "eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes,
+            "tensorboard": not args.no_tensorboard, "resume": bool(args.resume), "progress": progress,
+            "command": command}
 
 
 def run(args: argparse.Namespace) -> dict:
-    from pathlib import Path
+    import importlib.util
 
     from crunner_gym.errors import InputError
+    from learning.residual import learning_curves, load_hyperparams
 
+    for name in ("steps", "n_envs"):
+        if getattr(args, name) is not None and getattr(args, name) <= 0:
+            raise InputError(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
+    for name in ("checkpoint_steps", "eval_freq", "eval_episodes"):
+        if getattr(args, name) <= 0:
+            raise InputError(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
+    load_hyperparams(args.algo, args.env, args.hyperparams)     # a bad file or env id: named before any work
+    if not args.no_tensorboard and importlib.util.find_spec("tensorboard") is None:
+        raise InputError("TensorBoard logging needs the tensorboard package (pip install tensorboard, "
+                         "part of the [learning] extra); install it or pass --no-tensorboard")
+    out = Path(args.out).resolve()      # a sweep's workers do not share this working folder
     if args.seeds is None:
-        if args.ray is not None or args.resume or args.workers is not None:
-            raise InputError("--workers, --ray and --resume place the runs of --seeds; one --seed runs here")
+        if args.ray is not None or args.workers is not None:
+            raise InputError("--workers and --ray place the runs of --seeds; one --seed runs here")
         seed = 0 if args.seed is None else args.seed
-        try:
-            return _train_one(_job(args, seed, args.out, progress=not args.no_progress))
-        except (ValueError, RuntimeError) as e:
-            raise SystemExit(str(e))
+        figures = _train_one(_job(args, seed, out, progress=not args.no_progress))
+        figures["curves"] = learning_curves({f"seed {seed}": out}, out / "curves.png",
+                                            f"{args.algo.upper()} on {args.env}")
+        return figures
     if args.seed is not None:
         raise InputError("--seed and --seeds: give one of them")
     if len(set(args.seeds)) != len(args.seeds):
         raise InputError(f"--seeds {args.seeds}: a seed twice")
-    if args.steps <= 0 or args.n_envs <= 0 or args.checkpoint_steps <= 0:
-        raise InputError(f"--steps, --n-envs and --checkpoint-steps must be > 0, got "
-                         f"{args.steps}, {args.n_envs}, {args.checkpoint_steps}")
-    import importlib.util
-
-    if args.tensorboard is not None and importlib.util.find_spec("tensorboard") is None:
-        raise InputError("--tensorboard needs the tensorboard package (pip install tensorboard); "
-                         "it is not installed: train without it or install it")
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
 
-    out = Path(args.out).resolve()      # the workers' working folder is not this one
     jobs = [Job(job_id(seed=s), _train_one, _job(args, s, out / f"seed_{s}", progress=False)) for s in args.seeds]
-    context = {"command": "train", "env": args.env, "steps": args.steps, "n_envs": args.n_envs,
-               "checkpoint_steps": args.checkpoint_steps}
+    context = {"command": "train", "algo": args.algo, "env": args.env, "steps": args.steps, "n_envs": args.n_envs,
+               "hyperparams": args.hyperparams, "eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes}
     with Runner(options_from_args(args, progress=not args.no_progress), results=out / "seeds.json",
                 context=context, desc="training runs", unit="run") as runner:
         outcome = runner.run(jobs)
-    return {"env": args.env, "seeds": args.seeds, "steps": args.steps, "out": str(out),
-            "runs": [outcome.results[j.id] for j in jobs if j.id in outcome.results],
-            "results": str(out / "seeds.json"), **report(outcome)}
+    runs = {j.params["seed"]: outcome.results[j.id] for j in jobs if j.id in outcome.results}
+    result = {"algo": args.algo, "env": args.env, "seeds": args.seeds, "out": str(out),
+              "runs": list(runs.values()), "results": str(out / "seeds.json"), **report(outcome)}
+    if runs:
+        rank = lambda s: (runs[s]["final_eval"]["success_rate"], runs[s]["final_eval"]["mean_return"])  # noqa: E731
+        best = max(runs, key=rank)
+        result.update(best_seed=best, best_policy=runs[best]["policy"],
+                      curves=learning_curves({f"seed {s}": out / f"seed_{s}" for s in runs}, out / "curves.png",
+                                             f"{args.algo.upper()} on {args.env}, {len(runs)} seeds"))
+    return result

@@ -1,0 +1,18 @@
+# SAC hyperparameters of the step-placement residual (learning/residual.py, `crunner train --algo sac`).
+# Layout of RL Baselines3 Zoo's hyperparams/sac.yml (see ppo.yml beside it).
+CRunnerPush-v0: &residual
+  n_envs: 2
+  n_timesteps: 300000           # [estimate] ~60 min wall on this 2-core machine
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: false}
+  learning_rate: 3.0e-4
+  buffer_size: 300000
+  learning_starts: 2000         # env steps of uniform random actions before the first update
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.98
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+  policy_kwargs: {net_arch: [64, 64]}
+CRunner-v0: *residual
