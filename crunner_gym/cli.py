@@ -29,6 +29,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "hold": ("crunner_gym.experiments.hold", "stand under motor position hold and report what was measured"),
     "bench": ("crunner_gym.experiments.bench", "benchmark raw mj_step of the full model"),
     "optimize": ("crunner_gym.experiments.optimize", "regenerate the walking-primitive library (OCP over step length)"),
+    "optimize-timing": ("crunner_gym.experiments.optimize_timing",
+                        "regenerate the 2-D primitive library: step length x step duration, and its frontier"),
     "primitives": ("crunner_gym.experiments.primitives", "list the shipped walking primitives or sample one step"),
     "rigid-compare": ("crunner_gym.experiments.rigid_compare", "replay SEA- and rigid-optimal primitives on the SEA robot"),
     "stiffness": ("crunner_gym.experiments.stiffness_report", "intrinsic stiffness, K_x,opt and biarticulation figures (eq. 25-37)"),

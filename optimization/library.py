@@ -15,16 +15,23 @@ folder, then ``os.replace``) and only when at least one step solved.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
+import gc
+import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from crunner_gym.config import from_mapping, load_yaml
-from crunner_gym.primitives.library import DEFAULT_LIBRARY, FORMAT, FORMAT_VERSION, find_breaks, write_library
-from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig
+from crunner_gym.errors import InputError
+from crunner_gym.io import write_text_atomic
+from crunner_gym.primitives.library import (DEFAULT_LIBRARY, FORMAT, FORMAT_VERSION, find_breaks, read_library,
+                                            write_library)
+from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_ssp
 from crunner_gym.robot.params import DEFAULT_ROBOT_YAML, RobotParams
 from crunner_gym.sweep import Job, Runner, SweepOptions, job_id
 from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
@@ -41,6 +48,15 @@ def _metadata(ocp, robot_map: dict, ocp_map: dict) -> dict:
             "duration_s": ocp.cfg.duration_s, "ssp_s": ocp.cfg.timing.ssp_s}
 
 
+# IPOPT stopped from outside (an interrupt, the wall-time cap): no verdict on the step, so the
+# job fails (retried once, then reported) instead of recording the step as infeasible
+SOLVER_STOPPED = ("NonIpopt_Exception_Thrown", "Maximum_WallTime_Exceeded", "User_Requested_Stop")
+
+
+class SolverStoppedError(RuntimeError):
+    """IPOPT was stopped before it reached a verdict (:data:`SOLVER_STOPPED`)."""
+
+
 def _solve_step(ocp, params: dict) -> dict:
     """Worker (a sweep job, the OCP its worker state): one step of a continuation chain,
     warm-started from ``x0`` (the OCP's simple guess when None)."""
@@ -48,6 +64,8 @@ def _solve_step(ocp, params: dict) -> dict:
     try:
         return {"status": "ok", "solution": dataclasses.asdict(ocp.solve(params["k"], x0))}
     except InfeasibleStepError as exc:
+        if exc.solver_status in SOLVER_STOPPED:
+            raise SolverStoppedError(str(exc)) from exc
         return {"status": "infeasible", "message": str(exc)}
 
 
@@ -102,7 +120,8 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
              robot_yaml: str | Path = DEFAULT_ROBOT_YAML, ocp_yaml: str | Path | None = None,
              ocp_overrides: dict | None = None, bidirectional: bool = False, refine_breaks: int = 0,
              ray: str | None = None, resume: bool = False) -> dict:
-    """Solve the OCP for every step length [m] and write the library of the feasible ones.
+    """Solve the OCP for every step length [m] (k < 0: backward steps) and write the library of
+    the feasible ones.
 
     ``bidirectional``: an ascending and a descending sweep over the whole grid in two
     processes (``workers`` is then ignored), the cheaper solution per step length kept.
@@ -130,8 +149,9 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
     ocp_map = {**load_yaml(ocp_yaml or DEFAULT_OCP_YAML), **(ocp_overrides or {})}
     ocp = make_ocp(robot_map, ocp_map)          # validates both before any work
     ks = sorted(float(k) for k in step_lengths)
-    if not ks or ks[0] < 0.0:
-        raise ValueError(f"step lengths must be a non-empty list of values >= 0 m, got {step_lengths}")
+    if not ks or not np.all(np.isfinite(ks)):
+        raise InputError(f"step lengths must be a non-empty list of finite values [m] (k < 0: backward "
+                         f"steps), got {step_lengths}")
     if bidirectional:
         chains = [("up", ks, None), ("down", ks[::-1], None)]
     else:
@@ -164,6 +184,16 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
         if not failed:
             sweep_file.unlink(missing_ok=True)
         return {"written": None, "solved": [], "infeasible": infeasible, "sweep": {}, "failed": failed}
+    meta, written = _write_entries(path, ocp, robot_map, ocp_map, results, infeasible)
+    if not failed:
+        sweep_file.unlink(missing_ok=True)
+    return {"written": str(written), "solved": sorted(results), "infeasible": infeasible,
+            "sweep": meta["sweep"], "failed": failed}
+
+
+def _write_entries(path: Path, ocp, robot_map: dict, ocp_map: dict, results: dict, infeasible: dict):
+    """Write the library of ``results`` ({k: (sweep label, solution dict)}) with the
+    ``infeasible`` messages ({k: text}) in its metadata; (metadata, written path)."""
     meta = _metadata(ocp, robot_map, ocp_map)
     sols = [results[k][1] for k in sorted(results)]
     groups = meta["groups"]
@@ -176,8 +206,224 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
               "backoff": [s["backoff"] for s in sols]}
     meta["infeasible"] = {f"{k:.5f}": msg for k, msg in sorted(infeasible.items())}
     meta["sweep"] = {f"{k:.5f}": results[k][0] for k in sorted(results)}
-    written = write_library(path, meta, arrays)
-    if not failed:
+    return meta, write_library(path, meta, arrays)
+
+
+# ---- the 2-D library: step length x single-support duration (issue [recovery] item 1) -------
+TIMING_FORMAT = "crunner-timing-frontier"
+TIMING_VERSION = 1
+
+
+def timing_file(folder: str | Path, ssp_s: float) -> Path:
+    """The library of single-support duration ``ssp_s`` [s] in a timing folder: ``ssp_0.40.npz``."""
+    return Path(folder) / f"ssp_{ssp_s:.2f}.npz"
+
+
+def timing_mapping(ocp_map: dict, ssp_s: float) -> dict:
+    """The OCP YAML mapping ``ocp_map`` for single-support duration ``ssp_s`` [s]: the timing,
+    knot interval and solve grid of :func:`~crunner_gym.primitives.ocp_config.with_ssp` (the
+    whole step time-scaled, double support included: dsp = ssp / 3 with the default 0.6 / 0.2),
+    every other key as it is. What the library file of that duration stores."""
+    cfg = with_ssp(from_mapping(OcpConfig, ocp_map, "ocp"), ssp_s)
+    out = copy.deepcopy(ocp_map)
+    out["timing"] = {"ssp_s": cfg.timing.ssp_s, "dsp_s": cfg.timing.dsp_s}
+    out["spline"] = {**out["spline"], "knot_interval_s": cfg.spline.knot_interval_s}
+    out["grid"] = {**out["grid"], "solve_dt_s": cfg.grid.solve_dt_s}
+    return out
+
+
+class SolverCache:
+    """A timing-sweep worker's state: the OCP of one single-support duration at a time, rebuilt
+    (about 60 s, 4 GB; the old one freed first) when a job of another duration comes."""
+
+    def __init__(self, robot_map: dict, ocp_map: dict):
+        self.robot_map, self.ocp_map = robot_map, ocp_map
+        self.ssp_s, self._ocp = None, None
+
+    def ocp(self, ssp_s: float) -> WalkingOCP:
+        if self.ssp_s != ssp_s:
+            self._ocp = None
+            gc.collect()
+            self._ocp = make_ocp(self.robot_map, timing_mapping(self.ocp_map, ssp_s))
+            self.ssp_s = ssp_s
+        return self._ocp
+
+
+def _solve_timed(cache: SolverCache, params: dict) -> dict:
+    """Worker of the timing sweep: :func:`_solve_step` on the OCP of ``params["ssp_s"]``."""
+    return _solve_step(cache.ocp(params["ssp_s"]), params)
+
+
+@dataclass(frozen=True)
+class Walk:
+    """How a timing sweep walks the step lengths of one duration: from k = 0 outward in both
+    directions by ``spacing_m``, each step warm-started from the last feasible one, up to
+    ``max_step_m`` and down to ``min_step_m``; at the first infeasible k of a direction it stops
+    after ``refine`` bisections between that k and the last feasible one (the frontier to
+    spacing / 2^refine)."""
+
+    spacing_m: float = 0.05
+    max_step_m: float = 0.7
+    min_step_m: float = -0.4
+    refine: int = 1
+
+    def __post_init__(self):
+        if not (self.spacing_m > 0 and self.min_step_m <= 0.0 <= self.max_step_m and self.refine >= 0):
+            raise InputError(f"step-length walk needs spacing > 0, min_step <= 0 <= max_step and refine >= 0, got "
+                             f"spacing {self.spacing_m}, min_step {self.min_step_m}, max_step {self.max_step_m}, "
+                             f"refine {self.refine}")
+
+    def limit(self, direction: int) -> float:
+        return self.max_step_m if direction > 0 else self.min_step_m
+
+    def jobs_per_duration(self) -> int:
+        """An upper bound on the solves per duration (the progress bar's total)."""
+        n = int(round(self.max_step_m / self.spacing_m)) + int(round(-self.min_step_m / self.spacing_m))
+        return 1 + n + 2 * self.refine
+
+
+def _walk_job(ssp_s: float, walk: Walk, direction: int, k: float, x0, good: tuple | None, bad: float | None,
+              level: int, where: dict, next_roots: tuple = ()) -> Job:
+    """The solve of step length ``k`` at ``ssp_s`` in ``direction`` (0: the duration's root,
+    k = 0), warm start ``x0``; ``good`` (k, x) the last feasible step of the direction, ``bad`` its
+    first infeasible k once found (then this is bisection ``level``). Its follow-ups: see
+    :class:`Walk`; a root's also the root of the next duration of ``next_roots`` (continuation
+    in the duration: warm-started from this root's x, or from this one's start if infeasible)."""
+    k = round(float(k), 9)
+    label = {0: "zero", 1: "up", -1: "down"}[direction]
+    job = Job(job_id(ssp=ssp_s, chain=label, k=k), _solve_timed, {"ssp_s": ssp_s, "k": k, "x0": x0})
+    where[job.id] = (ssp_s, label, k)
+
+    def then(result):
+        ok = result["status"] == "ok"
+        x = result["solution"]["x"] if ok else None
+        if direction == 0:
+            walks = [_walk_job(ssp_s, walk, d, d * walk.spacing_m, x, (k, x), None, 0, where)
+                     for d in (1, -1) if ok and d * walk.limit(d) >= walk.spacing_m - 1e-9]
+            roots = [_walk_job(next_roots[0], walk, 0, 0.0, x if ok else x0, None, None, 0, where,
+                               next_roots[1:])] if next_roots else []
+            return walks + roots
+        g, b = ((k, x), bad) if ok else (good, k if bad is None else min(bad, k, key=abs))
+        if b is None:                                   # still walking outward
+            nxt = k + direction * walk.spacing_m
+            if abs(nxt) > abs(walk.limit(direction)) + 1e-9:
+                return []
+            return [_walk_job(ssp_s, walk, direction, nxt, x, g, None, 0, where)]
+        if level >= walk.refine:
+            return []
+        return [_walk_job(ssp_s, walk, direction, 0.5 * (g[0] + b), g[1], g, b, level + 1, where)]
+
+    job.then = then
+    return job
+
+
+def root_jobs(durations_s: list, walk: Walk, base_ssp_s: float, where: dict) -> list[Job]:
+    """The k = 0 roots: the duration nearest ``base_ssp_s`` (the OCP YAML's) from the OCP's simple
+    guess, then outward in duration (shorter ones in decreasing, longer in increasing order), each
+    warm-started from its neighbour's k = 0 optimum (x is a function of the phase, the same
+    parameters at every duration): the simple guess of a much faster step does not converge."""
+    d = sorted(durations_s)
+    i = int(np.argmin([abs(v - base_ssp_s) for v in d]))
+    shorter, longer = tuple(reversed(d[:i])), tuple(d[i + 1:])
+    first = _walk_job(d[i], walk, 0, 0.0, None, None, None, 0, where)
+    first_then = first.then
+
+    def then(result):
+        x = result["solution"]["x"] if result["status"] == "ok" else None
+        out = first_then(result)
+        return out + [_walk_job(c[0], walk, 0, 0.0, x, None, None, 0, where, c[1:]) for c in (shorter, longer) if c]
+
+    first.then = then
+    return [first]
+
+
+def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), workers: int = 2,
+                    progress: bool = True, robot_yaml: str | Path = DEFAULT_ROBOT_YAML,
+                    ocp_yaml: str | Path | None = None, ocp_overrides: dict | None = None,
+                    ray: str | None = None, resume: bool = False) -> dict:
+    """The 2-D library over step length x single-support duration (issue [recovery] item 1):
+    per duration in ``durations_s`` [s] an ordinary library file :func:`timing_file` of the OCP
+    :func:`timing_mapping` (the whole step time-scaled by ssp / 0.6, so every primitive has
+    the same parameters and knots per phase), its step lengths walked by :class:`Walk` (k < 0:
+    backward steps), then ``frontier.json`` beside them (:func:`frontier`).
+
+    The solves run as one sweep (:mod:`crunner_gym.sweep`) on ``workers`` processes, each
+    holding the solver of one duration at a time (:class:`SolverCache`): a chain of a duration
+    stays on the worker that built its solver, and a worker rebuilds only when it goes on to
+    another duration. Progress and results go to ``timing.sweep.json`` in ``folder`` as they
+    arrive; ``resume`` takes the finished solves from there (same settings); it is removed
+    when every file is written with no job failed.
+
+    Returns {"written": [paths], "frontier": the frontier mapping, "failed": [jobs that raised
+    twice], "solve_time_s": {ssp: [per solve]}, "infeasible": {ssp: {k: message}}}."""
+    durations = sorted({round(float(d), 6) for d in durations_s})
+    if not durations or not all(np.isfinite(d) and d > 0 for d in durations):
+        raise InputError(f"durations must be a non-empty list of positive single-support times [s], "
+                         f"got {list(durations_s)}")
+    names = [timing_file(folder, d).name for d in durations]
+    if len(set(names)) != len(names):
+        raise InputError(f"durations {durations} do not differ at 0.01 s: their files would coincide")
+    robot_map = load_yaml(robot_yaml)
+    ocp_map = {**load_yaml(ocp_yaml or DEFAULT_OCP_YAML), **(ocp_overrides or {})}
+    for d in durations:                          # validates every duration's OCP before any work
+        from_mapping(OcpConfig, timing_mapping(ocp_map, d), "ocp")
+    folder = Path(folder)
+    where: dict = {}
+    jobs = root_jobs(durations, walk, float(ocp_map["timing"]["ssp_s"]), where)
+    context = {"robot": robot_map, "ocp": ocp_map, "durations_s": durations, "walk": dataclasses.asdict(walk)}
+    options = SweepOptions(workers=None if ray is not None else max(1, int(workers)), ray=ray, resume=resume,
+                           progress=progress)
+    sweep_file = folder / "timing.sweep.json"
+    with Runner(options, state=functools.partial(SolverCache, robot_map, ocp_map), results=sweep_file,
+                context=context, desc="timing primitives", unit="solve",
+                ray_options={"memory": SOLVER_MEMORY_BYTES}) as runner:
+        outcome = runner.run(jobs, total=len(durations) * walk.jobs_per_duration())
+    per = {d: ({}, {}) for d in durations}
+    for job_key, res in outcome.results.items():
+        d, label, k = where[job_key]
+        solved, infeasible = per[d]
+        if res["status"] == "ok":
+            solved[k] = (label, res["solution"])
+        else:
+            infeasible[k] = f"{label}: {res['message']}"
+    for f in outcome.failed:
+        d, label, k = where[f["id"]]
+        per[d][1][k] = f"{label}: not solved (job {f['id']}: {f['error']})"
+    written, times, messages = [], {}, {}
+    for d in durations:
+        solved, infeasible = per[d]
+        messages[f"{d:.2f}"] = {f"{k:.4f}": m for k, m in sorted(infeasible.items())}
+        if solved:
+            mapping = timing_mapping(ocp_map, d)
+            ocp = WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, mapping, "ocp"))
+            written.append(str(_write_entries(timing_file(folder, d), ocp, robot_map, mapping, solved, infeasible)[1]))
+            times[f"{d:.2f}"] = [solved[k][1]["solve_time_s"] for k in sorted(solved)]
+    front = write_frontier(folder) if written else None
+    if not outcome.failed:
         sweep_file.unlink(missing_ok=True)
-    return {"written": str(written), "solved": sorted(results), "infeasible": infeasible,
-            "sweep": meta["sweep"], "failed": failed}
+    return {"written": written, "frontier": front, "failed": outcome.failed, "solve_time_s": times,
+            "infeasible": messages}
+
+
+def frontier(folder: str | Path) -> dict:
+    """The feasibility frontier of a timing folder, from its ``ssp_*.npz`` files: per duration
+    (key ``"0.40"``) ssp_s, dsp_s, duration_s, the solved step lengths, the longest feasible
+    forward (``k_max_m``) and backward (``k_min_m``) step and the step lengths found infeasible
+    (``infeasible_m``: the first beyond the frontier in each direction, and the bisections)."""
+    out = {}
+    for path in sorted(Path(folder).glob("ssp_*.npz")):
+        meta, data = read_library(path)
+        ks = sorted(float(k) for k in data["step_length_m"])
+        ssp = float(meta["ocp"]["timing"]["ssp_s"])
+        out[f"{ssp:.2f}"] = {"file": path.name, "ssp_s": ssp, "dsp_s": float(meta["ocp"]["timing"]["dsp_s"]),
+                             "duration_s": float(meta["duration_s"]), "solved_m": ks,
+                             "k_max_m": max(ks), "k_min_m": min(ks),
+                             "infeasible_m": sorted(float(k) for k in meta.get("infeasible", {}))}
+    return {"format": TIMING_FORMAT, "version": TIMING_VERSION, "durations": out}
+
+
+def write_frontier(folder: str | Path) -> dict:
+    """:func:`frontier` of ``folder`` written to ``frontier.json`` there (atomically)."""
+    front = frontier(folder)
+    write_text_atomic(json.dumps(front, indent=1), Path(folder) / "frontier.json")
+    return front

@@ -11,7 +11,11 @@ subject to, on the solve grid:
   the link torque |tau| <= tau_max; the joint limits (knee >= knee_min_rad, off
   the stretched-leg singularity);
 * the swing foot (heel and toe) above the floor in single support, and at
-  least ``clearance_m`` above it during the forward swing;
+  least ``clearance_m`` above it during the swing (the ``clearance_window`` fractions of
+  the single support). The window is a fraction of the swing's time, not of its direction:
+  for a backward step (k < 0, the swing foot travelling from |k| ahead of the stance foot to
+  |k| behind it) it is the same lift, heel and toe both, over the same part of the swing;
+  at k = 0 it is a step in place that still lifts the foot;
 * optionally (``shaping``, :class:`crunner_gym.primitives.ocp_config.Shaping`; all off by
   default, the paper's OCP): a band on the trunk pitch, on the CoM height about its step
   mean, an upper bound on the total normal force (:data:`SHAPING_GROUPS`), and a positive
@@ -55,8 +59,10 @@ class InfeasibleStepError(RuntimeError):
     """No step satisfying every constraint was found; ``violations`` maps each violated
     constraint to its largest violation (in the constraint's unit)."""
 
-    def __init__(self, step_length_m: float, violations: dict[str, float], detail: str = ""):
+    def __init__(self, step_length_m: float, violations: dict[str, float], detail: str = "",
+                 solver_status: str = ""):
         self.step_length_m, self.violations = step_length_m, dict(violations)
+        self.solver_status = solver_status      # IPOPT's return status, where IPOPT ran
         listed = ", ".join(f"{k} by {v:.3g}" for k, v in sorted(violations.items(), key=lambda kv: -kv[1]))
         super().__init__(f"step length {step_length_m:.3f} m infeasible: {listed or 'no constraint listed'}"
                          + (f" ({detail})" if detail else ""))
@@ -357,11 +363,13 @@ class WalkingOCP:
     def solve(self, step_length_m: float, x0: np.ndarray | None = None) -> StepSolution:
         """Solve for step length ``step_length_m`` [m] (warm start ``x0``, else the simple guess).
 
+        k < 0 is a backward step (the swing foot moves from |k| ahead of the stance foot to
+        |k| behind it; the clearance window applies to it alike, see the module docstring).
         Raises :class:`InfeasibleStepError` when the step cannot be reached or any constraint
-        is violated on the fine grid by more than ``check_tol``; ValueError for a negative k."""
+        is violated on the fine grid by more than ``check_tol``; ValueError for a non-finite k."""
         k = float(step_length_m)
-        if not np.isfinite(k) or k < 0.0:
-            raise ValueError(f"step length must be a finite number >= 0 m, got {step_length_m!r}")
+        if not np.isfinite(k):
+            raise ValueError(f"step length must be a finite number [m], got {step_length_m!r}")
         reach = self._reach_violation(k)
         if reach > 0.0:
             raise InfeasibleStepError(k, {"leg_reach_m": reach}, "feet too far apart at the nominal hip height")
@@ -388,7 +396,7 @@ class WalkingOCP:
                 break
             backoff = 1.0 - mg.backoff_growth * (1.0 - backoff)   # violated between grid points: tighten, re-solve
         if violations or not stats["success"]:
-            raise InfeasibleStepError(k, violations, f"IPOPT: {stats['return_status']}")
+            raise InfeasibleStepError(k, violations, f"IPOPT: {stats['return_status']}", stats["return_status"])
         return StepSolution(k, x, controls, figs["cost"], iterations, elapsed, stats["return_status"],
                             max(0.0, -min(margins.values())), margins, figs["peaks"], backoff)
 

@@ -195,7 +195,7 @@ def test_infeasible_request_raises_typed_error_and_writes_nothing(tmp_path, ocp)
         ocp.solve(1.5)
     assert "leg_reach_m" in err.value.violations and "1.500 m infeasible" in str(err.value)
     with pytest.raises(ValueError, match="step length"):
-        ocp.solve(-0.1)
+        ocp.solve(float("nan"))
     out = tmp_path / "lib.npz"
     res = generate([1.5], out, workers=1, progress=False)
     assert res["written"] is None and 1.5 in res["infeasible"] and not out.exists()

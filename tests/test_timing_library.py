@@ -1,0 +1,182 @@
+"""The 2-D primitive library over step length x step duration (issue [recovery] item 1):
+the walk over step lengths (stand-in solver), backward steps, the shipped timing folder and
+its frontier, the command's errors."""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import optimization.library as library
+from crunner_gym.cli import main as cli_main
+from crunner_gym.config import PACKAGE_ROOT, from_mapping, load_yaml
+from crunner_gym.errors import InputError
+from crunner_gym.experiments.optimize import ocp_overrides
+from crunner_gym.experiments.optimize_timing import SHIPPED_GAIT
+from crunner_gym.primitives.library import PrimitiveLibrary, read_library
+from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_ssp
+from optimization.ocp import GROUPS, InfeasibleStepError, StepSolution, WalkingOCP
+
+TIMING = PACKAGE_ROOT / "optimization" / "data" / "timing"
+SHIPPED_DURATIONS_S = (0.4, 0.5, 0.6, 0.7, 0.8)
+
+
+class _StandIn:
+    """The OCP with its solve replaced: feasible for -0.15 <= k <= 0.05 + ssp (so 0.45 at ssp
+    0.4), x = x0 + k (a visible warm start), every solve logged as 'ssp k'."""
+
+    def __init__(self, real, log):
+        self.par, self.cfg, self.log = real.par, real.cfg, log
+
+    def solve(self, k, x0=None):
+        ssp = self.cfg.timing.ssp_s
+        with open(self.log, "a") as f:
+            f.write(f"{ssp} {k}\n")
+        if os.environ.get("STAND_IN_INTERRUPT_AT") == f"{ssp} {k}":
+            raise KeyboardInterrupt
+        if os.environ.get("STAND_IN_WALL_TIME_AT") == f"{ssp} {k}":
+            raise InfeasibleStepError(k, {}, "IPOPT: Maximum_WallTime_Exceeded", "Maximum_WallTime_Exceeded")
+        if not -0.15 - 1e-9 <= k <= 0.05 + ssp + 1e-9:
+            raise InfeasibleStepError(k, {"tau_m_Nm": 0.1}, "stand-in")
+        x = (np.zeros(self.par.n_free) if x0 is None else np.asarray(x0)) + k
+        return StepSolution(k, x, np.zeros(self.par.n_full), 1.0 + k * k, 3, 0.5, "Solve_Succeeded", 0.0,
+                            {g: 0.1 for g in GROUPS}, {"tau": 0.5, "tau_m": 0.5, "dtheta": 0.5}, 0.98)
+
+
+@pytest.fixture
+def stand_in(tmp_path, monkeypatch):
+    real = library.make_ocp
+    log = tmp_path / "solves.log"
+    monkeypatch.setattr(library, "make_ocp", lambda r, o: _StandIn(real(r, o), str(log)))
+    return log
+
+
+WALK = library.Walk(spacing_m=0.1, max_step_m=0.5, min_step_m=-0.3, refine=1)
+
+
+def test_walk_goes_outward_from_zero_bisects_the_frontier_and_resumes(tmp_path, stand_in, monkeypatch):
+    """Per duration: 0, then forward and backward each warm-started from its neighbour nearer to
+    0, one bisection at the first infeasible k, a file per duration with with_ssp's timing and
+    the frontier beside; interrupted, --resume solves only what is left, the same files."""
+    folder = tmp_path / "timing"
+    monkeypatch.setenv("STAND_IN_INTERRUPT_AT", "0.6 -0.1")
+    with pytest.raises(KeyboardInterrupt):
+        library.generate_timing([0.6, 0.4], folder, WALK, workers=1, progress=False)
+    monkeypatch.delenv("STAND_IN_INTERRUPT_AT")
+    first = stand_in.read_text().split("\n")[:-1]
+    out = library.generate_timing([0.6, 0.4], folder, WALK, workers=1, progress=False, resume=True)
+    solves = [tuple(map(float, line.split())) for line in stand_in.read_text().split("\n")[:-1]]
+    # the configuration's 0.6 s first, then the 0.4 s root from it; one duration after the other
+    # (its solver built once), forward chain, then backward
+    assert solves[:len(first)] == [tuple(map(float, line.split())) for line in first]
+    assert solves == [(0.6, 0.0), (0.6, 0.1), (0.6, 0.2), (0.6, 0.3), (0.6, 0.4), (0.6, 0.5),
+                      (0.6, -0.1), (0.6, -0.1), (0.6, -0.2), (0.6, -0.15),       # -0.1 again: resumed there
+                      (0.4, 0.0), (0.4, 0.1), (0.4, 0.2), (0.4, 0.3), (0.4, 0.4), (0.4, 0.5), (0.4, 0.45),
+                      (0.4, -0.1), (0.4, -0.2), (0.4, -0.15)]
+    assert out["failed"] == [] and not (folder / "timing.sweep.json").exists()
+    front = json.loads((folder / "frontier.json").read_text())
+    assert front == library.frontier(folder) == out["frontier"]
+    rows = front["durations"]
+    assert (rows["0.40"]["k_max_m"], rows["0.40"]["k_min_m"], rows["0.40"]["infeasible_m"]) == (0.45, -0.15, [-0.2, 0.5])
+    assert (rows["0.60"]["k_max_m"], rows["0.60"]["k_min_m"], rows["0.60"]["infeasible_m"]) == (0.5, -0.15, [-0.2])
+    base = from_mapping(OcpConfig, load_yaml(DEFAULT_OCP_YAML), "ocp")
+    for ssp in (0.4, 0.6):
+        meta, data = read_library(library.timing_file(folder, ssp))
+        assert from_mapping(OcpConfig, meta["ocp"], "ocp") == with_ssp(base, ssp)
+        ks = data["step_length_m"]
+        assert np.all(np.diff(ks) > 0) and ks[0] == -0.15
+        # warm start from the neighbour nearer to 0: x = the sum of the step lengths walked
+        i = int(np.flatnonzero(np.isclose(ks, -0.15))[0])
+        np.testing.assert_allclose(data["x"][i, 0], -0.1 - 0.15)
+        assert meta["sweep"][f"{0.0:.5f}"] == "zero" and meta["sweep"][f"{-0.15:.5f}"] == "down"
+
+
+def test_negative_step_lengths_are_validated_not_refused(tmp_path, stand_in):
+    """The 1-D generation takes backward steps; a non-finite one is a named input error."""
+    out = library.generate([-0.1, 0.0], tmp_path / "lib.npz", workers=1, progress=False)
+    assert out["solved"] == [-0.1, 0.0]
+    with pytest.raises(InputError, match="finite"):
+        library.generate([float("nan")], tmp_path / "bad.npz", workers=1, progress=False)
+    with pytest.raises(InputError, match="durations"):
+        library.generate_timing([-0.4], tmp_path / "t", WALK, workers=1, progress=False)
+    with pytest.raises(InputError, match="differ at 0.01 s"):
+        library.generate_timing([0.4, 0.401], tmp_path / "t", WALK, workers=1, progress=False)
+    with pytest.raises(InputError, match="min_step <= 0"):
+        library.Walk(min_step_m=0.1)
+
+
+def test_a_solve_stopped_by_the_wall_time_cap_is_a_failed_job_not_an_infeasible_step(tmp_path, stand_in,
+                                                                                      monkeypatch):
+    monkeypatch.setenv("STAND_IN_WALL_TIME_AT", "0.6 0.2")
+    out = library.generate_timing([0.6], tmp_path / "t", WALK, workers=1, progress=False)
+    assert [f["id"] for f in out["failed"]] == ["ssp=0.6,chain=up,k=0.2"] and out["failed"][0]["attempts"] == 2
+    row = out["frontier"]["durations"]["0.60"]
+    assert row["k_max_m"] == 0.1 and 0.2 in row["infeasible_m"]          # not solved: beyond the frontier
+    assert "not solved" in out["infeasible"]["0.60"]["0.2000"]
+    assert (tmp_path / "t" / "timing.sweep.json").exists()               # kept for --resume
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--durations", "0"], "--durations must be positive"),
+    (["--workers", "0"], "--workers must be >= 1"),
+    (["--spacing", "0"], "spacing > 0"),
+    (["--min-step", "0.1"], "min_step <= 0"),
+    (["--ocp-set", "shaping.pitch_max_rad"], "KEY=VALUE"),
+])
+def test_optimize_timing_command_names_bad_arguments(argv, message, tmp_path, capsys):
+    assert cli_main(["optimize-timing", "--json", "--output-dir", str(tmp_path), *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+# ---- the shipped folder ---------------------------------------------------------------------
+def _shipped_files():
+    return sorted(TIMING.glob("ssp_*.npz"))
+
+
+def test_shipped_timing_folder_loads_with_with_ssp_timing_and_its_frontier():
+    """Every file loads as a library whose OCP is with_ssp of the shipped gait's (configs/ocp.yaml
+    with the +-10 deg pitch band, the command's defaults); the frontier file is the files' frontier; backward and
+    forward steps from <= -0.2 m to >= 0.3 m at every duration; entries within the tolerance."""
+    files = _shipped_files()
+    assert [f.name for f in files] == [f"ssp_{d:.2f}.npz" for d in SHIPPED_DURATIONS_S]
+    yaml = load_yaml(DEFAULT_OCP_YAML)
+    base = from_mapping(OcpConfig, {**yaml, **ocp_overrides(SHIPPED_GAIT, yaml)}, "ocp")
+    for path in files:
+        lib = PrimitiveLibrary(path)
+        ssp = lib.ocp_config.timing.ssp_s
+        assert lib.ocp_config == with_ssp(base, ssp)
+        assert lib.par.n_free == 72 and abs(lib.ocp_config.timing.dsp_s - ssp / 3.0) < 1e-12
+        ks = lib.step_lengths
+        assert ks.min() <= -0.2 and ks.max() >= 0.3 and 0.0 in ks
+        assert np.all(lib.data["max_violation"] <= lib.ocp_config.grid.check_tol)
+    front = json.loads((TIMING / "frontier.json").read_text())
+    assert front == library.frontier(TIMING)
+    for row in front["durations"].values():
+        assert all(k > row["k_max_m"] or k < row["k_min_m"] for k in row["infeasible_m"])
+    assert (TIMING / "frontier.png").stat().st_size > 10_000
+
+
+def test_shipped_backward_steps_hold_every_constraint_on_the_fine_grid():
+    """The backward entries of the 0.6 s file re-checked with NumPy on the fine grid: feasible,
+    the stored cost, the swing foot lifted by the clearance over the window (heel and toe)."""
+    lib = PrimitiveLibrary(library.timing_file(TIMING, 0.6))
+    ocp = WalkingOCP(lib.robot_params, lib.ocp_config)
+    for i in np.flatnonzero(lib.step_lengths < 0):
+        margins, figs = ocp.check(lib.data["controls"][i])
+        assert min(margins.values()) >= -lib.ocp_config.grid.check_tol
+        assert abs(figs["cost"] - lib.data["cost"][i]) <= 1e-9 * lib.data["cost"][i]
+
+
+@pytest.mark.slow
+def test_a_backward_step_resolves_to_its_shipped_entry():
+    """One solve (the 0.6 s file's k = -0.2 m, warm-started from its neighbour nearer to 0)
+    returns the shipped entry's cost to 0.5 %."""
+    lib = PrimitiveLibrary(library.timing_file(TIMING, 0.6))
+    ks = lib.step_lengths
+    i = int(np.flatnonzero(np.isclose(ks, -0.2))[0])
+    sol = WalkingOCP(lib.robot_params, lib.ocp_config).solve(-0.2, lib.data["x"][i + 1])
+    assert sol.max_violation <= lib.ocp_config.grid.check_tol
+    assert abs(sol.cost - lib.data["cost"][i]) <= 5e-3 * lib.data["cost"][i]
