@@ -1,7 +1,8 @@
 # Online walking: pattern generator, step planner, swing-foot adjustment (paper sec. IV-V, VIII).
 # Provenance: [paper] Werner et al.;  [tuned] chosen here, measured with `crunner walk`.
 target_speed_mps: 0.175       # [paper] experiment 1 (18 m at 0.175 m/s); Fig. 7 shows 0.31 m/s
-step_planner: mpc             # mpc: eq. (15)-(16) at touchdown + eq. (17); heuristic: eq. (17) only; none: nominal steps
+step_planner: mpc             # mpc: eq. (15)-(16) at touchdown + eq. (17); heuristic: eq. (17) only; none: nominal steps;
+                              # mpc-timing: the next step's length and duration together (a 2-D library)
 start_step_length_m: 0.0      # walking starts from rest on the in-place primitive
 max_step_change_m: 0.05       # [tuned] heuristic/none: step length approaches the nominal by this per step
 adjustment:                   # eq. (17): swing-foot landing shifted by b0 dx_CoM + b1 dx_CoM-dot

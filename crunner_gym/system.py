@@ -21,6 +21,7 @@ from crunner_gym.gait.walker import Walker, WalkingConfig, load_walking
 from crunner_gym.planning.mpc import PlannerConfig, load_planner_config
 from crunner_gym.planning.planners import StepPlanner, make_planner
 from crunner_gym.primitives.generators import Generator
+from crunner_gym.primitives.grid import TimedPrimitiveSource, TimingGrid, feasible_region
 from crunner_gym.primitives.library import PrimitiveLibrary
 from crunner_gym.primitives.protocol import PrimitiveFor
 from crunner_gym.primitives.source import PrimitiveSource
@@ -41,7 +42,9 @@ class WalkingSystem:
         """``walking``, ``controller``, ``planner``: configurations (objects, or mappings of the
         fields to change in ``configs/walking.yaml``, ``controller.yaml``, ``planner.yaml``);
         ``robot``: the simulated robot (default ``configs/robot.yaml``), checked against the
-        library's; ``library``: a library or its file (default the shipped one); ``generator``:
+        library's; ``library``: a library or its file (default the shipped one), or a 2-D library
+        over step durations (a :class:`~crunner_gym.primitives.grid.TimingGrid` or its folder of
+        ``ssp_*.npz``: a :class:`~crunner_gym.primitives.grid.TimedPrimitiveSource`); ``generator``:
         a learned generator or its folder (default: interpolation between the library's
         entries); ``source``: any step length -> primitive callable instead of library and
         generator (e.g. a test's stand-in); ``terrain``: unmodelled terrain (the see-saw);
@@ -55,7 +58,14 @@ class WalkingSystem:
         if source is not None and (library is not None or generator is not None):
             raise ValueError("give either a primitive source or a library/generator, not both")
         self.library = None
-        if source is None:
+        if source is None and (isinstance(library, TimingGrid) or (isinstance(library, (str, Path))
+                                                                   and Path(library).is_dir())):
+            if generator is not None:
+                raise ValueError("a 1-D generator does not serve a 2-D (timing) library; leave generator out")
+            grid = library if isinstance(library, TimingGrid) else TimingGrid.from_folder(library)
+            source = TimedPrimitiveSource(grid)
+            self.library = grid.nominal
+        elif source is None:
             self.library = library if isinstance(library, PrimitiveLibrary) else (
                 PrimitiveLibrary() if library is None else PrimitiveLibrary(library))
             source = PrimitiveSource(self.library, generator)
@@ -74,5 +84,5 @@ class WalkingSystem:
         self.sim = CRunnerSim(robot, self.terrain.xml() if self.terrain is not None else "", self.realism,
                               self.realism_seed)
         self.planner: StepPlanner = make_planner(self.walking.step_planner, self.planner_config,
-                                                 self.sim.total_mass_kg, robot.foot)
+                                                 self.sim.total_mass_kg, robot.foot, feasible_region(self.source))
         self.walker = Walker(self.sim, self.source, self.walking, self.controller, self.planner)

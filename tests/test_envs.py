@@ -29,9 +29,15 @@ PERTURBED = dict(pushes=RandomPushes(interval_s=1.0, impulse_min_Ns=2.0, impulse
                                              friction_range=(0.7, 0.9)))
 
 
-def _actions(n, seed=0):
+def _dim(env_id):
+    """The action size of an id: v0 the landing residual, v1 also the step-duration residual."""
+    return 2 if env_id.endswith("-v1") else 1
+
+
+def _actions(n, seed=0, dim=1):
     """A fixed, small, varying action sequence (the walker falls under large landing noise)."""
-    return [np.array([0.2 * np.sin(0.7 * i + seed)], dtype=np.float32) for i in range(n)]
+    return [np.array([0.2 * np.sin(0.7 * i + seed), 0.3 * np.cos(0.5 * i + seed)][:dim], dtype=np.float32)
+            for i in range(n)]
 
 
 def _run(env, actions):
@@ -70,7 +76,7 @@ def test_gymnasium_env_checker(env_id):
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_same_seed_same_rollout_with_pushes_and_randomization(env_id):
     """5 s of simulated time, bit for bit; another seed gives another episode."""
-    actions = _actions(50)
+    actions = _actions(50, dim=_dim(env_id))
     runs = []
     for seed in (3, 3):
         env = gym.make(env_id, **PERTURBED)
@@ -111,23 +117,24 @@ def test_seeds_matter_without_perturbations_and_a_reset_forgets_the_last_episode
 def test_pickle_and_deepcopy_round_trips(env_id):
     """Before reset, after reset, and mid-episode (with pushes), the copies go on exactly as the original."""
     env = gym.make(env_id, **PERTURBED)
+    d = _dim(env_id)
     before = (pickle.loads(pickle.dumps(env)), copy.deepcopy(env))
     reset = env.reset(seed=5)
-    original = _run(env, _actions(2))
+    original = _run(env, _actions(2, dim=d))
     for dup in before:
-        assert data_equivalence(dup.reset(seed=5), reset, exact=True) and _same(_run(dup, _actions(2)), original)
+        assert data_equivalence(dup.reset(seed=5), reset, exact=True) and _same(_run(dup, _actions(2, dim=d)), original)
         dup.close()
     env.reset(seed=7)
     after = (pickle.loads(pickle.dumps(env)), copy.deepcopy(env))
-    original = _run(env, _actions(2))
+    original = _run(env, _actions(2, dim=d))
     for dup in after:
-        assert _same(_run(dup, _actions(2)), original)
+        assert _same(_run(dup, _actions(2, dim=d)), original)
         dup.close()
     env.reset(seed=7)
-    _run(env, _actions(12))                                               # mid-episode, past pushes
+    _run(env, _actions(12, dim=d))                                        # mid-episode, past pushes
     assert any(p.start_s < env.unwrapped.sim.time for p in env.unwrapped.pushes.pushes)
     pickled, copied = pickle.loads(pickle.dumps(env)), copy.deepcopy(env)
-    actions = _actions(20, seed=2)
+    actions = _actions(20, seed=2, dim=d)
     original = _run(env, actions)
     assert len(original) == 20
     assert _same(_run(pickled, actions), original) and _same(_run(copied, actions), original)
@@ -152,7 +159,7 @@ def test_episode_truncates_at_episode_s(env_id, rate):
     env = gym.make(env_id, control_rate_hz=rate, episode_s=0.5)
     assert env.spec.max_episode_steps is None                             # no TimeLimit: the env's own
     env.reset(seed=0)
-    steps = _run(env, [ZERO] * 1000)
+    steps = _run(env, [np.zeros(_dim(env_id), dtype=np.float32)] * 1000)
     assert len(steps) == round(0.5 * rate) and steps[-1][3] is True and steps[-1][2] is False
     assert not any(s[3] for s in steps[:-1])
     assert steps[-1][4]["time_s"] == pytest.approx(0.5)
@@ -348,8 +355,8 @@ def test_vector_envs_step(env_id, vector):
     obs, _ = envs.reset(seed=1)
     assert not np.array_equal(obs[0], obs[1])                             # seeds 1 and 2
     for _ in range(2):
-        obs, reward, term, trunc, info = envs.step(np.zeros((2, 1), dtype=np.float32))
-    assert obs.shape == (2, walk.OBS_SIZE) and np.all(np.isfinite(obs)) and reward.shape == (2,)
+        obs, reward, term, trunc, info = envs.step(np.zeros((2, _dim(env_id)), dtype=np.float32))
+    assert obs.shape == (2, walk.OBS_SIZE + 2 * (_dim(env_id) - 1)) and np.all(np.isfinite(obs)) and reward.shape == (2,)
     assert not term.any() and not trunc.any() and info["time_s"] == pytest.approx([0.2, 0.2])
     envs.close()
 

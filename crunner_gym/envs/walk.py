@@ -443,11 +443,11 @@ class CRunnerEnv(gym.Env):
         if self._needs_reset:
             raise ResetNeeded("call reset() before step()")
         a = np.asarray(action, dtype=float)
-        if a.shape != (1,):
-            raise ValueError(f"action must have shape (1,), got {a.shape}")
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {action!r}")
-        self.walker.set_residual(float(np.clip(a[0], -1.0, 1.0)) * self.max_residual_m)
+        self._apply_action(np.clip(a, -1.0, 1.0))
         rollout, sim = self.rollout, self.sim
         com_x0, effort0 = float(sim.com()[0]), rollout.effort_Nm2s
         for _ in range(self.ticks_per_step):
@@ -464,6 +464,10 @@ class CRunnerEnv(gym.Env):
         return obs, reward, fell, truncated, self._get_info(terms)
 
     # ---- pieces ---------------------------------------------------------------------------
+    def _apply_action(self, a: np.ndarray) -> None:
+        """The clipped action into the walker: the landing residual [m]."""
+        self.walker.set_residual(float(a[0]) * self.max_residual_m)
+
     def _get_rew(self, com_x0: float, effort0: float, fell: bool) -> tuple[float, dict[str, float]]:
         w = self.weights
         terms = {"reward_progress": w["progress"] * (float(self.sim.com()[0]) - com_x0),

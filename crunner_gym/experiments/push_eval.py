@@ -4,17 +4,27 @@ Protocol (fixed, all arguments have these defaults):
 
 - controllers: ``none`` (nominal steps), ``heuristic`` (eq. (17)), ``mpc``
   (eq. (15)-(16) + eq. (17)), ``mpc+rl`` (the MPC plus the shipped residual
-  policy, when ``--policy`` exists);
-- ``CRunner-v0`` at 0.175 m/s, pushes of 0.1 s on the trunk, impulses 0, 10,
-  ..., 60 N s, forward (+) and backward (-);
-- gait phases 0.1, 0.4, 0.7 of the step (single support is 0 - 0.75);
+  policy, when ``--policy`` exists), ``mpc-timing`` (the MPC choosing the next step's
+  length and duration together, :class:`~crunner_gym.planning.planners.TimingMpcPlanner`,
+  on ``CRunner-v1`` with the 2-D library ``--timing-library``, default
+  ``optimization/data/timing`` where it exists, else the 1-D library: then only its
+  extended eq. (17) differs from ``mpc``);
+- ``CRunner-v0`` at 0.175 m/s, pushes of 0.1 s on the trunk, impulses 0, 5,
+  ..., 60 N s, forward (+) and backward (-) (issue [recovery]: the finer grid; the
+  first protocol was 10 N s steps at phases 0.1, 0.4, 0.7: ``--impulse-step 10 --phases
+  0.1 0.4 0.7``);
+- gait phases 0, 0.25, 0.5, 0.75 of the nominal step (single support is 0 - 0.75);
 - N seeded trials per cell (``--trials``, default 2): trial i pushes during
   step 5 + i, so each meets a different state of the walk;
 - a trial succeeds if the robot has not fallen 4 s after the push.
 
 Prints, per controller, the success rate at every signed impulse and the
 largest impulse (per direction) recovered with at least 90 % success (every
-smaller impulse too); writes a PNG plot of success rate versus impulse.
+smaller impulse too); writes a PNG plot of success rate versus impulse. Beside
+it the physical limit (:mod:`crunner_gym.planning.capturability`): the N-step
+capturability bound (N = 1, 2, 3, inf) of a point mass at this robot's CoM height,
+with its feet, the step-length range and the shortest step time of the library the
+controller walks, as impulses forward and backward, and achieved / bound (N = inf).
 
 The trials are a sweep (:mod:`crunner_gym.sweep`), one job per (controller, impulse, phase,
 trial): ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray
@@ -31,11 +41,15 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controllers", nargs="+", default=["none", "heuristic", "mpc", "mpc+rl"],
-                   help="controllers to compare: none, heuristic, mpc, mpc+rl (the MPC with the residual policy)")
+    p.add_argument("--controllers", nargs="+", default=["none", "heuristic", "mpc", "mpc+rl", "mpc-timing"],
+                   help="controllers to compare: none, heuristic, mpc, mpc+rl (the MPC with the residual policy), "
+                        "mpc-timing (step length and duration together)")
     p.add_argument("--impulse-max", type=float, default=60.0, help="largest impulse [N s]")
-    p.add_argument("--impulse-step", type=float, default=10.0, help="impulse increment [N s]")
-    p.add_argument("--phases", type=float, nargs="+", default=[0.1, 0.4, 0.7], help="gait phases in [0, 1)")
+    p.add_argument("--impulse-step", type=float, default=5.0, help="impulse increment [N s]")
+    p.add_argument("--phases", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75], help="gait phases in [0, 1)")
+    p.add_argument("--timing-library", default=None,
+                   help="2-D library folder (ssp_*.npz) for mpc-timing (default: optimization/data/timing if it "
+                        "exists, else --library)")
     p.add_argument("--trials", type=int, default=2, help="seeded trials per cell")
     p.add_argument("--duration", type=float, default=0.1, help="push duration [s]")
     p.add_argument("--speed", type=float, default=0.175, help="target speed [m/s]")
@@ -47,6 +61,44 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from crunner_gym.sweep import add_arguments as add_sweep_arguments
 
     add_sweep_arguments(p)
+
+
+CONTROLLERS = ("none", "heuristic", "mpc", "mpc+rl", "mpc-timing")
+DEFAULT_TIMING_LIBRARY = Path(__file__).resolve().parents[2] / "optimization" / "data" / "timing"
+
+
+def _timing_library(args) -> str | None:
+    """The library mpc-timing walks: --timing-library, the shipped 2-D folder, or --library."""
+    if args.timing_library is not None:
+        return str(args.timing_library)
+    if any(DEFAULT_TIMING_LIBRARY.glob("ssp_*.npz")):
+        return str(DEFAULT_TIMING_LIBRARY)
+    return args.library
+
+
+def capturability(library: str | None, speed_mps: float) -> dict:
+    """The N-step capturability bounds (:mod:`crunner_gym.planning.capturability`) of the robot
+    walking ``library`` (a 1-D file, a 2-D folder or None: the shipped one): CoM height at the
+    start state, the feet's CoP range, its longest forward / backward step, its shortest step."""
+    import math
+
+    from crunner_gym.planning.capturability import capture_bound
+    from crunner_gym.primitives.grid import feasible_region
+    from crunner_gym.system import WalkingSystem
+
+    system = WalkingSystem(library=library)
+    system.walker.reset()
+    region = feasible_region(system.source)
+    z = float(system.sim.com()[1])
+    k_fwd, k_bwd = max(region.k_hi_m), max(-min(region.k_lo_m), 0.0)
+    T_min = region.duration_s(region.ssp_s[0])
+    foot = system.nominal_robot.foot
+    bounds = {str(n): capture_bound(n, system.sim.total_mass_kg, z, k_fwd, k_bwd, T_min, foot.cop_range_m, speed_mps)
+              for n in (1, 2, 3, math.inf)}
+    return {"com_height_m": z, "step_forward_max_m": k_fwd, "step_backward_max_m": k_bwd, "step_time_min_s": T_min,
+            "cop_range_m": list(foot.cop_range_m), "speed_mps": speed_mps,
+            "impulse_Ns": {n: {"forward": b.impulse_forward_Ns, "backward": b.impulse_backward_Ns}
+                           for n, b in bounds.items()}}
 
 
 def _key(impulse: float) -> str:
@@ -63,9 +115,11 @@ def _trial(policies, job: dict) -> dict:
 
     controller, impulse, phase, i = job["controller"], job["impulse_Ns"], job["phase"], job["trial"]
     planner = "mpc" if controller == "mpc+rl" else controller
+    env_id = "CRunner-v1" if controller == "mpc-timing" else "CRunner-v0"
+    library = job["timing_library"] if controller == "mpc-timing" else job["library"]
     # the exact start (no reset noise): the protocol varies the pushed step, not the start
-    env = gym.make("CRunner-v0", step_planner=planner, target_speed_mps=job["speed_mps"], reset_noise_scale=0.0,
-                   library=job["library"], realism=job["realism"])
+    env = gym.make(env_id, step_planner=planner, target_speed_mps=job["speed_mps"], reset_noise_scale=0.0,
+                   library=library, realism=job["realism"])
     model = None
     if controller == "mpc+rl":
         import torch
@@ -79,7 +133,7 @@ def _trial(policies, job: dict) -> dict:
     obs, _ = env.reset(seed=i, options={"pushes": pushes})
     fell = False
     while env.unwrapped.sim.time < t_push + 4.0:
-        action = np.zeros(1, dtype=np.float32) if model is None else act(model, obs)
+        action = np.zeros(env.action_space.shape, dtype=np.float32) if model is None else act(model, obs)
         obs, _, fell, truncated, _ = env.step(action)
         if fell or truncated:
             break
@@ -93,7 +147,7 @@ def run(args: argparse.Namespace) -> dict:
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
 
     controllers = list(args.controllers)
-    unknown = set(controllers) - {"none", "heuristic", "mpc", "mpc+rl"}
+    unknown = set(controllers) - set(CONTROLLERS)
     if unknown:
         raise SystemExit(f"unknown controllers {sorted(unknown)}")
     from learning.residual import SHIPPED_POLICY, PolicyFromBytes, policy_files
@@ -114,12 +168,13 @@ def run(args: argparse.Namespace) -> dict:
     from crunner_gym.robot.realism import load_realism
 
     load_realism(args.realism)              # an unknown profile: its named error before any trial
+    timing_library = _timing_library(args)
     mags = np.arange(0.0, args.impulse_max + 1e-9, args.impulse_step)
     impulses = sorted({float(s * m) + 0.0 for m in mags for s in (1.0, -1.0)})
     jobs = [Job(job_id(controller=c, impulse_Ns=imp, phase=float(ph), trial=i), _trial,
                 {"controller": c, "impulse_Ns": imp, "phase": float(ph), "trial": i,
                  "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
-                 "realism": args.realism})
+                 "realism": args.realism, "timing_library": timing_library})
             for c in controllers for imp in impulses for ph in args.phases for i in range(args.trials)]
     out = Path(args.out)
     import functools
@@ -148,11 +203,19 @@ def run(args: argparse.Namespace) -> dict:
                 best = float(m)
             largest[name] = best
         table[c] = {"success_rate": rates, "largest_90pct_Ns": largest}
+    bounds = {lib: capturability(lib, args.speed) for lib in
+              {timing_library if c == "mpc-timing" else args.library for c in controllers}}
+    for c in controllers:
+        lib = timing_library if c == "mpc-timing" else args.library
+        limit = bounds[lib]["impulse_Ns"]["inf"]
+        table[c]["capturability_library"] = lib
+        table[c]["achieved_over_bound"] = {d: table[c]["largest_90pct_Ns"][d] / limit[d] if limit[d] > 0 else None
+                                           for d in ("forward", "backward")}
     plot = _plot(table, impulses, out)
     return {"protocol": {"impulses_Ns": impulses, "phases": args.phases, "trials": args.trials,
                          "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
-                         "realism": args.realism},
-            "controllers": table, "skipped": skipped, "plot": plot, "results": str(out / "trials.json"),
+                         "realism": args.realism, "timing_library": timing_library},
+            "controllers": table, "capturability": {str(lib): b for lib, b in bounds.items()}, "skipped": skipped, "plot": plot, "results": str(out / "trials.json"),
             **report(outcome)}
 
 

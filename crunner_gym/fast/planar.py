@@ -28,8 +28,8 @@ NDOF = 9
 O_TAU, O_W, O_JL, O_WX, O_ERR, O_XD, O_SHIFT, O_SIZE = 0, 6, 9, 45, 48, 51, 55, 56
 # landing-shift parameters (:func:`balance`'s ``landing``): swing side (-1: none), the blend
 # 3 s^2 - 2 s^3 of the shift,
-# residual [m], b0, b1, bound [m], 1 when the planner adjusts landings
-L_SWING, L_S, L_RESIDUAL, L_B0, L_B1, L_MAX, L_ADJUST, L_SIZE = 0, 1, 2, 3, 4, 5, 6, 7
+# residual [m], b0, b1, upper bound [m], 1 when the planner adjusts landings, lower bound [m]
+L_SWING, L_S, L_RESIDUAL, L_B0, L_B1, L_MAX, L_ADJUST, L_MIN, L_SIZE = 0, 1, 2, 3, 4, 5, 6, 7, 8
 
 
 def pack_model(m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -179,7 +179,7 @@ def balance(bd, anc, soles, ysrc, dysrc, y_idx, dy_idx, yd, dyd, ddyd, bal0, bal
 
     ``landing`` (layout L_*): with a swing side >= 0, the eq. (17) landing shift of the swing
     foot, residual + b0 (x_CoM - x_CoM,d) + b1 (v_CoM - v_CoM,d) (the CoM terms only when the
-    planner adjusts landings) bounded by +-max, from this same kinematics pass; its x target
+    planner adjusts landings) bounded to [min, max], from this same kinematics pass; its x target
     moves by landing[L_S] shift (the caller's 3 s^2 - 2 s^3; ``offset`` is updated in place).
 
     Writes into ``out`` (layout O_*): tau (the link torque without the balancing feet's share),
@@ -244,7 +244,7 @@ def balance(bd, anc, soles, ysrc, dysrc, y_idx, dy_idx, yd, dyd, ddyd, bal0, bal
         shift = landing[L_RESIDUAL]
         if landing[L_ADJUST] != 0.0:
             shift += landing[L_B0] * (cx - cx_d) + landing[L_B1] * (vx - vx_d)
-        shift = min(max(shift, -landing[L_MAX]), landing[L_MAX])
+        shift = min(max(shift, landing[L_MIN]), landing[L_MAX])
         offset[swing, 0] = landing[L_S] * shift        # 0 at lift-off to the full shift
     out[O_SHIFT] = shift
     err = out[O_ERR:O_ERR + 3]

@@ -18,6 +18,8 @@ import math
 import numba as nb
 import numpy as np
 
+from crunner_gym.fast.tick import R_DDTAU, R_DDY, R_DTAU, R_DY, ROW
+
 NB = 7
 NDOF = 9
 
@@ -433,8 +435,37 @@ def samples(bodies, soles, legs, gravity, base, swing, alpha, compliance, inerti
             tau_m_out[p, j] = inertia_m[j] * (q[j, 2] * 2.0 + tau2 * compliance[j]) + tau0
 
 
+@nb.njit(cache=True)
+def table_row(table, dt, t, out):
+    """The packed row (:data:`crunner_gym.fast.tick.ROW` layout) of a 1 ms table at any ``t`` [s] in
+    its span: linear between the neighbouring rows (a row exactly on a grid instant; the error
+    between them is dt^2/8 times the second derivative, ~1e-7 of a quantity for 1 ms)."""
+    x = t / dt
+    n = table.shape[0]
+    i = min(max(int(math.floor(x)), 0), n - 2)
+    f = min(max(x - i, 0.0), 1.0)
+    for c in range(ROW):
+        out[c] = table[i, c] + f * (table[i + 1, c] - table[i, c])
+
+
+@nb.njit(cache=True)
+def chain_rule(row, rate, rate_dot):
+    """A packed row of y(tau) sampled at tau(t), rewritten in place as the derivatives in t:
+    y' tau', y'' tau'^2 + y' tau'' (``rate`` = tau', ``rate_dot`` = tau''), for y and for tau
+    (the wrenches and values unchanged)."""
+    r2 = rate * rate
+    for i in range(15):
+        d1, d2 = (R_DY + i, R_DDY + i) if i < 9 else (R_DTAU + i - 9, R_DDTAU + i - 9)
+        v1 = row[d1]
+        row[d2] = row[d2] * r2 + v1 * rate_dot
+        row[d1] = v1 * rate
+
+
 def warm_up() -> None:
     """Compile the kernel on the argument types the primitives pass."""
+    row = np.zeros(ROW)
+    table_row(np.zeros((3, ROW)), 1e-3, 1.5e-3, row)
+    chain_rule(row, 1.1, 0.1)
     bodies = np.zeros((NB, 7))
     bodies[:, 0] = [-1, 0, 1, 2, 0, 4, 5]
     bodies[:, 3] = 1.0

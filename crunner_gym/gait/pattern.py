@@ -10,12 +10,32 @@ of eq. (14) over the single support of the new step, from the primitive of
 the previous length (whose start is the mirrored end of the last step) to
 the primitive of the new one, so the reference stays C2.
 
+Steps of different durations (issue [recovery]). A primitive of single support
+t_ssp,n follows one of t_ssp,a: the old primitive is sampled at a warped time tau(t) of
+the new step, so that its single support maps onto the new one's,
+
+    y(t) = beta(t) y_a(tau(t)) + (1 - beta(t)) y_n(t),
+    tau(t) = t + (rho - 1) t_ssp,n h(t / t_ssp,n),   rho = t_ssp,a / t_ssp,n,
+    h(s) = 10 s^3 - 15 s^4 + 6 s^5   (s clipped to [0, 1]),
+
+with tau(0) = 0, tau'(0) = 1, tau''(0) = 0 (the step begins exactly where and as fast as the
+last one ended: y, y-dot, y-ddot continuous, hence C2 as before) and tau(t_ssp,n) = t_ssp,a
+(both primitives touch down together, where beta reaches 0); tau' = 1 + (rho - 1) h' > 0
+needs rho > 7/15 (h' <= 15/8). The old primitive's derivatives follow the chain rule,
+y_a' tau' and y_a'' tau'^2 + y_a' tau'' (:func:`crunner_gym.fast.tabulate.chain_rule`), its
+row linear between its 1 ms table rows (:func:`crunner_gym.fast.tabulate.table_row`). Equal
+durations give tau = t: the same arithmetic as before.
+
 Where the swing foot actually lands (the planner's proposal, the
 swing-foot adjustment of eq. (17), an RL residual, a push) can differ from
 the primitive's k, and the floor need not be where the plan assumes it (an
 unmodelled step): the next step is anchored at the foot's measured position
 (x and height z), and the anchor moves there smoothly with the same blend
-weight, so the reference has no jump.
+weight, so the reference has no jump. With :meth:`PatternGenerator.land` (the
+timing-adapting planner's choice) the move starts at the touchdown instead: over the double
+support in progress, of duration d, the reference is shifted by h((t - t_td) / d) (landed -
+planned) (h the quintic of the warp above, C2), so the balancer does not pull a robot that
+stepped further (a push) back to the planned foothold; the next step then starts anchored there.
 """
 
 from __future__ import annotations
@@ -25,12 +45,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from crunner_gym.fast.tick import P_DDTAU, P_DDY, P_DTAU, P_DY, P_SIZE, P_Y, pattern_sample
+from crunner_gym.fast.tabulate import chain_rule, table_row
+from crunner_gym.fast.tick import P_DDTAU, P_DDY, P_DTAU, P_DY, P_SIZE, P_Y, ROW, pattern_sample
 from crunner_gym.gait.blend import BlendWeight
 from crunner_gym.primitives.protocol import PrimitiveFor
 from crunner_gym.primitives.reference import Reference, mirror  # noqa: F401  (mirror: re-exported)
 
 RIGHT, LEFT = 0, 1
+RHO_MIN = 7.0 / 15.0        # the warp tau is monotone for single-support ratios above this
 
 _new = object.__new__
 _FIELDS = ("y", "dy", "ddy", "wrenches", "balancing", "tau", "dtau", "ddtau", "foot_offset")
@@ -76,13 +98,18 @@ class PatternGenerator:
         self.step_index = 0
         anchor = np.array([stance_x_m, stance_z_m], dtype=float)
         self._begin(t_s, self.primitive_for(k_m), self.primitive_for(k_m), stance, anchor, anchor)
-        self._next_k = k_m
+        self._next_k, self._next_ssp = k_m, None
 
-    def request(self, k_m: float) -> None:
-        """The step task for the next step (the planner's output, at touchdown)."""
+    def request(self, k_m: float, ssp_s: float | None = None) -> None:
+        """The step task for the next step (the planner's output, at touchdown): its length
+        ``k_m`` and, for a source over durations, its single support ``ssp_s`` [s] (None: the
+        source's nominal one, asked as ``primitive_for(k_m)``)."""
         if not np.isfinite(k_m):
             raise ValueError(f"step length must be finite, got {k_m}")
+        if ssp_s is not None and not (np.isfinite(ssp_s) and ssp_s > 0.0):
+            raise ValueError(f"single support must be a positive duration, got {ssp_s}")
         self._next_k = float(k_m)
+        self._next_ssp = None if ssp_s is None else float(ssp_s)
 
     @property
     def current(self):
@@ -107,12 +134,32 @@ class PatternGenerator:
     def next_k(self) -> float:
         return self._next_k
 
+    @property
+    def next_ssp_s(self) -> float | None:
+        """The single support requested for the next step (None: the nominal one)."""
+        return self._next_ssp
+
     def _begin(self, t_s, old, new, stance, anchor_from, anchor_to) -> None:
-        if old.duration_s != new.duration_s or old.t_ssp_s != new.t_ssp_s:
-            raise ValueError("blended primitives must share their timing")
+        same_timing = old.duration_s == new.duration_s and old.t_ssp_s == new.t_ssp_s
+        rho = old.t_ssp_s / new.t_ssp_s
+        if not same_timing and not rho > RHO_MIN:
+            raise ValueError(f"single supports {old.t_ssp_s} s -> {new.t_ssp_s} s: the ratio {rho:.3f} must "
+                             f"exceed {RHO_MIN:.4f} for a monotone time warp")
         self._t0, self._old, self._new, self.stance = t_s, old, new, stance
         self._anchor_from, self._anchor_to = anchor_from, anchor_to
         self._beta = BlendWeight(0.0, new.t_ssp_s)
+        self._rho = None if same_timing else rho
+        self._early = None          # (t_touchdown, shift (2,), duration) of an early re-anchoring
+
+    def land(self, t_s: float, landed_xz_m) -> None:
+        """Move the reference onto the measured landing (x, z) [m] of the swing foot over the rest
+        of this step's double support, from ``t_s`` on (module docstring)."""
+        landed = np.asarray(landed_xz_m, dtype=float)
+        if landed.shape != (2,) or not np.all(np.isfinite(landed)):
+            raise ValueError(f"landing must be a finite (x, z) pair, got {landed_xz_m!r}")
+        rest = self._t0 + self._new.duration_s - t_s
+        if rest > 1e-9:
+            self._early = (float(t_s), landed - (self._anchor_to + [self._new.step_length_m, 0.0]), rest)
 
     def advance(self, t_s: float, touchdown_xz_m=None) -> bool:
         """Start the next step if the current one is over at ``t_s``. ``touchdown_xz_m``:
@@ -121,12 +168,15 @@ class PatternGenerator:
         if t_s < self._t0 + self._new.duration_s - 1e-9:
             return False
         planned = self._anchor_to + [self._new.step_length_m, 0.0]
+        if self._early is not None:
+            planned = planned + self._early[1]
         landed = planned if touchdown_xz_m is None else np.asarray(touchdown_xz_m, dtype=float)
         if landed.shape != (2,) or not np.all(np.isfinite(landed)):
             raise ValueError(f"touchdown must be a finite (x, z) pair, got {touchdown_xz_m!r}")
         self.step_index += 1
-        self._begin(self._t0 + self._new.duration_s, self._new, self.primitive_for(self._next_k),
-                    1 - self.stance, planned, landed)
+        nxt = self.primitive_for(self._next_k) if self._next_ssp is None else \
+            self.primitive_for(self._next_k, self._next_ssp)
+        self._begin(self._t0 + self._new.duration_s, self._new, nxt, 1 - self.stance, planned, landed)
         return True
 
     def gait(self, t_s: float) -> GaitPhase:
@@ -144,19 +194,59 @@ class PatternGenerator:
         t_step = self._t_step(t_s)
         same = self._old is self._new
         n, n_tau = _row(self._new, t_step)
-        a, a_tau = (n, n_tau) if same else _row(self._old, t_step)
+        if same:
+            a, a_tau = n, n_tau
+        elif self._rho is None:
+            a, a_tau = _row(self._old, t_step)
+        else:
+            a, a_tau = self._warped_old(t_step)
         torques = n_tau and a_tau
         out = np.empty(P_SIZE)
         W = np.empty((2, 3))
         left = self.stance == LEFT
         pattern_sample(a, n, same, self._beta._spl, t_step, self._b, self._anchor_to, self._anchor_from, left, torques,
                        out, W)
+        if self._early is not None:
+            t_land, shift, d = self._early
+            u = min(max((t_s - t_land) / d, 0.0), 1.0)
+            h = u ** 3 * (10.0 + u * (-15.0 + 6.0 * u))
+            dh = 30.0 * u ** 2 * (1.0 - u) ** 2 / d
+            ddh = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / d ** 2
+            out[P_Y:P_Y + 2] += h * shift
+            out[P_DY:P_DY + 2] += dh * shift
+            out[P_DDY:P_DDY + 2] += ddh * shift
         single = t_step < self._new.t_ssp_s
         balancing = (not single, True) if left else (True, not single)     # [right, left]
         if not torques:
             return reference(out[P_Y:P_Y + 9], out[P_DY:P_DY + 9], out[P_DDY:P_DDY + 9], W, balancing)
         return reference(out[P_Y:P_Y + 9], out[P_DY:P_DY + 9], out[P_DDY:P_DDY + 9], W, balancing,
                          dtau=out[P_DTAU:P_DTAU + 6], ddtau=out[P_DDTAU:P_DDTAU + 6])
+
+
+    def _warped_old(self, t_step: float) -> tuple[np.ndarray, bool]:
+        """The old primitive's row at tau(t_step) with its derivatives in t (module docstring)."""
+        old = self._old
+        tau, rate, rate_dot = time_warp(t_step, self._new.t_ssp_s, self._rho)
+        tau = min(tau, old.duration_s)
+        table = getattr(old, "table", None)
+        if table is not None:
+            row, torques = np.empty(ROW), True
+            table_row(table, old.TABLE_DT_S, tau, row)
+        else:
+            row, torques = _row(old, tau)
+        chain_rule(row, rate, rate_dot)
+        return row, torques
+
+
+def time_warp(t_s: float, t_ssp_s: float, rho: float) -> tuple[float, float, float]:
+    """tau(t) of the module docstring and its first two derivatives, for a new single support
+    ``t_ssp_s`` [s] and the ratio ``rho`` = old / new single support."""
+    s = min(t_s / t_ssp_s, 1.0)
+    d = rho - 1.0
+    tau = t_s + d * t_ssp_s * s ** 3 * (10.0 + s * (-15.0 + 6.0 * s))
+    rate = 1.0 + d * 30.0 * s ** 2 * (1.0 - s) ** 2
+    rate_dot = d * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / t_ssp_s
+    return tau, rate, rate_dot
 
 
 def _row(prim, t_step: float) -> tuple[np.ndarray, bool]:

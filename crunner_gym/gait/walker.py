@@ -10,6 +10,12 @@ The per-tick arithmetic runs in compiled kernels (:mod:`crunner_gym.fast`): the 
 sample, the balancer's kinematics pass (which also gives eq. (17)'s CoM terms, so the
 reference's and the robot's CoM are computed once per tick), the QP data, the cascade; the
 planner, the gains of a new contact state and the touchdown logic stay in Python (rare).
+
+Step timing (issue [recovery]): with a primitive source over durations
+(:class:`~crunner_gym.primitives.grid.TimedPrimitiveSource`) the planner's
+:class:`~crunner_gym.planning.planners.StepTask` carries the next step's single support, plus
+an external timing residual (the v1 envs' action), clipped into the source's durations; with
+a source of one duration every step has that duration, as before.
 """
 
 from __future__ import annotations
@@ -24,9 +30,10 @@ from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
 from crunner_gym.control.balancer import compliance_gains
 from crunner_gym.control.inner_loop import InnerLoop
 from crunner_gym.control.params import ControllerConfig
-from crunner_gym.fast.planar import L_ADJUST, L_B0, L_B1, L_MAX, L_RESIDUAL, L_S, L_SIZE, L_SWING
+from crunner_gym.fast.planar import L_ADJUST, L_B0, L_B1, L_MAX, L_MIN, L_RESIDUAL, L_S, L_SIZE, L_SWING
 from crunner_gym.gait.pattern import RIGHT, GaitPhase, PatternGenerator, reference
 from crunner_gym.planning.planners import StepPlanner, Touchdown
+from crunner_gym.primitives.grid import feasible_region
 from crunner_gym.primitives.protocol import PrimitiveFor
 from crunner_gym.primitives.reference import Reference
 from crunner_gym.robot.sim import CRunnerSim
@@ -62,7 +69,7 @@ class Fall:
 @dataclass(frozen=True)
 class WalkingConfig:
     target_speed_mps: float
-    step_planner: Literal["mpc", "heuristic", "none"]    # crunner_gym.planning.planners.PLANNERS
+    step_planner: Literal["mpc", "heuristic", "none", "mpc-timing"]    # crunner_gym.planning.planners.PLANNERS
     start_step_length_m: float
     max_step_change_m: float = positive()
     adjustment: Adjustment
@@ -106,7 +113,9 @@ class Walker:
         self.planner = planner
         self.inner = InnerLoop(controller, sim)
         self.pattern = PatternGenerator(primitive_for)
+        self.region = feasible_region(primitive_for)     # None: a fixed-timing source
         self.residual_m = 0.0
+        self.timing_residual_s = 0.0
         a = config.adjustment      # eq. (17) parameters of the balancer's landing-shift pass
         self._landing = np.zeros(L_SIZE)
         self._landing[[L_B0, L_B1, L_MAX, L_ADJUST]] = a.b0, a.b1, a.max_m, float(planner.adjusts_landing)
@@ -126,8 +135,11 @@ class Walker:
         self.inner.sea.reset()
         self.planner.reset()
         self.pattern.start(self.sim.time, prim.step_length_m, RIGHT, 0.0)
+        self._nominal_T = prim.duration_s
         self.pattern.request(self._nominal_next(prim.step_length_m))
+        self._bound_landing()
         self.residual_m = 0.0
+        self.timing_residual_s = 0.0
         self._landed = None        # measured sole (x, z) of the foot that touched down last
         self._in_dsp = False
         self._felt = True          # the foot planned down has felt the floor
@@ -142,12 +154,31 @@ class Walker:
             raise ValueError(f"residual must be finite, got {dx_m}")
         self.residual_m = float(dx_m)
 
+    def set_timing_residual(self, dssp_s: float) -> None:
+        """An external change [s] of the next step's single support (added to the planner's, then
+        clipped into the source's durations; no effect with a source of one duration)."""
+        if not np.isfinite(dssp_s):
+            raise ValueError(f"timing residual must be finite, got {dssp_s}")
+        self.timing_residual_s = float(dssp_s)
+
+    @property
+    def adapts_timing(self) -> bool:
+        """The source offers more than one step duration."""
+        return self.region is not None and len(self.region.ssp_s) > 1
+
+    def _bound_landing(self) -> None:
+        """Eq. (17)'s bounds for the step that began (the planner's, from its length and timing)."""
+        cur = self.pattern.current
+        lo, hi = self.planner.landing_bounds_m(cur.step_length_m, cur.t_ssp_s, self.config.adjustment.max_m)
+        self._landing[L_MIN], self._landing[L_MAX] = lo, hi
+
     # ---- per tick ------------------------------------------------------------------------
     def tick(self) -> TickInfo:
         sim, pattern = self.sim, self.pattern
         t = sim.time
         if pattern.advance(t, self._landed):
             self._landed = None
+            self._bound_landing()
         ref = pattern.sample(t)
         gait = pattern.gait(t)
         swing = 1 - gait.stance
@@ -166,6 +197,8 @@ class Walker:
             if sim.in_contact()[swing]:
                 self._felt = True
                 self._landed = sim.foot_pose(swing)[:2]
+                if self.planner.anchors_at_touchdown:
+                    pattern.land(t, self._landed)
             else:
                 r = self.config.reach
                 balancing = (True, False) if swing == 1 else (False, True)
@@ -195,7 +228,7 @@ class Walker:
 
     def _nominal_next(self, k_now: float) -> float:
         c = self.config
-        k_target = c.target_speed_mps * self.pattern.current.duration_s
+        k_target = c.target_speed_mps * self._nominal_T
         return float(np.clip(k_target, k_now - c.max_step_change_m, k_now + c.max_step_change_m))
 
     def _on_touchdown(self, ref: Reference, gait: GaitPhase) -> None:
@@ -204,7 +237,13 @@ class Walker:
         com, vcom = sim.com(), sim.com_velocity()
         c_ref, v_ref = self.reference_com(ref)
         stance_ref = self.pattern.anchor_x_m
-        self.pattern.request(self.planner.next_step(Touchdown(
+        cur = self.pattern.current
+        task = self.planner.next_task(Touchdown(
             com[0], vcom[0], com[1] - self._landed[1], float(sim.foot_pose(gait.stance)[0]), float(self._landed[0]),
             c_ref[0], v_ref, c_ref[1] - self.pattern.anchor_z_m, stance_ref, stance_ref + self.pattern.current_k,
-            self.config.target_speed_mps, self._nominal_next(self.pattern.current_k))))
+            self.config.target_speed_mps, self._nominal_next(self.pattern.current_k), cur.duration_s - cur.t_ssp_s))
+        ssp = None
+        if self.adapts_timing and (task.ssp_s is not None or self.timing_residual_s != 0.0):
+            base = self.region.nominal_ssp_s if task.ssp_s is None else task.ssp_s
+            ssp = self.region.quantize(base + self.timing_residual_s)
+        self.pattern.request(task.k_m, ssp)

@@ -8,7 +8,9 @@ position and velocity; the rest (``n_free_params``, paper: 20) are free.
 Contacts. The plan starts at a touchdown: a double-support phase (DSP) on the
 old stance foot p_0 and the foot p_1 that just landed, then single support
 (SSP) on p_1 while p_0 swings to p_2, DSP on (p_1, p_2), and so on; the timing
-is fixed (paper: SSP 0.6 s, DSP 0.2 s). Every foothold that touches down within
+is fixed (paper: SSP 0.6 s, DSP 0.2 s), or given per planner as a :class:`StepTiming`
+(issue [recovery]): the DSP in progress d_0 and the SSP / DSP of every later step, so
+p_1 loads over [0, d_0] and p_j (j >= 2) touches down at d_0 + ssp + (j - 2) T. Every foothold that touches down within
 the horizon beyond p_1 is a decision variable, relative to p_1; each step
 |p_j - p_j-1| is at most ``step_length_max_m``. The step task of the next step
 is k = p_2 - p_1.
@@ -82,6 +84,20 @@ class PlannerWeights:
 
 
 @dataclass(frozen=True)
+class TimingConfig:
+    """The timing-adapting planner (``mpc-timing``, :class:`crunner_gym.planning.planners.TimingMpcPlanner`)."""
+
+    candidates_ssp_s: tuple[float, ...]         # single supports tried for the next step (within the library's)
+    timing_weight: float = nonnegative()        # [1] cost per ((T - T_nominal) / T_nominal)^2, relative to eq. (15)'s
+    landing_max_m: float = positive()           # eq. (17) bound, inside the feasible k range of the step
+    first_dsp_hull: bool                        # the CoP of the DSP in progress anywhere between both feet
+
+    def __post_init__(self) -> None:
+        if not self.candidates_ssp_s or not all(c > 0.0 for c in self.candidates_ssp_s):
+            raise ValueError(f"candidates_ssp_s must be positive durations, got {self.candidates_ssp_s}")
+
+
+@dataclass(frozen=True)
 class PlannerConfig:
     horizon_s: float = positive()           # t_p
     grid_dt_s: float = positive()           # cost and constraint grid
@@ -92,6 +108,7 @@ class PlannerConfig:
     step_length_max_m: float = positive()
     contact: ContactMargins             # eq. (6) at the planning level (paper: 60 % of the CoP range)
     weights: PlannerWeights
+    timing: TimingConfig
 
     def __post_init__(self) -> None:
         n = self.horizon_s / self.grid_dt_s
@@ -115,6 +132,29 @@ def load_planner_config(path: str | Path = DEFAULT_PLANNER_YAML) -> PlannerConfi
 
 
 @dataclass(frozen=True)
+class StepTiming:
+    """The contact timing of one plan [s]: the double support in progress at the touchdown
+    ``first_dsp_s``, then steps of single support ``ssp_s`` and double support ``dsp_s``."""
+
+    first_dsp_s: float
+    ssp_s: float
+    dsp_s: float
+
+    def __post_init__(self) -> None:
+        if not all(np.isfinite(v) and v > 0.0 for v in (self.first_dsp_s, self.ssp_s, self.dsp_s)):
+            raise ValueError(f"step timing must be positive durations, got {self}")
+
+    @property
+    def step_time_s(self) -> float:
+        return self.ssp_s + self.dsp_s
+
+    @classmethod
+    def of(cls, config: PlannerConfig) -> "StepTiming":
+        """The configuration's fixed timing."""
+        return cls(config.dsp_s, config.ssp_s, config.dsp_s)
+
+
+@dataclass(frozen=True)
 class StepPlan:
     """Result of :meth:`FootstepMpc.plan`. Positions are absolute x [m] on the floor."""
 
@@ -127,6 +167,7 @@ class StepPlan:
     solve_time_s: float           # wall time of the whole plan() call
     status: str
     decision: np.ndarray | None   # QP solution (relative to p_1), for warm starts
+    cost: float = float("inf")    # eq. (15) (with the regularization) at the solution; inf for the fallback
 
     def com_x(self, t, nu: int = 0) -> np.ndarray:
         """d^nu x / dt^nu of the planned CoM at times ``t`` [s] from the touchdown."""
@@ -136,19 +177,34 @@ class StepPlan:
 
 
 class FootstepMpc:
-    """The QP form of eq. (15)-(16) for a fixed timing; :meth:`plan` at each touchdown."""
+    """The QP form of eq. (15)-(16) for a fixed timing (the configuration's, or ``timing``);
+    :meth:`plan` at each touchdown.
 
-    def __init__(self, config: PlannerConfig, mass_kg: float, foot: Foot):
+    ``first_dsp_hull``: during the double support in progress (both footholds known) the CoP
+    may lie anywhere between the rear foot's heel and the front foot's toe (the support
+    polygon, each bound shrunk by the planning margins) instead of the window sliding with the
+    fixed load ramp; a state far from the ramp's (a pushed CoM over the landed foot, or behind
+    the old one) then stays feasible, as it is for the robot, whose balancer shares the load
+    freely."""
+
+    def __init__(self, config: PlannerConfig, mass_kg: float, foot: Foot, timing: StepTiming | None = None,
+                 first_dsp_hull: bool = False):
         if not (np.isfinite(mass_kg) and mass_kg > 0.0):
             raise ValueError(f"mass_kg must be finite and > 0, got {mass_kg}")
         self.config, self.mass_kg = config, float(mass_kg)
+        self.timing = tm = StepTiming.of(config) if timing is None else timing
+        self.first_dsp_hull = bool(first_dsp_hull)
+        if tm.first_dsp_s + tm.ssp_s >= config.horizon_s:
+            raise ValueError("the horizon must cover more than the first step (first_dsp_s + ssp_s < horizon_s)")
         c = config
         self.contact = c.contact.model(foot)
         self.spline = UniformBSpline(0.0, c.horizon_s, c.n_free_params + 2 - c.spline_degree, c.spline_degree)
         n_grid = int(round(c.horizon_s / c.grid_dt_s))
         self.t_grid = np.linspace(0.0, c.horizon_s, n_grid + 1)
-        # contacts j = 0, 1, ... touch down at (j - 1) T_step; those landing within the horizon
-        self.n_contacts = 2 + int(np.ceil(c.horizon_s / c.step_time_s - 1.0 - 1e-9))
+        # contacts j = 0, 1, ... touch down at (j - 1) T_step (+ d_0 - dsp for j >= 2); those landing
+        # within the horizon
+        self._lag = tm.first_dsp_s - tm.dsp_s
+        self.n_contacts = 2 + int(np.ceil((c.horizon_s - self._lag) / tm.step_time_s - 1.0 - 1e-9))
         self.n_future = self.n_contacts - 2
         self.n_vars = c.n_free_params + self.n_future
         start = self.spline.basis(0.0, 0)[0], self.spline.basis(0.0, 1)[0]
@@ -179,6 +235,7 @@ class FootstepMpc:
                                   np.full(self.n_future, w.step_regularization)])
         self._GW = 2.0 * G.T * weights
         self._H = self._GW @ G
+        self._G, self._weights = G, weights
 
         # eq. (6) on the grid and at the interior knots, where x'' has its kinks: between these
         # points the CoP moves with the CoM's smooth curvature only (checked on a 10x grid)
@@ -201,6 +258,9 @@ class FootstepMpc:
         ratio = np.divide(self.contact.b[None, :, None], self._alpha[:, None, :],
                           out=np.full(active.shape[:1] + (5,) + active.shape[1:], np.inf), where=active[:, None, :])
         self._b_tight = ratio.min(axis=2)                           # (n_times, 5)
+        self._in_first_dsp = self.t_constraints < tm.first_dsp_s
+        # how a foothold p moves each row of eq. (6): A L[:, 2] (rows 3, 4: the CoP's upper, lower bound)
+        self._p_rows = self.contact.A @ self._wrench_coefficients(0.0)[0][:, 2]
 
     # ---- model ----------------------------------------------------------------------------
     def load_weights(self, t) -> np.ndarray:
@@ -208,11 +268,15 @@ class FootstepMpc:
         the load ramps linearly onto a foot over the DSP after its touchdown and off it over
         the next DSP; the weights sum to one."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        c = self.config
-        touchdown = (np.arange(self.n_contacts) - 1.0) * c.step_time_s
+        tm = self.timing
+        j = np.arange(self.n_contacts)
+        touchdown = (j - 1.0) * tm.step_time_s + np.where(j >= 2, self._lag, 0.0)
+        interval = np.full(self.n_contacts, tm.step_time_s)       # to the next contact's touchdown
+        interval[1] += self._lag
+        loading = np.where(j == 1, tm.first_dsp_s, tm.dsp_s)      # the ramp onto each contact
         ramp = lambda s: np.clip(s, 0.0, 1.0)  # noqa: E731
-        on = ramp((t[:, None] - touchdown[None, :]) / c.dsp_s)
-        off = ramp((t[:, None] - touchdown[None, :] - c.step_time_s) / c.dsp_s)
+        on = ramp((t[:, None] - touchdown[None, :]) / loading[None, :])
+        off = ramp((t[:, None] - touchdown[None, :] - interval[None, :]) / np.roll(loading, -1)[None, :])
         return on - off
 
     def _wrench_coefficients(self, z: float) -> tuple[np.ndarray, np.ndarray]:
@@ -223,7 +287,7 @@ class FootstepMpc:
         return L, np.array([0.0, m * g, 0.0])
 
     # ---- the QP ---------------------------------------------------------------------------
-    def _qp(self, x0, v0, z, p0, speed):
+    def _qp(self, x0, v0, z, p0, speed, next_step_bounds_m=None):
         """H, f, A, b of min 1/2 v'Hv + f'v s.t. A v <= b (coordinates relative to p_1), and the
         offsets s (control points), p (footholds)."""
         c = self.config
@@ -232,24 +296,35 @@ class FootstepMpc:
         p = np.zeros(self.n_contacts)
         p[0] = p0
         fixed_steps = (p[1:] - p[:-1])[1:]
-        k_nominal = speed * c.step_time_s
+        k_nominal = speed * self.timing.step_time_s
         r = np.concatenate([[x0 + speed * c.horizon_s, speed], np.zeros(len(self._B_cost) - 2)]) - self._B_cost @ s
         f = -self._GW @ np.concatenate([r, k_nominal - fixed_steps])
         L, w_g = self._wrench_coefficients(z)
         W0 = np.stack([self._B_con[0] @ s, self._B_con[1] @ s, self._alpha @ p], axis=1) @ L.T + w_g
         bound = self._b_tight - W0 @ self.contact.A.T
+        if self.first_dsp_hull:        # the support polygon: the upper CoP bound from the front foot, the lower from the rear
+            first = self._in_first_dsp
+            p_alpha = self._alpha[first] @ p
+            for row, p_sel in ((3, max(p0, 0.0)), (4, min(p0, 0.0))):
+                bound[first, row] -= (p_sel - p_alpha) * self._p_rows[row]
         A = (self._R0 + z * self._R1)[self._varies]
         A = np.vstack([A, self._steps, -self._steps])               # maximum step length
-        b = np.concatenate([bound[self._varies], c.step_length_max_m - fixed_steps,
-                            c.step_length_max_m + fixed_steps])
-        return self._H, f, A, b, s, p
+        upper, lower = c.step_length_max_m - fixed_steps, c.step_length_max_m + fixed_steps
+        if next_step_bounds_m is not None:          # the next step p_2 - p_1 within [lo, hi]
+            lo, hi = next_step_bounds_m
+            upper[0], lower[0] = min(upper[0], hi), min(lower[0], -lo)
+        b = np.concatenate([bound[self._varies], upper, lower])
+        return self._H, f, A, b, s, p, r, fixed_steps, k_nominal
 
     def plan(self, com_x_m: float, com_vx_mps: float, com_z_m: float, stance_x_m: float,
-             touchdown_x_m: float, target_speed_mps: float, warm_start: StepPlan | None = None) -> StepPlan:
+             touchdown_x_m: float, target_speed_mps: float, warm_start: StepPlan | None = None,
+             next_step_bounds_m: tuple[float, float] | None = None) -> StepPlan:
         """Plan from a touchdown: CoM state (x [m], x' [m/s], height z [m]), the old stance
         foot p_0 and the landed foot p_1 (sole points below the ankles, x [m]), the target
-        walking speed [m/s]. Returns a :class:`StepPlan`; on failure the fallback (the
-        nominal step v_hat T_step, clipped to the maximum) with ``success = False``."""
+        walking speed [m/s]; ``next_step_bounds_m``: the next step k within [lo, hi] [m] (the
+        primitives' feasible range at this timing; default only the maximum step length).
+        Returns a :class:`StepPlan`; on failure the fallback (the nominal step v_hat T_step,
+        clipped to the maximum) with ``success = False``."""
         t_start = time.perf_counter()
         values = dict(com_x_m=com_x_m, com_vx_mps=com_vx_mps, com_z_m=com_z_m, stance_x_m=stance_x_m,
                       touchdown_x_m=touchdown_x_m, target_speed_mps=target_speed_mps)
@@ -259,7 +334,9 @@ class FootstepMpc:
         if com_z_m <= 0.0:
             raise ValueError(f"com_z_m must be > 0 (CoM above the floor), got {com_z_m}")
         origin = float(touchdown_x_m)
-        H, f, A, bu, s, p = self._qp(com_x_m - origin, com_vx_mps, com_z_m, stance_x_m - origin, target_speed_mps)
+        H, f, A, bu, s, p, r, fixed_steps, k_nominal = self._qp(com_x_m - origin, com_vx_mps, com_z_m,
+                                                                 stance_x_m - origin, target_speed_mps,
+                                                                 next_step_bounds_m)
         kwargs = {}
         if warm_start is not None and warm_start.decision is not None:
             kwargs["primal_start"] = np.asarray(warm_start.decision, dtype=float)
@@ -270,10 +347,12 @@ class FootstepMpc:
             status = f"QP solution violates its constraints by {np.max(A @ v - bu):.3g}"
         else:
             footholds = self._P @ v + p + origin
+            residual = self._G @ v - np.concatenate([r, k_nominal - fixed_steps])
             return StepPlan(True, float(footholds[2] - footholds[1]), footholds, float(com_z_m),
-                            self._S @ v + s + origin, self.spline, time.perf_counter() - t_start, "optimal", v)
+                            self._S @ v + s + origin, self.spline, time.perf_counter() - t_start, "optimal", v,
+                            float(self._weights @ residual ** 2))
         c = self.config
-        k = float(np.clip(target_speed_mps * c.step_time_s, -c.step_length_max_m, c.step_length_max_m))
+        k = float(np.clip(target_speed_mps * self.timing.step_time_s, -c.step_length_max_m, c.step_length_max_m))
         footholds = np.concatenate([[stance_x_m], touchdown_x_m + k * np.arange(self.n_contacts - 1)])
         return StepPlan(False, k, footholds, float(com_z_m), None, self.spline,
                         time.perf_counter() - t_start, status, None)

@@ -8,7 +8,10 @@ Every planner starts from the nominal step the walking configuration asks for
 - ``heuristic`` (:class:`HeuristicPlanner`): the nominal step, and the swing-foot
   landing shift of eq. (17) during every swing;
 - ``mpc`` (:class:`MpcPlanner`): the MPC of eq. (15)-(16) corrects the nominal step,
-  and eq. (17) shifts the landing.
+  and eq. (17) shifts the landing;
+- ``mpc-timing`` (:class:`TimingMpcPlanner`): the same, solved for a few candidate
+  durations of the next step, choosing its length and timing together inside the
+  primitives' feasible (k, T) region; eq. (17) bounded by that region (backward landings).
 
 :func:`make_planner` builds one by name; :data:`PLANNERS` lists the names.
 """
@@ -16,9 +19,13 @@ Every planner starts from the nominal step the walking configuration asks for
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections import OrderedDict
 from dataclasses import dataclass
 
-from crunner_gym.planning.mpc import FootstepMpc, PlannerConfig, StepPlan
+import numpy as np
+
+from crunner_gym.planning.mpc import FootstepMpc, PlannerConfig, StepPlan, StepTiming
+from crunner_gym.primitives.grid import FeasibleRegion
 from crunner_gym.robot.params import Foot
 
 
@@ -42,7 +49,16 @@ class Touchdown:
     ref_stance_x_m: float
     ref_landed_x_m: float
     target_speed_mps: float
-    nominal_step_m: float        # the nominal next step task k [m]
+    nominal_step_m: float        # the nominal next step task k [m] (at the nominal duration)
+    dsp_s: float | None = None   # the double support that began at this touchdown [s] (None: the planner's)
+
+
+@dataclass(frozen=True)
+class StepTask:
+    """A planner's decision for the next step: its length [m] and single support [s] (None: nominal)."""
+
+    k_m: float
+    ssp_s: float | None = None
 
 
 class StepPlanner(ABC):
@@ -50,6 +66,7 @@ class StepPlanner(ABC):
 
     name: str
     adjusts_landing: bool
+    anchors_at_touchdown = False     # the reference moves onto the landed foot in its double support
 
     def __init__(self) -> None:
         self.reset()
@@ -63,6 +80,15 @@ class StepPlanner(ABC):
     @abstractmethod
     def next_step(self, touchdown: Touchdown) -> float:
         """The step task k [m] of the next step."""
+
+    def next_task(self, touchdown: Touchdown) -> StepTask:
+        """The next step's length and timing (fixed-timing planners: :meth:`next_step`, nominal timing)."""
+        return StepTask(self.next_step(touchdown))
+
+    def landing_bounds_m(self, k_m: float, ssp_s: float, max_m: float) -> tuple[float, float]:
+        """Eq. (17)'s bounds [m] on the landing shift of a step of length ``k_m`` and single
+        support ``ssp_s``: +-``max_m`` (the walking configuration's)."""
+        return -max_m, max_m
 
 
 class NominalPlanner(StepPlanner):
@@ -114,12 +140,113 @@ class MpcPlanner(StepPlanner):
         return td.nominal_step_m
 
 
-PLANNERS = ("mpc", "heuristic", "none")
+class TimingMpcPlanner(StepPlanner):
+    """``mpc-timing``: the next step's length and duration together (issue [recovery]).
+
+    For every candidate single support ssp_c (``planner.timing.candidates_ssp_s`` taken onto the
+    primitives' walkable durations, :meth:`~crunner_gym.primitives.grid.FeasibleRegion.quantize`,
+    so a 1-D library leaves only its own), with T_c = ssp_c (1 + dsp
+    ratio), the MPC of eq. (15)-(16) on that timing (:class:`~crunner_gym.planning.mpc.StepTiming`:
+    the double support in progress, then steps of ssp_c; the CoP of the double support in
+    progress anywhere between both feet with ``timing.first_dsp_hull``) is solved from the reference's and the
+    measured touchdown state, as :class:`MpcPlanner` does, the next step held inside the
+    feasible range [k_lo(ssp_c), k_hi(ssp_c)]:
+
+        k_c = clip(k_nom T_c / T_nom + k_MPC,c(measured) - k_MPC,c(reference), k_lo, k_hi),
+        J_c = Gamma_c(measured) - Gamma_c(reference) + w ((T_c - T_nom) / T_nom)^2,
+
+    Gamma the eq. (15) cost at the solution (with the regularization, in its own units), w
+    ``timing.timing_weight``; the candidate of least J_c is kept (undisturbed,
+    the Gamma difference vanishes and the nominal timing wins). Candidates whose solve fails are
+    dropped; with none left the nominal step and timing stand and the failure is counted.
+    Eq. (17)'s shift is bounded by ``timing.landing_max_m`` and by the step's feasible range, so
+    a pushed robot may land up to k_lo (behind the stance foot) or k_hi; the reference moves onto
+    the landed foot during the double support (:meth:`crunner_gym.gait.pattern.PatternGenerator.land`)."""
+
+    name, adjusts_landing, anchors_at_touchdown = "mpc-timing", True, True
+
+    def __init__(self, config: PlannerConfig, mass_kg: float, foot: Foot, region: FeasibleRegion):
+        self.config, self.mass_kg, self.foot, self.region = config, float(mass_kg), foot, region
+        self.candidates_ssp_s = tuple(sorted({region.quantize(c)
+                                              for c in (*config.timing.candidates_ssp_s, region.nominal_ssp_s)}))
+        self._mpcs: OrderedDict = OrderedDict()
+        super().__init__()
+
+    def reset(self) -> None:
+        super().reset()
+        self.chosen_ssp_s: list[float] = []
+
+    def mpc(self, first_dsp_s: float, ssp_s: float) -> FootstepMpc:
+        """The MPC of this timing (built once, kept for the 32 latest timings)."""
+        key = (round(first_dsp_s, 6), round(ssp_s, 6))
+        hit = self._mpcs.get(key)
+        if hit is None:
+            hit = FootstepMpc(self.config, self.mass_kg, self.foot,
+                              StepTiming(first_dsp_s, ssp_s, ssp_s * self.region.dsp_ratio),
+                              self.config.timing.first_dsp_hull)
+            self._mpcs[key] = hit
+            if len(self._mpcs) > 32:
+                self._mpcs.popitem(last=False)
+        self._mpcs.move_to_end(key)
+        return hit
+
+    def next_step(self, td: Touchdown) -> float:
+        return self.next_task(td).k_m
+
+    def next_task(self, td: Touchdown) -> StepTask:
+        region, w = self.region, self.config.timing.timing_weight
+        first_dsp = td.dsp_s if td.dsp_s is not None else region.nominal_ssp_s * region.dsp_ratio
+        T_nom = region.duration_s(region.nominal_ssp_s)
+        elapsed, best = 0.0, None
+        for ssp in (region.nominal_ssp_s, *[c for c in self.candidates_ssp_s if c != region.nominal_ssp_s]):
+            mpc = self.mpc(first_dsp, ssp)
+            T = region.duration_s(ssp)
+            lo, hi = region.k_range(ssp)
+            k_nom = td.nominal_step_m * T / T_nom
+            ref = mpc.plan(td.ref_com_x_m, td.ref_com_vx_mps, td.ref_com_height_m, td.ref_stance_x_m,
+                           td.ref_landed_x_m, td.target_speed_mps)
+            elapsed += ref.solve_time_s
+            if not ref.success:
+                continue
+            offset = k_nom - ref.step_length_m
+            meas = mpc.plan(td.com_x_m, td.com_vx_mps, td.com_height_m, td.stance_x_m, td.landed_x_m,
+                            td.target_speed_mps, next_step_bounds_m=(lo - offset, hi - offset))
+            elapsed += meas.solve_time_s
+            if not meas.success:
+                continue
+            score = meas.cost - ref.cost + w * ((T - T_nom) / T_nom) ** 2
+            if best is None or score < best[0]:
+                best = (score, StepTask(float(np.clip(k_nom + meas.step_length_m - ref.step_length_m, lo, hi)), ssp),
+                        meas)
+        self.times_s.append(elapsed)
+        if best is None:
+            self.failures += 1
+            self.chosen_ssp_s.append(region.nominal_ssp_s)
+            return StepTask(td.nominal_step_m, region.nominal_ssp_s)
+        self.plan = best[2]
+        self.chosen_ssp_s.append(best[1].ssp_s)
+        return best[1]
+
+    def landing_bounds_m(self, k_m: float, ssp_s: float, max_m: float) -> tuple[float, float]:
+        """Eq. (17) extended: +-``timing.landing_max_m``, and the landed step k + shift inside the
+        feasible range [k_lo, k_hi] at this single support."""
+        m = self.config.timing.landing_max_m
+        lo, hi = self.region.k_range(ssp_s)
+        return max(-m, min(lo - k_m, 0.0)), min(m, max(hi - k_m, 0.0))
 
 
-def make_planner(name: str, config: PlannerConfig, mass_kg: float, foot: Foot) -> StepPlanner:
+PLANNERS = ("mpc", "heuristic", "none", "mpc-timing")
+
+
+def make_planner(name: str, config: PlannerConfig, mass_kg: float, foot: Foot,
+                 region: FeasibleRegion | None = None) -> StepPlanner:
     """The planner called ``name`` (one of :data:`PLANNERS`); ``config``, the robot's mass [kg]
-    and feet serve the MPC."""
+    and feet serve the MPC; ``region``: the primitives' feasible (k, ssp) region
+    (:func:`crunner_gym.primitives.grid.feasible_region`), which ``mpc-timing`` needs."""
+    if name == "mpc-timing":
+        if region is None:
+            raise ValueError("the mpc-timing planner needs the primitives' feasible region (a library source)")
+        return TimingMpcPlanner(config, mass_kg, foot, region)
     if name == "mpc":
         return MpcPlanner(FootstepMpc(config, mass_kg, foot))
     simple = {"heuristic": HeuristicPlanner, "none": NominalPlanner}

@@ -1,0 +1,52 @@
+"""The N-step capturability bound (Koolen et al. 2012) and push-eval's report of it."""
+
+import json
+import math
+
+import pytest
+
+from crunner_gym.cli import main
+from crunner_gym.planning.capturability import capture_bound, capture_offset_m
+from crunner_gym.robot.params import GRAVITY_M_S2
+
+
+def test_capture_offsets_grow_to_the_fixed_point():
+    omega, l_max, dt, r = 3.4, 0.4, 0.6, 0.1
+    d = [capture_offset_m(n, omega, l_max, dt, r) for n in range(6)]
+    assert d[0] == r                                                        # 0-step: the foot itself
+    assert d[1] == pytest.approx(r + l_max * math.exp(-omega * dt))         # one step of l_max after dt
+    assert all(b > a for a, b in zip(d, d[1:]))
+    assert capture_offset_m(math.inf, omega, l_max, dt, r) == pytest.approx(r + l_max / math.expm1(omega * dt))
+    assert d[-1] < capture_offset_m(math.inf, omega, l_max, dt, r)
+    with pytest.raises(ValueError, match="capturability"):
+        capture_offset_m(1, omega, l_max, 0.0, r)
+
+
+def test_capture_bound_as_impulse():
+    m, z = 67.0, 0.85
+    omega = math.sqrt(GRAVITY_M_S2 / z)
+    b = capture_bound(math.inf, m, z, 0.4, 0.3, 0.6, (-0.06, 0.18), speed_mps=0.0)
+    assert b.impulse_forward_Ns == pytest.approx(m * omega * capture_offset_m(math.inf, omega, 0.4, 0.6, 0.18))
+    assert b.impulse_backward_Ns == pytest.approx(m * omega * capture_offset_m(math.inf, omega, 0.3, 0.6, 0.06))
+    walking = capture_bound(math.inf, m, z, 0.4, 0.3, 0.6, (-0.06, 0.18), speed_mps=0.2)
+    # walking forward leaves less room forward and more backward, by m v each
+    assert walking.impulse_forward_Ns == pytest.approx(b.impulse_forward_Ns - m * 0.2)
+    assert walking.impulse_backward_Ns == pytest.approx(b.impulse_backward_Ns + m * 0.2)
+    faster = capture_bound(math.inf, m, z, 0.4, 0.3, 0.4, (-0.06, 0.18))
+    assert faster.impulse_forward_Ns > b.impulse_forward_Ns                # shorter steps: more capturable
+    with pytest.raises(ValueError, match="cop_range_m"):
+        capture_bound(1, m, z, 0.4, 0.3, 0.6, (0.06, 0.18))
+
+
+@pytest.mark.slow
+def test_push_eval_reports_the_bound_and_the_timing_controller(capsys, tmp_path):
+    main(["push-eval", "--json", "--controllers", "mpc", "mpc-timing", "--impulse-max", "5", "--impulse-step", "5",
+          "--phases", "0.5", "--trials", "1", "--workers", "1", "--out", str(tmp_path), "--no-progress"])
+    res = json.loads(capsys.readouterr().out)
+    assert res["protocol"]["phases"] == [0.5]
+    for c in ("mpc", "mpc-timing"):
+        row = res["controllers"][c]
+        assert row["success_rate"]["+0.0"] == 1.0 and set(row["achieved_over_bound"]) == {"forward", "backward"}
+    bound = next(iter(res["capturability"].values()))
+    assert bound["step_time_min_s"] > 0 and set(bound["impulse_Ns"]) == {"1", "2", "3", "inf"}
+    assert bound["impulse_Ns"]["inf"]["forward"] >= bound["impulse_Ns"]["1"]["forward"] > 0

@@ -1,0 +1,151 @@
+"""Steps of several durations (issue [recovery] items 3-6): the 2-D library's source, the time-warped
+eq. (14) blend, the timing-adapting planner, the v1 env.
+
+The 2-D library here is a stand-in: the shipped entries re-timed (each library file the shipped
+one with its OCP timing replaced by ``with_ssp(cfg, ssp)``: the same parameters on a time-scaled
+step, a consistent but not an optimal primitive), so the tests run before the OCP sweep exists."""
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import crunner_gym  # noqa: F401  (registers the ids)
+from crunner_gym.config import from_mapping
+from crunner_gym.gait.pattern import RIGHT, PatternGenerator, time_warp
+from crunner_gym.planning.mpc import FootstepMpc, StepTiming, load_planner_config
+from crunner_gym.planning.planners import Touchdown, make_planner
+from crunner_gym.primitives.grid import TimedPrimitiveSource, TimingGrid, TimingGridError, feasible_region
+from crunner_gym.primitives.library import DEFAULT_LIBRARY, PrimitiveLibrary, read_library, write_library
+from crunner_gym.primitives.ocp_config import OcpConfig, with_ssp
+from crunner_gym.primitives.source import PrimitiveSource
+from crunner_gym.robot.params import load_robot
+
+
+def retimed_library(folder, ssps):
+    """The shipped library re-timed to each single support in ``ssps`` (``folder/ssp_*.npz``)."""
+    meta, data = read_library(DEFAULT_LIBRARY)
+    cfg = from_mapping(OcpConfig, meta["ocp"], "ocp")
+    for ssp in ssps:
+        c = dataclasses.asdict(with_ssp(cfg, ssp))
+        write_library(folder / f"ssp_{ssp:.2f}.npz",
+                      {**meta, "ocp": {**meta["ocp"], **{k: c[k] for k in ("timing", "spline", "grid")}}}, data)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def grid_folder(tmp_path_factory):
+    return retimed_library(tmp_path_factory.mktemp("timing"), (0.45, 0.6))
+
+
+def test_grid_region_and_source(grid_folder):
+    grid = TimingGrid.from_folder(grid_folder)
+    region = grid.region
+    assert region.ssp_s == (0.45, 0.6) and region.nominal_ssp_s == 0.6
+    assert region.dsp_ratio == pytest.approx(1 / 3) and region.duration_s(0.45) == pytest.approx(0.6)
+    src = TimedPrimitiveSource(grid)
+    one_d = PrimitiveSource(PrimitiveLibrary(DEFAULT_LIBRARY))
+    # at the nominal duration exactly the 1-D source's primitive
+    assert np.array_equal(src(0.137).controls, one_d(0.137).controls)
+    assert np.array_equal(src(0.137, 0.6).controls, one_d(0.137).controls)
+    # in between: quantized timing (whole 1 ms ticks), parameters linear in ssp
+    p = src(0.137, 0.5)                                                    # 0.501 s: T = 0.668 s
+    assert p.t_ssp_s == pytest.approx(0.501) and round(p.duration_s / 1e-3) == pytest.approx(p.duration_s / 1e-3)
+    x = src.interpolator.predict(0.137, 0.501)
+    w = (0.501 - 0.45) / 0.15
+    x_lo, x_hi = (s.generator.predict(0.137) for s in src.interpolator.sources)
+    assert np.allclose(x, (1 - w) * x_lo + w * x_hi)
+    assert src(0.137, 0.5) is p                                            # cached
+    assert feasible_region(one_d).ssp_s == (0.6,)
+
+
+def test_grid_rejects_libraries_that_do_not_fit(tmp_path):
+    with pytest.raises(Exception, match="no ssp_"):
+        TimingGrid.from_folder(tmp_path)
+    lib = PrimitiveLibrary(DEFAULT_LIBRARY)
+    with pytest.raises(TimingGridError, match="same single support"):
+        TimingGrid([lib, lib])
+
+
+def test_time_warp_ends():
+    """tau(0) = 0, tau'(0) = 1, tau''(0) = 0 (C2 with the last step), tau(t_ssp,n) = t_ssp,a."""
+    for rho in (0.6, 0.75, 4 / 3, 1.8):
+        assert time_warp(0.0, 0.45, rho) == pytest.approx((0.0, 1.0, 0.0))
+        tau, rate, rate_dot = time_warp(0.45, 0.45, rho)
+        assert tau == pytest.approx(0.45 * rho) and rate == pytest.approx(1.0) and rate_dot == pytest.approx(0.0)
+        t = np.linspace(0.0, 0.45, 451)
+        taus = np.array([time_warp(ti, 0.45, rho) for ti in t])
+        assert np.all(taus[:, 1] > 0) and np.allclose(np.gradient(taus[:, 0], t), taus[:, 1], atol=2e-3)
+
+
+def test_blend_across_durations_is_c2(grid_folder):
+    """A walk 0.6 -> 0.45 -> 0.6 s single support: the reference's derivatives agree with its
+    numerical ones, across the switches as well as inside the steps."""
+    src = TimedPrimitiveSource(TimingGrid.from_folder(grid_folder))
+    pg = PatternGenerator(src)
+    pg.start(0.0, 0.1, RIGHT, 0.0)
+    pg.request(0.15, 0.45)
+    plan = {1: (0.12, 0.6)}
+    dt = 1e-3
+    ts = np.arange(0.0, 2.2, dt)
+    Y, DY, DDY = [], [], []
+    for t in ts:
+        if pg.advance(t):
+            pg.request(*plan.get(pg.step_index, (0.1, None)))
+        r = pg.sample(t)
+        Y.append(r.y.copy()), DY.append(r.dy.copy()), DDY.append(r.ddy.copy())
+    Y, DY, DDY = map(np.array, (Y, DY, DDY))
+    assert pg.step_index == 2
+    num, num2 = np.gradient(Y, dt, axis=0), np.gradient(DY, dt, axis=0)
+    assert np.abs(num - DY)[1:-1].max() < 0.02 and np.abs(num2 - DDY)[1:-1].max() < 1.0
+    switch = int(round(0.8 / dt))             # the first switch: no jump in y, dy, ddy beyond a tick's change
+    inside = np.abs(np.diff(DDY[switch - 50:switch - 5], axis=0)).max()
+    assert np.abs(DDY[switch] - DDY[switch - 1]).max() < 2 * inside + 1e-9
+
+
+def test_timing_planner_keeps_the_nominal_timing_undisturbed_and_shortens_pushed_steps(grid_folder):
+    robot = load_robot()
+    src = TimedPrimitiveSource(TimingGrid.from_folder(grid_folder))
+    planner = make_planner("mpc-timing", load_planner_config(), robot.total_mass_kg, robot.foot, feasible_region(src))
+    assert planner.candidates_ssp_s == (0.45, 0.501, 0.6)
+    ref = dict(ref_com_x_m=-0.04, ref_com_vx_mps=0.15, ref_com_height_m=0.85, ref_stance_x_m=-0.14,
+               ref_landed_x_m=0.0, target_speed_mps=0.175, nominal_step_m=0.14, dsp_s=0.2)
+    calm = Touchdown(-0.04, 0.15, 0.85, -0.14, 0.0, **ref)
+    task = planner.next_task(calm)
+    assert task.ssp_s == 0.6 and task.k_m == pytest.approx(0.14, abs=1e-9)
+    pushed = planner.next_task(Touchdown(0.0, 0.55, 0.85, -0.14, 0.0, **ref))
+    assert pushed.k_m > 0.2 and pushed.ssp_s < 0.6
+    lo, hi = planner.landing_bounds_m(0.14, 0.6, 0.1)
+    assert lo == pytest.approx(-0.14) and hi == pytest.approx(0.25)       # backward down to k_lo = 0
+    times = []
+    for v in np.linspace(0.0, 0.6, 40):
+        planner.next_task(Touchdown(-0.02, v, 0.85, -0.14, 0.0, **ref))
+        times.append(planner.times_s[-1])
+    assert np.median(times) < 5e-3
+
+
+def test_step_timing_reduces_to_the_fixed_timing():
+    robot = load_robot()
+    cfg = load_planner_config()
+    fixed, timed = (FootstepMpc(cfg, robot.total_mass_kg, robot.foot, t) for t in (None, StepTiming(0.2, 0.6, 0.2)))
+    t = np.linspace(0.0, 2.0, 201)
+    assert np.array_equal(fixed.load_weights(t), timed.load_weights(t))
+    other = FootstepMpc(cfg, robot.total_mass_kg, robot.foot, StepTiming(0.2, 0.45, 0.15))
+    a = other.load_weights(t)
+    assert np.allclose(a.sum(axis=1), 1.0) and other.n_contacts == 5
+    assert a[np.searchsorted(t, 0.66), 2] > 0.0 and a[np.searchsorted(t, 0.64), 2] == 0.0   # p_2 lands at 0.65 s
+
+
+@pytest.mark.slow
+def test_v1_env_walks_with_the_timing_residual(grid_folder):
+    env = gym.make("CRunner-v1", library=str(grid_folder), reset_noise_scale=0.0)
+    obs, _ = env.reset(seed=0)
+    assert env.action_space.shape == (2,) and obs.shape == (43,) and obs[41] == pytest.approx(0.8)
+    durations = set()
+    for i in range(40):
+        obs, _, fell, _, _ = env.step(np.array([0.0, -1.0 if i >= 20 else 0.0], dtype=np.float32))
+        durations.add(round(float(obs[41]), 3))
+        assert not fell
+    assert durations == {0.8, 0.668}                                      # ssp 0.6 - 0.1 s: 0.501 s (whole ticks)
+    env.close()
