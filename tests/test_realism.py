@@ -212,3 +212,31 @@ def test_env_with_realism_is_seeded_and_pickles_mid_episode():
     assert all(np.array_equal(x, y) for x, y in zip(_steps(default, 3), _steps(ideal, 3)))
     for e in (env, copy, default, ideal):
         e.close()
+
+
+# ---- crunner rigid-compare's table -------------------------------------------------------------
+def test_rigid_compare_limits_and_plot(tmp_path):
+    from crunner_gym.experiments import rigid_compare
+
+    def runs(walked):
+        return {"runs": [{"planned_speed_m_s": 0.1 * i, "walked": w} for i, w in enumerate(walked)],
+                "fastest_walked_m_s": max(0.1 * i for i, w in enumerate(walked) if w)}
+
+    limits = rigid_compare._limits({"sea": runs([True] * 4), "rigid": runs([True, True, False, True, False])})
+    sea, rigid = limits["sea"], limits["rigid"]
+    assert sea["slowest_fall_m_s"] is None and sea["walks_every_speed_up_to_m_s"] == pytest.approx(0.3)
+    assert rigid["fastest_walked_m_s"] == pytest.approx(0.3) and rigid["slowest_fall_m_s"] == 0.2
+    assert rigid["walks_every_speed_up_to_m_s"] == 0.1 and rigid["fell_m_s"] == [0.2, 0.4]
+    path = rigid_compare._plot({"ideal": limits, "latency alone": limits}, tmp_path / "limits.png")
+    assert (tmp_path / "limits.png").stat().st_size > 1000 and path.endswith("limits.png")
+
+
+def test_rigid_compare_share_over_seeds():
+    from crunner_gym.experiments import rigid_compare
+
+    def result(walked):
+        return {"rigid": {"runs": [{"planned_speed_m_s": 0.1 * i, "walked": w} for i, w in enumerate(walked)]}}
+
+    over = rigid_compare._over_seeds([result([True, True, True]), result([True, False, True])], [0, 1])["rigid"]
+    assert over["walked_share"] == {"0.0000": 1.0, "0.1000": 0.5, "0.2000": 1.0}
+    assert over["walks_in_every_seed_up_to_m_s"] == 0.0 and over["slowest_fall_in_any_seed_m_s"] == 0.1

@@ -12,7 +12,9 @@ library walks without falling.
 ``--realism PROFILE`` replays on the robot with that profile's non-idealities
 (``configs/realism.yaml``, noise seeded by ``--seed``); ``--each`` also replays on the ideal
 robot and with each of the profile's non-idealities alone, and writes the table of the speed
-limits (fastest planned speed walked, slowest that fell, per library) as a plot (``--plot``).
+limits (fastest planned speed walked, slowest that fell, per library) as a plot (``--plot``);
+``--seeds N`` replays under the profile with the noise seeds ``--seed`` ... ``--seed + N - 1``
+and reports, per planned speed, the share of seeds that walked (``over_seeds``).
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--each", action="store_true",
                         help="also the ideal robot and each non-ideality of the profile alone: table and plot")
     parser.add_argument("--plot", default="out/rigid_compare/speed_limits.png", help="the --each plot (PNG)")
+    parser.add_argument("--seeds", type=int, default=1,
+                        help="noise seeds under the profile (--seed on): per speed, the share of seeds that walked")
 
 
 def _walk(lib, k: float, duration_s: float, planner: str, realism, seed: int) -> dict:
@@ -60,13 +64,13 @@ def _walk(lib, k: float, duration_s: float, planner: str, realism, seed: int) ->
             "limit_ticks": sim.limit_counts.as_dict()}
 
 
-def _compare(libraries: dict, realism, args: argparse.Namespace, label: str) -> dict:
-    """Each library's runs, one per step length, on the robot with ``realism``."""
+def _compare(libraries: dict, realism, args: argparse.Namespace, label: str, seed: int) -> dict:
+    """Each library's runs, one per step length, on the robot with ``realism`` (noise seeded by ``seed``)."""
     from tqdm import tqdm
 
     out = {}
     for name, (path, lib) in libraries.items():
-        runs = [_walk(lib, float(k), args.duration, args.planner, realism, args.seed)
+        runs = [_walk(lib, float(k), args.duration, args.planner, realism, seed)
                 for k in tqdm(lib.step_lengths, desc=f"{label}: {name} primitives", unit="step length")]
         ok = [r["planned_speed_m_s"] for r in runs if r["walked"]]
         out[name] = {"library": str(path), "actuation": lib.ocp_config.actuation, "runs": runs,
@@ -88,21 +92,43 @@ def _limits(result: dict) -> dict:
     return out
 
 
+def _over_seeds(results: list[dict], seeds: list[int]) -> dict:
+    """Per library, over the seeds' results: the share of seeds that walked each planned speed
+    (keyed by the speed [m/s], 4 decimals), the fastest speed below which every seed walked every
+    speed, and the slowest speed any seed fell at [m/s] (None: none)."""
+    out = {}
+    for name in results[0]:
+        speeds = [run["planned_speed_m_s"] for run in results[0][name]["runs"]]
+        walked = [[r[name]["runs"][i]["walked"] for r in results] for i in range(len(speeds))]
+        fell = [v for v, w in zip(speeds, walked) if not all(w)]
+        below = [v for v in speeds if not fell or v < min(fell)]
+        out[name] = {"seeds": seeds, "walked_share": {f"{v:.4f}": sum(w) / len(w) for v, w in zip(speeds, walked)},
+                     "walks_in_every_seed_up_to_m_s": max(below) if below else None,
+                     "slowest_fall_in_any_seed_m_s": min(fell) if fell else None}
+    return out
+
+
 def run(args: argparse.Namespace) -> dict:
     from crunner_gym.primitives.library import DEFAULT_LIBRARY, PrimitiveLibrary
     from crunner_gym.robot.realism import DYNAMIC_BLOCKS, Realism, load_realism
 
     realism = load_realism(args.realism)      # an unknown profile: its named error before any run
+    if args.seeds < 1:
+        raise SystemExit("--seeds must be >= 1")
     rigid = args.rigid_library or DEFAULT_LIBRARY.parent / "primitives_rigid.npz"
     libraries = {name: (path, PrimitiveLibrary(path))
                  for name, path in (("sea", args.sea_library or DEFAULT_LIBRARY), ("rigid", rigid))}
-    out = _compare(libraries, realism, args, args.realism)
+    out = _compare(libraries, realism, args, args.realism, args.seed)
     out.update({"realism": args.realism, "realism_on": list(realism.blocks_on), "seed": args.seed,
                 "limits": _limits(out), "paper_rigid_limit_m_s": PAPER_RIGID_LIMIT_MPS})
+    if args.seeds > 1 and realism.noisy:      # without noise every seed replays the same runs
+        seeds = list(range(args.seed, args.seed + args.seeds))
+        more = [_compare(libraries, realism, args, f"{args.realism}, seed {s}", s) for s in seeds[1:]]
+        out["over_seeds"] = _over_seeds([{k: out[k] for k in libraries}] + more, seeds)
     if args.each:
         cases = {"ideal": Realism()} if realism.blocks_on else {}
         cases.update({f"{b} alone": realism.only(b) for b in DYNAMIC_BLOCKS if getattr(realism, b).enabled})
-        table = {label: _limits(_compare(libraries, r, args, label)) for label, r in cases.items()}
+        table = {label: _limits(_compare(libraries, r, args, label, args.seed)) for label, r in cases.items()}
         table[args.realism] = out["limits"]
         out["by_nonideality"] = table
         out["plot"] = _plot(table, Path(args.plot))

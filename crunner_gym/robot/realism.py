@@ -11,10 +11,11 @@ put it where it acts physically, both run compiled (:mod:`crunner_gym.fast.tick`
   ``tau_f = -(c sign(theta-dot) + b theta-dot)`` acts on each rotor beside the motor torque;
 - :class:`Sensors`, between the plant and the controller
   (:meth:`~crunner_gym.robot.sim.CRunnerSim.sensed`): what the controller reads is the state with
-  noise on the base estimate (pose and velocity; white or with a correlation time), the link and motor positions quantized to
-  their encoders' resolution (to the nearest step), and the spring-torque error (bias + white
-  noise) in the measured deflection, theta_meas = Q(theta) + (bias + noise) / K, so the measured
-  torque K (theta_meas - q_meas) carries it. The joint and rotor velocities are read exact.
+  noise on the base estimate (pose and velocity; white or with a correlation time), the link
+  and motor positions quantized to their encoders' resolution (to the nearest step), and the
+  spring-torque error (bias + white noise) in the measured deflection,
+  theta_meas = Q(theta) + (bias + noise) / K, so the measured torque K (theta_meas - q_meas)
+  carries it. The joint and rotor velocities are read exact.
 
 ``power_electronics`` acts on no dynamics: it is the loss model of the electric cost of
 transport (:class:`crunner_gym.metrics.EnergyMeter`).
