@@ -31,11 +31,7 @@ swing-foot adjustment of eq. (17), an RL residual, a push) can differ from
 the primitive's k, and the floor need not be where the plan assumes it (an
 unmodelled step): the next step is anchored at the foot's measured position
 (x and height z), and the anchor moves there smoothly with the same blend
-weight, so the reference has no jump. With :meth:`PatternGenerator.land` (the
-timing-adapting planner's choice) the move starts at the touchdown instead: over the double
-support in progress, of duration d, the reference is shifted by h((t - t_td) / d) (landed -
-planned) (h the quintic of the warp above, C2), so the balancer does not pull a robot that
-stepped further (a push) back to the planned foothold; the next step then starts anchored there.
+weight, so the reference has no jump.
 """
 
 from __future__ import annotations
@@ -149,17 +145,6 @@ class PatternGenerator:
         self._anchor_from, self._anchor_to = anchor_from, anchor_to
         self._beta = BlendWeight(0.0, new.t_ssp_s)
         self._rho = None if same_timing else rho
-        self._early = None          # (t_touchdown, shift (2,), duration) of an early re-anchoring
-
-    def land(self, t_s: float, landed_xz_m) -> None:
-        """Move the reference onto the measured landing (x, z) [m] of the swing foot over the rest
-        of this step's double support, from ``t_s`` on (module docstring)."""
-        landed = np.asarray(landed_xz_m, dtype=float)
-        if landed.shape != (2,) or not np.all(np.isfinite(landed)):
-            raise ValueError(f"landing must be a finite (x, z) pair, got {landed_xz_m!r}")
-        rest = self._t0 + self._new.duration_s - t_s
-        if rest > 1e-9:
-            self._early = (float(t_s), landed - (self._anchor_to + [self._new.step_length_m, 0.0]), rest)
 
     def advance(self, t_s: float, touchdown_xz_m=None) -> bool:
         """Start the next step if the current one is over at ``t_s``. ``touchdown_xz_m``:
@@ -168,8 +153,6 @@ class PatternGenerator:
         if t_s < self._t0 + self._new.duration_s - 1e-9:
             return False
         planned = self._anchor_to + [self._new.step_length_m, 0.0]
-        if self._early is not None:
-            planned = planned + self._early[1]
         landed = planned if touchdown_xz_m is None else np.asarray(touchdown_xz_m, dtype=float)
         if landed.shape != (2,) or not np.all(np.isfinite(landed)):
             raise ValueError(f"touchdown must be a finite (x, z) pair, got {touchdown_xz_m!r}")
@@ -206,15 +189,6 @@ class PatternGenerator:
         left = self.stance == LEFT
         pattern_sample(a, n, same, self._beta._spl, t_step, self._b, self._anchor_to, self._anchor_from, left, torques,
                        out, W)
-        if self._early is not None:
-            t_land, shift, d = self._early
-            u = min(max((t_s - t_land) / d, 0.0), 1.0)
-            h = u ** 3 * (10.0 + u * (-15.0 + 6.0 * u))
-            dh = 30.0 * u ** 2 * (1.0 - u) ** 2 / d
-            ddh = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / d ** 2
-            out[P_Y:P_Y + 2] += h * shift
-            out[P_DY:P_DY + 2] += dh * shift
-            out[P_DDY:P_DDY + 2] += ddh * shift
         single = t_step < self._new.t_ssp_s
         balancing = (not single, True) if left else (True, not single)     # [right, left]
         if not torques:

@@ -197,8 +197,6 @@ class Walker:
             if sim.in_contact()[swing]:
                 self._felt = True
                 self._landed = sim.foot_pose(swing)[:2]
-                if self.planner.anchors_at_touchdown:
-                    pattern.land(t, self._landed)
             else:
                 r = self.config.reach
                 balancing = (True, False) if swing == 1 else (False, True)

@@ -66,7 +66,6 @@ class StepPlanner(ABC):
 
     name: str
     adjusts_landing: bool
-    anchors_at_touchdown = False     # the reference moves onto the landed foot in its double support
 
     def __init__(self) -> None:
         self.reset()
@@ -160,10 +159,9 @@ class TimingMpcPlanner(StepPlanner):
     the Gamma difference vanishes and the nominal timing wins). Candidates whose solve fails are
     dropped; with none left the nominal step and timing stand and the failure is counted.
     Eq. (17)'s shift is bounded by ``timing.landing_max_m`` and by the step's feasible range, so
-    a pushed robot may land up to k_lo (behind the stance foot) or k_hi; the reference moves onto
-    the landed foot during the double support (:meth:`crunner_gym.gait.pattern.PatternGenerator.land`)."""
+    a pushed robot may land up to k_lo (behind the stance foot) or k_hi."""
 
-    name, adjusts_landing, anchors_at_touchdown = "mpc-timing", True, True
+    name, adjusts_landing = "mpc-timing", True
 
     def __init__(self, config: PlannerConfig, mass_kg: float, foot: Foot, region: FeasibleRegion):
         self.config, self.mass_kg, self.foot, self.region = config, float(mass_kg), foot, region
