@@ -61,7 +61,9 @@ def violation_fractions(ocp: WalkingOCP, controls: np.ndarray, t: np.ndarray | N
     (:func:`optimization.ocp.constraint_values`, :func:`~optimization.ocp.constraint_bounds`).
 
     Scale of each row (what "its limit" means): box bounds (joint range, |tau|, |tau_m|,
-    |theta-dot|, eq. (7)) half their range, i.e. the limit itself for symmetric bounds; the
+    |theta-dot|, eq. (7), and the shaping bands of :data:`optimization.ocp.SHAPING_GROUPS` where
+    the OCP has them: the pitch band's half width) half their range, i.e. the limit itself for
+    symmetric bounds, a one-sided bound (the total normal force) the bound itself; the
     swing-foot height the clearance (20 mm); the contact rows of eq. (6) at the foot's own
     normal force f_z: friction mu f_z (so |f_x| / (mu f_z) - 1), CoP half the admissible CoP
     range times f_z (the CoP excursion over that half range), the normal-force row m g. f_z
@@ -74,7 +76,7 @@ def violation_fractions(ocp: WalkingOCP, controls: np.ndarray, t: np.ndarray | N
     c = b.contact
     half_cop_m = 0.5 * (c.cop_max_m - c.cop_min_m)
     fractions = {}
-    for g in GROUPS:
+    for g in ocp.groups:
         v = np.array(vals[g], dtype=float).reshape(len(vals[g]), -1)
         lo, hi = bounds[g]
         if g.startswith("contact"):
@@ -84,8 +86,8 @@ def violation_fractions(ocp: WalkingOCP, controls: np.ndarray, t: np.ndarray | N
                                half_cop_m * load, half_cop_m * load])
         elif g == "swing_z_m":
             scale = np.full_like(v, b.clearance_m)
-        else:
-            scale = 0.5 * (hi - lo)
+        else:        # a box: half its range; a one-sided bound (the total normal force): the bound
+            scale = np.where(np.isfinite(hi - lo), 0.5 * (hi - lo), np.abs(np.where(np.isfinite(hi), hi, lo)))
         excess = np.maximum(lo - v, v - hi) / scale
         fractions[g] = float("inf") if np.isnan(v).any() else max(0.0, float(np.max(excess)))
     return fractions
@@ -222,7 +224,7 @@ def evaluate(generator, library, heldout: dict, ocp: WalkingOCP, model_folder: s
         _, figs = ocp.check(pred.controls)
         cost_pct.append(100.0 * (figs["cost"] / c_opt - 1.0))
         viol.append(violation_fractions(ocp, pred.controls))
-    worst = {g: 100.0 * max(v[g] for v in viol) for g in GROUPS}
+    worst = {g: 100.0 * max(v[g] for v in viol) for g in viol[0]}
     return {"param_rmse": float(np.sqrt(np.mean((X_pred - X_opt) ** 2))),
             "joint_rmse_rad": float(np.sqrt(np.mean(np.square(dq)))),
             "cost_increase_pct": float(max(cost_pct)),

@@ -18,8 +18,10 @@ import warnings
 
 import numpy as np
 
-from crunner_gym.primitives.generators import (KINDS, Generator, GpGenerator, GpPiece, InterpGenerator,
-                                               NnGenerator, NnPiece, eval_line, fit_line)
+from crunner_gym.primitives.generators import (KINDS, TIMING_KINDS, Generator, GpGenerator, GpPiece, GpPiece2D,
+                                               GpTimingGenerator, InterpGenerator, LinearTimingGenerator,
+                                               NnGenerator, NnPiece, NnPiece2D, NnTimingGenerator, TimingGenerator,
+                                               eval_line, fit_line, fit_plane, plane)
 
 
 class _Fitted:
@@ -43,18 +45,24 @@ LENGTH_SCALE_SPANS = (3.0, 100.0)   # length-scale bounds in units of the piece'
 def fit_gp(k: np.ndarray, C: np.ndarray, nu: float = 1.5, seed: int = 0):
     """A scikit-learn GP of ``C`` (m, n) over ``k`` (m,) [m]: constant x Matern(nu) + white noise,
     ``normalize_y``, hyperparameters by maximum likelihood (3 restarts from ``seed``)."""
+    span = max(k[-1] - k[0], 1e-6)
+    lo, hi = LENGTH_SCALE_SPANS
+    return _fit_gp_inputs(k[:, None], C, lo * span, (lo * span, hi * span), nu, seed)
+
+
+def _fit_gp_inputs(X: np.ndarray, C: np.ndarray, length_scale, bounds, nu: float, seed: int):
+    """The GP of :func:`fit_gp` over inputs ``X`` (m, d), the Matern length scale(s) starting at
+    ``length_scale`` within ``bounds`` (one per input: anisotropic)."""
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
 
-    span = max(k[-1] - k[0], 1e-6)
-    lo, hi = LENGTH_SCALE_SPANS
-    kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * Matern(lo * span, (lo * span, hi * span), nu=nu)
+    kernel = (ConstantKernel(1.0, (1e-3, 1e3)) * Matern(length_scale, bounds, nu=nu)
               + WhiteKernel(1e-10, (1e-12, 1e-6)))   # near-interpolating: the optima are noise-free
     gp = GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=3, random_state=seed)
-    with warnings.catch_warnings():   # the length scale resting on its lower bound is by design
+    with warnings.catch_warnings():   # a length scale resting on its lower bound is by design
         warnings.simplefilter("ignore", ConvergenceWarning)
-        gp.fit(k[:, None], C)
+        gp.fit(X, C)
     return gp
 
 
@@ -101,12 +109,12 @@ class SklearnGpGenerator(_Fitted, GpGenerator):
 
 
 # ---- NN ------------------------------------------------------------------------------------
-def make_net(n_out: int, hidden: int = 256, seed: int = 0):
-    """The torch ReLU MLP 1 -> hidden -> hidden -> n_out (float64), initialized from ``seed``."""
+def make_net(n_out: int, hidden: int = 256, seed: int = 0, n_in: int = 1):
+    """The torch ReLU MLP n_in -> hidden -> hidden -> n_out (float64), initialized from ``seed``."""
     import torch
 
     torch.manual_seed(seed)
-    return torch.nn.Sequential(torch.nn.Linear(1, hidden), torch.nn.ReLU(),
+    return torch.nn.Sequential(torch.nn.Linear(n_in, hidden), torch.nn.ReLU(),
                                torch.nn.Linear(hidden, hidden), torch.nn.ReLU(),
                                torch.nn.Linear(hidden, n_out)).double()
 
@@ -121,8 +129,15 @@ def fit_nn(k: np.ndarray, C: np.ndarray, hidden: int = 256, epochs: int = 3000, 
     c_std = C.std(axis=0)
     piece = NnPiece([], float(k[0]), float(k[-1]), np.where(c_std > 1e-12, c_std, 1.0))
     net = make_net(C.shape[1], hidden, seed)
-    x = torch.tensor(piece.scale_k(k)[:, None])
-    y = torch.tensor(C / piece.c_scale)
+    _train_net(net, piece.scale_k(k)[:, None], C / piece.c_scale, epochs, weight_decay)
+    return net, piece
+
+
+def _train_net(net, X: np.ndarray, Y: np.ndarray, epochs: int, weight_decay: float) -> None:
+    """Full-batch AdamW with weight decay, then L-BFGS on the plain mean squared error, on one thread."""
+    import torch
+
+    x, y = torch.tensor(X), torch.tensor(Y)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)   # a tiny full-batch problem: one thread is faster, and the same on every machine
     try:
@@ -144,16 +159,19 @@ def fit_nn(k: np.ndarray, C: np.ndarray, hidden: int = 256, epochs: int = 3000, 
         lbfgs.step(closure)
     finally:
         torch.set_num_threads(threads)
-    return net, piece
+
+
+def net_layers(net) -> list:
+    """The Linear layers of the torch network ``net`` as float64 (weight, bias) copies."""
+    import torch
+
+    return [(m.weight.detach().cpu().double().numpy().copy(), m.bias.detach().cpu().double().numpy().copy())
+            for m in net if isinstance(m, torch.nn.Linear)]
 
 
 def export_nn(net, piece: NnPiece) -> NnPiece:
-    """``piece`` with the weights of the torch network ``net`` (its Linear layers, float64 copies)."""
-    import torch
-
-    layers = [(m.weight.detach().cpu().double().numpy().copy(), m.bias.detach().cpu().double().numpy().copy())
-              for m in net if isinstance(m, torch.nn.Linear)]
-    return NnPiece(layers, piece.k_lo_m, piece.k_hi_m, np.array(piece.c_scale, float))
+    """``piece`` with the weights of the torch network ``net``."""
+    return NnPiece(net_layers(net), piece.k_lo_m, piece.k_hi_m, np.array(piece.c_scale, float))
 
 
 class TorchNnGenerator(_Fitted, NnGenerator):
@@ -185,6 +203,80 @@ class TorchNnGenerator(_Fitted, NnGenerator):
         with torch.no_grad():
             out = net(torch.tensor(piece.scale_k(k)[:, None])).numpy()
         return out * piece.c_scale
+
+
+# ---- over step length x step duration (issue [recovery] item 2) ----------------------------
+class _FittedTiming:
+    """:class:`_Fitted` for the timing generators: ``predict_fitted(k, ssp)``."""
+
+    fitted_models: list
+
+    def _fit_pieces(self) -> None:
+        self.fitted_models = [self._fit_model(U, C) for U, C in self._piece_data()]
+        self._pieces = [self._export(model) for model in self.fitted_models]
+
+    def predict_fitted(self, k_m, ssp_s) -> np.ndarray:
+        return self._predict_with(k_m, ssp_s, self.fitted_models, self._predict_fitted)
+
+
+class SklearnGpTimingGenerator(_FittedTiming, GpTimingGenerator):
+    """The 2-D ``gp`` fitted with scikit-learn: per branch a least-squares plane in (k, ssp), and
+    the GP of :func:`fit_gp`'s kernel, anisotropic, on the residuals over u = (k / 0.05 m,
+    ssp / 0.1 s): length scales from 1 to 100 grid cells (1: the grid itself; the 1-D choice of
+    3 spans does not carry over to a grid of 5 durations), by maximum likelihood."""
+
+    def _fit_model(self, U, C):
+        trend = fit_plane(U, C)
+        gp = _fit_gp_inputs(U / self.UNIT, C - plane(trend, U), [3.0, 3.0], (1.0, 100.0), self.nu, self.seed)
+        return trend, gp
+
+    def _export(self, model) -> GpPiece2D:
+        trend, gp = model
+        kernel = gp.kernel_
+        const, matern, white = kernel.k1.k1, kernel.k1.k2, kernel.k2
+        n = trend.shape[1]
+        return GpPiece2D(trend=np.array(trend, float), u_train=np.array(gp.X_train_, float),
+                         alpha=np.array(gp.alpha_, float).reshape(len(gp.X_train_), n),
+                         constant=float(const.constant_value),
+                         length_scale=np.array(matern.length_scale, float).reshape(2), nu=float(matern.nu),
+                         y_mean=np.array(gp._y_train_mean, float).reshape(n),
+                         y_std=np.array(gp._y_train_std, float).reshape(n), noise_level=float(white.noise_level))
+
+    def _predict_fitted(self, model, U):
+        trend, gp = model
+        return plane(trend, U) + np.asarray(gp.predict(U / self.UNIT)).reshape(len(U), -1)
+
+
+class TorchNnTimingGenerator(_FittedTiming, NnTimingGenerator):
+    """The 2-D ``nn`` trained with torch: the 1-D network's recipe (:func:`fit_nn`) with two
+    inputs, (k, ssp) each mapped to [-1, 1] over the branch's range."""
+
+    def _fit_model(self, U, C):
+        c_std = C.std(axis=0)
+        piece = NnPiece2D([], U.min(axis=0), U.max(axis=0), np.where(c_std > 1e-12, c_std, 1.0))
+        net = make_net(C.shape[1], self.hidden, self.seed, n_in=2)
+        _train_net(net, piece.scale(U), C / piece.c_scale, self.epochs, self.weight_decay)
+        return net, piece
+
+    def _export(self, model) -> NnPiece2D:
+        net, piece = model
+        return NnPiece2D(net_layers(net), piece.lo, piece.hi, np.array(piece.c_scale, float))
+
+    def _predict_fitted(self, model, U):
+        import torch
+
+        net, piece = model
+        with torch.no_grad():
+            out = net(torch.tensor(piece.scale(U))).numpy()
+        return out * piece.c_scale
+
+
+def make_timing_generator(kind: str, **kwargs) -> TimingGenerator:
+    """A timing generator of ``kind`` (linear, gp, nn) to fit; kwargs go to its constructor."""
+    classes = {"linear": LinearTimingGenerator, "gp": SklearnGpTimingGenerator, "nn": TorchNnTimingGenerator}
+    if kind not in classes:
+        raise ValueError(f"unknown timing generator kind {kind!r}; choose one of {TIMING_KINDS}")
+    return classes[kind](**kwargs)
 
 
 def make_generator(kind: str, **kwargs) -> Generator:

@@ -40,7 +40,8 @@ SOLVER_MEMORY_BYTES = 4.5e9    # what one worker's CasADi/IPOPT build takes (Ray
 
 
 def _metadata(ocp, robot_map: dict, ocp_map: dict) -> dict:
-    return {"format": FORMAT, "version": FORMAT_VERSION, "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    return {"format": FORMAT, "version": FORMAT_VERSION,
+            "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "robot": robot_map, "ocp": ocp_map,
             "n_free": ocp.par.n_free, "n_full": ocp.par.n_full, "groups": list(GROUPS),
             "peaks": ["tau", "tau_m", "dtheta"],
@@ -260,12 +261,19 @@ class Walk:
     directions by ``spacing_m``, each step warm-started from the last feasible one, up to
     ``max_step_m`` and down to ``min_step_m``; at the first infeasible k of a direction it stops
     after ``refine`` bisections between that k and the last feasible one (the frontier to
-    spacing / 2^refine)."""
+    spacing / 2^refine). With ``reverse_backward`` only the forward direction is solved and each
+    backward step -k (down to ``min_step_m``) is the time reversal of the forward optimum at k
+    (:meth:`optimization.ocp.WalkingOCP.time_reversed`), checked on the fine grid: the forward
+    frontier mirrored."""
 
     spacing_m: float = 0.05
     max_step_m: float = 0.7
-    min_step_m: float = -0.4
-    refine: int = 1
+    min_step_m: float = -0.7
+    refine: int = 0
+    # the backward steps as the time reversals of the forward optima (exact: the OCP is
+    # invariant under it, WalkingOCP.time_reversed; a solved k = -0.05 ... -0.15 m matched it
+    # to 5e-7), re-checked on the fine grid, instead of a backward continuation
+    reverse_backward: bool = True
 
     def __post_init__(self):
         if not (self.spacing_m > 0 and self.min_step_m <= 0.0 <= self.max_step_m and self.refine >= 0):
@@ -299,7 +307,8 @@ def _walk_job(ssp_s: float, walk: Walk, direction: int, k: float, x0, good: tupl
         x = result["solution"]["x"] if ok else None
         if direction == 0:
             walks = [_walk_job(ssp_s, walk, d, d * walk.spacing_m, x, (k, x), None, 0, where)
-                     for d in (1, -1) if ok and d * walk.limit(d) >= walk.spacing_m - 1e-9]
+                     for d in ((1,) if walk.reverse_backward else (1, -1))
+                     if ok and d * walk.limit(d) >= walk.spacing_m - 1e-9]
             roots = [_walk_job(next_roots[0], walk, 0, 0.0, x if ok else x0, None, None, 0, where,
                                next_roots[1:])] if next_roots else []
             return walks + roots
@@ -392,17 +401,42 @@ def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), worker
     written, times, messages = [], {}, {}
     for d in durations:
         solved, infeasible = per[d]
+        mapping = timing_mapping(ocp_map, d)
+        ocp = WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, mapping, "ocp"))
+        if walk.reverse_backward:
+            add_reversed(ocp, walk, solved, infeasible)
         messages[f"{d:.2f}"] = {f"{k:.4f}": m for k, m in sorted(infeasible.items())}
         if solved:
-            mapping = timing_mapping(ocp_map, d)
-            ocp = WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, mapping, "ocp"))
             written.append(str(_write_entries(timing_file(folder, d), ocp, robot_map, mapping, solved, infeasible)[1]))
-            times[f"{d:.2f}"] = [solved[k][1]["solve_time_s"] for k in sorted(solved)]
+            times[f"{d:.2f}"] = [solved[k][1]["solve_time_s"] for k in sorted(solved) if solved[k][0] != "reversed"]
     front = write_frontier(folder) if written else None
     if not outcome.failed:
         sweep_file.unlink(missing_ok=True)
     return {"written": written, "frontier": front, "failed": outcome.failed, "solve_time_s": times,
             "infeasible": messages}
+
+
+def add_reversed(ocp: WalkingOCP, walk: Walk, solved: dict, infeasible: dict) -> None:
+    """Add to ``solved`` ({k: (label, solution dict)}) the backward steps -k >= ``walk.min_step_m``
+    as the time reversals of the forward optima at k (label ``reversed``, no IPOPT iterations),
+    each checked on the fine grid; to ``infeasible`` the reversal of the first infeasible forward
+    k, and any reversal that fails the check (not expected: the symmetry is exact)."""
+    tol = ocp.cfg.grid.check_tol
+    for k in sorted(kk for kk in solved if 0.0 < kk <= -walk.min_step_m + 1e-9):
+        label, sol = solved[k]
+        x = ocp.time_reversed(np.asarray(sol["controls"], float), k)
+        controls = ocp.par.full(x, -k)
+        margins, figs = ocp.check(controls)
+        violation = max(0.0, -min(margins.values()))
+        if violation > tol:
+            infeasible[-k] = f"reversed: the time reversal of the optimum at {k} m violates by {violation:.3g}"
+            continue
+        solved[-k] = ("reversed", {"step_length_m": -k, "x": x.tolist(), "controls": controls.tolist(),
+                                   "cost": figs["cost"], "iterations": 0, "solve_time_s": 0.0,
+                                   "status": "time_reversed", "max_violation": violation, "margins": margins,
+                                   "peaks": figs["peaks"], "backoff": sol["backoff"]})
+    for k in sorted(kk for kk in infeasible if 0.0 < kk <= -walk.min_step_m + 1e-9):
+        infeasible.setdefault(-k, f"reversed: the time reversal of an infeasible step ({infeasible[k]})")
 
 
 def frontier(folder: str | Path) -> dict:

@@ -273,6 +273,11 @@ class WalkingOCP:
         target = [g.hip_ahead_m + k * (t / T - 0.5), np.full_like(t, g.hip_height_m), np.full_like(t, g.pitch_rad),
                   -k + 2 * k * smooth, g.lift_m * 64 * (u * (1 - u)) ** 3, 0 * t,
                   np.clip((T - t) / (T - ssp), 0.0, 1.0)]
+        return self._fit_free(t, target, k)
+
+    def _fit_free(self, t: np.ndarray, target: list, k: float) -> np.ndarray:
+        """Free parameters (least squares) whose step of length ``k`` follows ``target`` at ``t``:
+        base x, z, pitch, swing x, z, pitch, alpha (alpha = 1 before the double support)."""
         E, Ea = self.par.basis_stack(t)
         n, N = self.par.spline.n_ctrl, len(t)
         A = np.zeros((7 * N, self.par.n_full))
@@ -282,6 +287,33 @@ class WalkingOCP:
         rhs = np.concatenate(target) - A @ (k * self.par.shift + self.par.const)
         x, *_ = np.linalg.lstsq(A @ self.par.S, rhs, rcond=None)
         return x
+
+    def time_reversed(self, controls: np.ndarray, step_length_m: float) -> np.ndarray:
+        """Free parameters of the time reversal of the step ``controls`` of length k: the step of
+        length -k through the same states backwards. The OCP is invariant under it (the planar
+        SEA dynamics have no damping, so the same accelerations and forces recur with the
+        velocities reversed; every bound, the contact rows of eq. (6), the pitch band and the
+        clearance window [lo, hi] with lo + hi = 1 are symmetric in time), so the reversal of the
+        optimum at k is an optimum at -k of the same cost. With t_f the forward step's time:
+        single support t in [0, ssp]: base and swing foot at t_f = ssp - t; double support:
+        base at t_f = T + ssp - t, x shifted by -k (the previous step's double support, whose
+        stance foot is now the one at -k), swing foot at its start pose, alpha = 1 - alpha(t_f).
+        Every piece is a spline on the same knots (ssp and T are multiples of the knot interval,
+        the step is C^(d-1) across its cycle), so the fit is exact to rounding."""
+        k, ssp, T = float(step_length_m), self.cfg.timing.ssp_s, self.cfg.duration_s
+        lo, hi = self.cfg.swing.clearance_window
+        if abs(lo + hi - 1.0) > 1e-12:
+            raise ValueError(f"the clearance window {self.cfg.swing.clearance_window} is not symmetric in time: "
+                             f"the OCP has no time-reversal symmetry")
+        t = np.linspace(0.0, T, 8 * self.par.spline.n_ctrl + 1)
+        single = t <= ssp
+        base, _, _ = self.par.coefficients(controls, np.where(single, ssp - t, T + ssp - t))
+        _, swing, _ = self.par.coefficients(controls, np.maximum(ssp - t, 0.0))
+        _, _, alpha = self.par.coefficients(controls, np.where(single, ssp, T + ssp - t))
+        b = base[:, 0, :].copy()
+        b[0, ~single] -= k
+        target = [*b, *swing[:, 0, :], np.where(single, 1.0, 1.0 - alpha[0])]
+        return self._fit_free(t, target, -k)
 
     # -- the NLP ----------------------------------------------------------------------------
     def _build(self):

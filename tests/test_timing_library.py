@@ -14,7 +14,7 @@ from crunner_gym.cli import main as cli_main
 from crunner_gym.config import PACKAGE_ROOT, from_mapping, load_yaml
 from crunner_gym.errors import InputError
 from crunner_gym.experiments.optimize import ocp_overrides
-from crunner_gym.experiments.optimize_timing import SHIPPED_GAIT
+from crunner_gym.experiments.optimize_timing import SHIPPED_GAIT, plot_frontier
 from crunner_gym.primitives.library import PrimitiveLibrary, read_library
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_ssp
 from optimization.ocp import GROUPS, InfeasibleStepError, StepSolution, WalkingOCP
@@ -53,7 +53,7 @@ def stand_in(tmp_path, monkeypatch):
     return log
 
 
-WALK = library.Walk(spacing_m=0.1, max_step_m=0.5, min_step_m=-0.3, refine=1)
+WALK = library.Walk(spacing_m=0.1, max_step_m=0.5, min_step_m=-0.3, refine=1, reverse_backward=False)
 
 
 def test_walk_goes_outward_from_zero_bisects_the_frontier_and_resumes(tmp_path, stand_in, monkeypatch):
@@ -78,8 +78,10 @@ def test_walk_goes_outward_from_zero_bisects_the_frontier_and_resumes(tmp_path, 
     assert out["failed"] == [] and not (folder / "timing.sweep.json").exists()
     front = json.loads((folder / "frontier.json").read_text())
     assert front == library.frontier(folder) == out["frontier"]
+    assert plot_frontier(front, folder / "frontier.png").stat().st_size > 10_000       # headless
     rows = front["durations"]
-    assert (rows["0.40"]["k_max_m"], rows["0.40"]["k_min_m"], rows["0.40"]["infeasible_m"]) == (0.45, -0.15, [-0.2, 0.5])
+    r4 = rows["0.40"]
+    assert (r4["k_max_m"], r4["k_min_m"], r4["infeasible_m"]) == (0.45, -0.15, [-0.2, 0.5])
     assert (rows["0.60"]["k_max_m"], rows["0.60"]["k_min_m"], rows["0.60"]["infeasible_m"]) == (0.5, -0.15, [-0.2])
     base = from_mapping(OcpConfig, load_yaml(DEFAULT_OCP_YAML), "ocp")
     for ssp in (0.4, 0.6):
@@ -150,7 +152,7 @@ def test_shipped_timing_folder_loads_with_with_ssp_timing_and_its_frontier():
         assert lib.ocp_config == with_ssp(base, ssp)
         assert lib.par.n_free == 72 and abs(lib.ocp_config.timing.dsp_s - ssp / 3.0) < 1e-12
         ks = lib.step_lengths
-        assert ks.min() <= -0.2 and ks.max() >= 0.3 and 0.0 in ks
+        assert ks.min() <= -0.2 and ks.max() >= 0.3 and 0.0 in ks and ks.min() == -ks.max()
         assert np.all(lib.data["max_violation"] <= lib.ocp_config.grid.check_tol)
     front = json.loads((TIMING / "frontier.json").read_text())
     assert front == library.frontier(TIMING)
@@ -159,24 +161,36 @@ def test_shipped_timing_folder_loads_with_with_ssp_timing_and_its_frontier():
     assert (TIMING / "frontier.png").stat().st_size > 10_000
 
 
-def test_shipped_backward_steps_hold_every_constraint_on_the_fine_grid():
-    """The backward entries of the 0.6 s file re-checked with NumPy on the fine grid: feasible,
-    the stored cost, the swing foot lifted by the clearance over the window (heel and toe)."""
-    lib = PrimitiveLibrary(library.timing_file(TIMING, 0.6))
+@pytest.mark.parametrize("ssp", SHIPPED_DURATIONS_S)
+def test_shipped_backward_steps_are_the_time_reversed_forward_optima(ssp):
+    """Every backward entry is the time reversal of the forward entry at -k (the same states
+    backwards: joint angles at ssp - t), of the same cost, and holds every constraint on the
+    fine grid, the swing clearance over the window included."""
+    lib = PrimitiveLibrary(library.timing_file(TIMING, ssp))
     ocp = WalkingOCP(lib.robot_params, lib.ocp_config)
-    for i in np.flatnonzero(lib.step_lengths < 0):
+    ks, cost = lib.step_lengths, lib.data["cost"]
+    assert lib.meta["sweep"][f"{ks[0]:.5f}"] == "reversed"
+    t = np.linspace(0.0, ssp, 61)
+    for i in np.flatnonzero(ks < 0):
+        j = int(np.flatnonzero(np.isclose(ks, -ks[i]))[0])
+        np.testing.assert_allclose(lib.data["x"][i], ocp.time_reversed(lib.data["controls"][j], -ks[i]), atol=1e-12)
+        q_back = np.array([v.c[0] for v in ocp.evaluate(lib.data["controls"][i], t)["y"][3:]])
+        q_fwd = np.array([v.c[0] for v in ocp.evaluate(lib.data["controls"][j], ssp - t)["y"][3:]])
+        np.testing.assert_allclose(q_back, q_fwd, atol=1e-8)
+        assert abs(cost[i] - cost[j]) <= 1e-8 * cost[j]
         margins, figs = ocp.check(lib.data["controls"][i])
         assert min(margins.values()) >= -lib.ocp_config.grid.check_tol
-        assert abs(figs["cost"] - lib.data["cost"][i]) <= 1e-9 * lib.data["cost"][i]
+        assert abs(figs["cost"] - cost[i]) <= 1e-9 * cost[i]
 
 
 @pytest.mark.slow
-def test_a_backward_step_resolves_to_its_shipped_entry():
-    """One solve (the 0.6 s file's k = -0.2 m, warm-started from its neighbour nearer to 0)
-    returns the shipped entry's cost to 0.5 %."""
+def test_a_solved_backward_step_is_the_time_reversal_of_the_forward_one():
+    """One solve: k = -0.1 m at 0.6 s by IPOPT, warm-started from the -0.05 m entry (the
+    backward continuation), lands on the shipped (time-reversed) entry: the same cost to 1e-6
+    (the sweep's own backward solves of -0.05 ... -0.15 m matched their reversals to 5e-7 in x)."""
     lib = PrimitiveLibrary(library.timing_file(TIMING, 0.6))
     ks = lib.step_lengths
-    i = int(np.flatnonzero(np.isclose(ks, -0.2))[0])
-    sol = WalkingOCP(lib.robot_params, lib.ocp_config).solve(-0.2, lib.data["x"][i + 1])
+    i, j = (int(np.flatnonzero(np.isclose(ks, k))[0]) for k in (-0.1, -0.05))
+    sol = WalkingOCP(lib.robot_params, lib.ocp_config).solve(-0.1, lib.data["x"][j])
     assert sol.max_violation <= lib.ocp_config.grid.check_tol
-    assert abs(sol.cost - lib.data["cost"][i]) <= 5e-3 * lib.data["cost"][i]
+    assert abs(sol.cost - lib.data["cost"][i]) <= 1e-6 * lib.data["cost"][i]

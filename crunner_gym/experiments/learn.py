@@ -17,6 +17,16 @@ cluster, each worker building the OCP once; every solve goes into ``<cache stem>
 beside the cache as it finishes, ``--resume`` goes on from there after an interruption, and the
 file is removed once the cache is written. A solve that fails twice is listed in ``failed``
 (the cache is then not rewritten; the command exits 1).
+
+Over step length x step duration (issue [recovery] item 2): ``crunner learn --timing`` fits the
+2-D ``linear`` baseline (bilinear on the (k, ssp) grid, per branch), ``gp`` and ``nn``
+(:mod:`learning.generators`, ``make_timing_generator``) on the timing folder
+(``--timing-dir``, default ``optimization/data/timing``) and saves them to ``<models>/timing/``
+(the shipped ones are ``learning/data/timing/``, replaced only when named). ``--evaluate``
+adds the key ``timing``: the three on the 2-D held-out pairs (``learning/data/heldout_timing.npz``,
+:mod:`learning.timing`; ``--recompute-heldout-timing`` re-solves them as a sweep, to
+``out/learn/heldout_timing.npz`` unless ``--heldout-timing`` names the file), the acceptance
+(GP worst cost increase <= 2 %, worst violation <= 5 %) and whether learning beats the baseline.
 """
 
 from __future__ import annotations
@@ -42,6 +52,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--heldout", default=None,
                         help="held-out cache: --evaluate reads it (default: the shipped learning/data/heldout.npz); "
                              "--recompute-heldout writes it (default out/learn/heldout.npz)")
+    parser.add_argument("--timing", action="store_true",
+                        help="train the 2-D generators over (step length, step duration) on --timing-dir instead")
+    parser.add_argument("--timing-dir", default=None,
+                        help="timing library folder (default: the shipped optimization/data/timing)")
+    parser.add_argument("--heldout-timing", default=None,
+                        help="2-D held-out cache: --evaluate reads it (default: the shipped "
+                             "learning/data/heldout_timing.npz); --recompute-heldout-timing writes it "
+                             "(default out/learn/heldout_timing.npz)")
+    parser.add_argument("--recompute-heldout-timing", action="store_true",
+                        help="with --evaluate: re-optimize the 2-D held-out pairs and rewrite their cache")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     from crunner_gym.sweep import add_arguments as add_sweep_arguments
 
@@ -55,19 +75,26 @@ def run(args: argparse.Namespace) -> dict:
     from optimization.library import DEFAULT_LIBRARY
     from crunner_gym.primitives.library import PrimitiveLibrary
 
-    if args.recompute_heldout and not args.evaluate:
-        raise SystemExit("--recompute-heldout needs --evaluate")
+    from crunner_gym.errors import InputError
+
+    if (args.recompute_heldout or args.recompute_heldout_timing) and not args.evaluate:
+        raise InputError("--recompute-heldout and --recompute-heldout-timing need --evaluate")
+    if args.timing and (args.evaluate or args.loo):
+        raise InputError("--timing trains the 2-D generators; --evaluate evaluates both; drop one")
     if args.loo and args.evaluate:
         raise SystemExit("--loo and --evaluate are two different evaluations; choose one")
-    if (args.ray is not None or args.resume or args.workers is not None) and not args.recompute_heldout:
-        from crunner_gym.errors import InputError
-
-        raise InputError("--workers, --ray and --resume place the held-out solves: they need --recompute-heldout")
-    library = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
+    if (args.ray is not None or args.resume or args.workers is not None) and not (
+            args.recompute_heldout or args.recompute_heldout_timing):
+        raise InputError("--workers, --ray and --resume place the held-out solves: they need --recompute-heldout "
+                         "or --recompute-heldout-timing")
     models = Path(args.models) if args.models else (DATA_DIR if args.evaluate else Path("out/learn"))
+    if args.timing:
+        return _train_timing(args, models / "timing")
+    library = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
     if args.evaluate:
         default_heldout = Path("out/learn/heldout.npz") if args.recompute_heldout else HELDOUT_PATH
-        return _evaluate(args, library, models, Path(args.heldout) if args.heldout else default_heldout)
+        out = _evaluate(args, library, models, Path(args.heldout) if args.heldout else default_heldout)
+        return {**out, "timing": _evaluate_timing(args, models / "timing")}
     if args.loo:
         return _leave_one_out(args, library)
     return _train(args, library, models)
@@ -178,3 +205,78 @@ def _evaluate(args, library, models, heldout_path) -> dict:
             "heldout_backoff": heldout["backoff"],
             **results, "meets_acceptance": meets, "accepted": any(meets[m] for m in LEARNED),
             **({"failed": []} if args.recompute_heldout else {}), "wall_s": time.perf_counter() - t0}
+
+
+def _train_timing(args, folder) -> dict:
+    """The 2-D generators fitted on the timing folder, saved to ``folder``/<kind>."""
+    import time
+
+    import numpy as np
+    from tqdm import tqdm
+
+    from crunner_gym.primitives.generators import TIMING_KINDS, choose_n_components
+    from learning.generators import make_timing_generator
+    from learning.timing import TIMING_DIR, TimingDataset
+
+    data = TimingDataset.from_folder(args.timing_dir or TIMING_DIR)
+    n = choose_n_components(data.x)
+    out = {"timing_dir": str(args.timing_dir or TIMING_DIR), "timing_fingerprint": data.fingerprint,
+           "n_entries": len(data.step_length_m), "durations_s": data.durations_s, "n_components": n,
+           "breaks_m": data.breaks_m, "breaks_note": data.breaks_note}
+    scale = np.where(data.x.std(axis=0) > 1e-12, data.x.std(axis=0), 1.0)
+    kinds = tqdm(TIMING_KINDS, desc="training 2-D", unit="model", disable=args.no_progress)
+    for kind in kinds:
+        kinds.set_postfix_str(kind)
+        t0 = time.perf_counter()
+        gen = make_timing_generator(kind, n_components=n, **_kwargs(kind, args)).fit(
+            data.step_length_m, data.ssp_s, data.x, data.breaks_m)
+        fit_s = time.perf_counter() - t0
+        saved = gen.save(folder / kind, info={"timing_fingerprint": data.fingerprint})
+        err = np.max(np.abs(gen.predict(data.step_length_m, data.ssp_s) - data.x) / scale)
+        out[kind] = {"folder": str(saved), "fit_s": fit_s, "explained_variance": gen.explained_variance,
+                     "train_max_err_std": float(err), "train_tol_std": gen.train_tol_std,
+                     "size_bytes": gen.size_bytes(saved)}
+    return out
+
+
+def _evaluate_timing(args, folder) -> dict:
+    """The 2-D generators in ``folder`` on the 2-D held-out pairs (recomputed first with
+    --recompute-heldout-timing), the acceptance and the comparison with the baseline."""
+    from pathlib import Path
+
+    from crunner_gym.errors import InputError
+    from crunner_gym.primitives.generators import TIMING_KINDS, TimingGenerator
+    from crunner_gym.sweep import options_from_args
+    from learning.timing import (HELDOUT_TIMING_PATH, TIMING_DIR, TimingDataset, evaluate_timing, heldout_pairs,
+                                 load_heldout_timing, save_heldout_timing, solve_heldout_timing)
+
+    data = TimingDataset.from_folder(args.timing_dir or TIMING_DIR)
+    path = Path(args.heldout_timing) if args.heldout_timing else (
+        Path("out/learn/heldout_timing.npz") if args.recompute_heldout_timing else HELDOUT_TIMING_PATH)
+    gens = {kind: TimingGenerator.load(folder / kind) for kind in TIMING_KINDS}
+    for kind, gen in gens.items():
+        if gen.info.get("timing_fingerprint") != data.fingerprint:
+            raise InputError(f"{folder / kind} was trained on another timing folder; retrain with "
+                             f"`crunner learn --timing`")
+    if args.recompute_heldout_timing:
+        sweep_file = path.with_name(f"{path.stem}.sweep.json")
+        solved = solve_heldout_timing(data, gens["linear"], heldout_pairs(data), progress=not args.no_progress,
+                                      sweep=options_from_args(args, progress=not args.no_progress),
+                                      results=sweep_file)
+        if solved["failed"]:
+            return {"heldout": str(path), "failed": solved["failed"], "success": False,
+                    "note": f"2-D held-out cache not rewritten; {sweep_file} keeps the finished solves: rerun "
+                            f"with --resume"}
+        save_heldout_timing(solved, data, path)
+        sweep_file.unlink(missing_ok=True)
+    heldout = load_heldout_timing(data, path)
+    results = {kind: evaluate_timing(gen, data, heldout, folder / kind) for kind, gen in gens.items()}
+    meets = {m: r["cost_increase_pct"] <= 2.0 and r["max_violation_pct"] <= 5.0 for m, r in results.items()}
+    base = results["linear"]
+    beats = {m: results[m]["cost_increase_pct"] < base["cost_increase_pct"]
+             and results[m]["max_violation_pct"] < base["max_violation_pct"] for m in ("gp", "nn")}
+    return {"timing_dir": str(args.timing_dir or TIMING_DIR), "heldout": str(path), "n_pairs": len(heldout["cost"]),
+            "heldout_step_length_m": heldout["step_length_m"], "heldout_ssp_s": heldout["ssp_s"],
+            "heldout_solve_time_s": heldout["solve_time_s"], "breaks_m": data.breaks_m,
+            "breaks_note": data.breaks_note, **results, "meets_acceptance": meets, "accepted": meets["gp"],
+            "beats_baseline": beats}

@@ -7,19 +7,25 @@ in ``--output-dir``, plus ``frontier.json`` (per duration the longest feasible f
 backward step and the infeasible ones) and ``frontier.png``. Each duration's OCP is the
 default one time-scaled as a whole (``with_ssp``: double support, knots and solve grid by
 ssp / 0.6, so dsp = ssp / 3 and every primitive has the same 72 parameters: a function of the
-phase t / T). The step lengths are walked from k = 0 outward, forward to ``--max-step`` and
-backward (k < 0) to ``--min-step`` by ``--spacing``, each solve warm-started from its
-neighbour nearer to 0; at the first infeasible k of a direction ``--refine`` bisections
-narrow the frontier, then that direction stops. The k = 0 roots are a continuation in the
-duration: 0.6 s from the OCP's simple guess, then 0.5, 0.4 and 0.7, 0.8 each from its
-neighbour's optimum (the simple guess of a 0.4 s step does not converge).
+phase t / T).
+
+The forward step lengths are walked from k = 0 by ``--spacing`` up to ``--max-step``, each
+solve warm-started from its neighbour nearer to 0; at the first infeasible k ``--refine``
+bisections narrow the frontier, then the walk stops. The backward steps (k < 0, down to
+``--min-step``) are the time reversals of the forward optima (``WalkingOCP.time_reversed``):
+the OCP is invariant under time reversal (no damping in the SEA model, bounds symmetric in
+time), and solved backward steps of -0.05 ... -0.15 m matched the reversals to 5e-7 in x;
+each reversal is re-checked on the fine grid (``--solve-backward`` solves them instead, by a
+backward continuation). The k = 0 roots are a continuation in the duration: 0.6 s from the
+OCP's simple guess, then 0.5, 0.4 and 0.7, 0.8 s each from its neighbour's optimum.
 
 The defaults made the shipped ``optimization/data/timing/``: the OCP of ``configs/ocp.yaml``
 with the shipped gait's trunk-pitch band (``shaping.pitch_max_rad=0.1745``, issue [fidelity]
-item 4; pass ``--ocp-set shaping.pitch_max_rad=0`` for the paper's OCP) and IPOPT's wall-time
-cap at 1800 s (a solve on shared cores ran past the YAML's 300 s). Progress and finished solves go to ``<output-dir>/timing.sweep.json`` as they
-arrive; ``--resume`` (same arguments) goes on from there. The shipped folder is written only
-when named as ``--output-dir``.
+item 4; ``--ocp-set shaping.pitch_max_rad=0`` gives the paper's OCP) and IPOPT's wall-time
+cap at 1800 s (a cold 0.4 s solve on shared cores ran into the YAML's 300 s). Progress and
+finished solves go to ``<output-dir>/timing.sweep.json`` as they arrive; ``--resume`` (same
+arguments) goes on from there. The shipped folder is written only when named as
+``--output-dir``.
 """
 
 from __future__ import annotations
@@ -45,8 +51,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="single-support durations [s], one library file each")
     parser.add_argument("--max-step", type=float, default=0.7,
                         help="longest forward step tried [m] (the walk stops earlier at the first infeasible)")
-    parser.add_argument("--min-step", type=float, default=-0.3,
-                        help="longest backward step tried [m] (<= 0; the walk stops earlier at the first infeasible)")
+    parser.add_argument("--min-step", type=float, default=-0.7,
+                        help="longest backward step [m] (<= 0): the time reversals of the forward optima down to it "
+                             "(or, with --solve-backward, the backward walk's limit)")
+    parser.add_argument("--solve-backward", action="store_true",
+                        help="solve the backward steps by their own continuation instead of reversing the forward "
+                             "optima in time (the same optima: the OCP is time-reversal invariant)")
     parser.add_argument("--spacing", type=float, default=0.05, help="step-length spacing of the walk [m]")
     parser.add_argument("--refine", type=int, default=0,
                         help="bisections between the last feasible and the first infeasible k per direction")
@@ -99,7 +109,8 @@ def run(args: argparse.Namespace) -> dict:
         raise InputError(f"--durations must be positive [s], got {args.durations}")
     if args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
-    walk = Walk(spacing_m=args.spacing, max_step_m=args.max_step, min_step_m=args.min_step, refine=args.refine)
+    walk = Walk(spacing_m=args.spacing, max_step_m=args.max_step, min_step_m=args.min_step, refine=args.refine,
+                reverse_backward=not args.solve_backward)
     overrides = ocp_overrides(SHIPPED_GAIT + list(args.ocp_set), load_yaml(args.ocp_config or DEFAULT_OCP_YAML))
     out = generate_timing(args.durations, args.output_dir, walk, workers=args.workers,
                           progress=not args.no_progress, ocp_yaml=args.ocp_config, ocp_overrides=overrides,

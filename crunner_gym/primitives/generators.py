@@ -22,6 +22,14 @@ Save/load: a folder with ``meta.json`` (kind, version, ranges, sizes) and
 or the network's arrays; read with ``allow_pickle=False``). No pickled objects.
 A missing, unreadable or inconsistent file raises :class:`CorruptModelError`
 naming it; a step length outside the training range raises :class:`OutOfRangeError`.
+
+Over step length x step duration (issue [recovery]): :class:`TimingGenerator` and its kinds
+``linear`` (the baseline: bilinear on the library's (k, ssp) grid, per branch), ``gp`` (an
+anisotropic Matern GP over (k, ssp) around a plane) and ``nn`` (a 2-input ReLU MLP), each
+``predict(k_m, ssp_s) -> x`` for the parameterization of that duration
+(``parameterization(with_ssp(cfg, ssp_s))``: the same 72 parameters and projection at every
+duration). Their own format (``meta.json`` format ``crunner-timing-generator``, version
+:data:`TIMING_FORMAT_VERSION`); the 1-D format above is unchanged.
 """
 
 from __future__ import annotations
@@ -339,14 +347,17 @@ class InterpGenerator(Generator):
         return k, C
 
     def _predict(self, model, k):
-        """Piecewise linear through the training points, extended linearly past the ends (a
-        piece next to a break is asked for step lengths up to the break)."""
-        k_train, C = model
-        inside = np.stack([np.interp(k, k_train, c) for c in C.T], axis=1)
-        slope_lo = (C[1] - C[0]) / (k_train[1] - k_train[0])
-        slope_hi = (C[-1] - C[-2]) / (k_train[-1] - k_train[-2])
-        below, above = np.minimum(k - k_train[0], 0.0), np.maximum(k - k_train[-1], 0.0)
-        return inside + below[:, None] * slope_lo + above[:, None] * slope_hi
+        return interp_extended(*model, k)
+
+
+def interp_extended(k_train: np.ndarray, C: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Piecewise linear through (``k_train`` (m,) sorted, ``C`` (m, n)) at ``k``, extended
+    linearly past the ends (a piece next to a break is asked for step lengths up to the break)."""
+    inside = np.stack([np.interp(k, k_train, c) for c in C.T], axis=1)
+    slope_lo = (C[1] - C[0]) / (k_train[1] - k_train[0])
+    slope_hi = (C[-1] - C[-2]) / (k_train[-1] - k_train[-2])
+    below, above = np.minimum(k - k_train[0], 0.0), np.maximum(k - k_train[-1], 0.0)
+    return inside + below[:, None] * slope_lo + above[:, None] * slope_hi
 
 
 def _matern(d: np.ndarray, nu: float) -> np.ndarray:
@@ -459,12 +470,17 @@ class NnPiece:
 
     def predict(self, k: np.ndarray) -> np.ndarray:
         """The forward pass in float64, as torch's ``Linear`` (x W^T + b) and ``ReLU``."""
-        h = self.scale_k(k)[:, None]
-        for j, (w, b) in enumerate(self.layers):
-            h = h @ w.T + b
-            if j < len(self.layers) - 1:
-                h = np.maximum(h, 0.0)
-        return h * self.c_scale
+        return mlp_forward(self.layers, self.scale_k(k)[:, None]) * self.c_scale
+
+
+def mlp_forward(layers: list, h: np.ndarray) -> np.ndarray:
+    """A ReLU MLP's forward pass in float64, as torch's ``Linear`` (x W^T + b) and ``ReLU``:
+    ``layers`` [(weight (out, in), bias (out,))], a ReLU between them; ``h`` (m, in)."""
+    for j, (w, b) in enumerate(layers):
+        h = h @ w.T + b
+        if j < len(layers) - 1:
+            h = np.maximum(h, 0.0)
+    return h
 
 
 class NnGenerator(Generator):
@@ -517,3 +533,405 @@ class NnGenerator(Generator):
 
 
 _CLASSES = {"interp": InterpGenerator, "gp": GpGenerator, "nn": NnGenerator}
+
+
+# ---- over step length x step duration (issue [recovery] item 2) ----------------------------
+TIMING_FORMAT = "crunner-timing-generator"
+TIMING_FORMAT_VERSION = 1
+
+
+def break_curves(durations_s: np.ndarray, breaks: list) -> np.ndarray:
+    """The branch breaks of a timing library as curves over the duration: ``breaks`` [m], one
+    sorted list per duration (:func:`crunner_gym.primitives.library.find_breaks` of its file),
+    as an array (n_breaks, n_durations). Every duration needs as many breaks (break j of each
+    duration is the same jump, drawn as a piecewise-linear curve k_j(ssp) between them);
+    ValueError otherwise."""
+    counts = [len(b) for b in breaks]
+    if len(breaks) != len(durations_s) or len(set(counts)) > 1:
+        raise ValueError(f"every duration needs the same number of branch breaks to join them into curves, "
+                         f"got {dict(zip([float(d) for d in durations_s], counts))}")
+    return np.array([np.sort(np.asarray(b, float)) for b in breaks], float).reshape(len(durations_s), -1).T
+
+
+@dataclass
+class GpPiece2D:
+    """The GP posterior mean of one branch over u = (k / k_unit, ssp / ssp_unit), as
+    scikit-learn's ``GaussianProcessRegressor`` (``normalize_y=True``, anisotropic kernel
+    constant x Matern(length_scale (2,), nu) + white noise) computes it, around the branch's
+    least-squares plane a + b k + c ssp."""
+
+    trend: np.ndarray         # (3, n): the plane per PCA component, in (1, k [m], ssp [s])
+    u_train: np.ndarray       # (m, 2) the scaled training inputs
+    alpha: np.ndarray         # (m, n) dual coefficients
+    constant: float
+    length_scale: np.ndarray  # (2,) in units of u
+    nu: float
+    y_mean: np.ndarray        # (n,)
+    y_std: np.ndarray         # (n,)
+    noise_level: float = 0.0  # provenance only
+
+    def predict(self, U: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """At the raw inputs ``U`` (m, 2) = (k [m], ssp [s]), scaled inputs ``u``."""
+        d = np.sqrt(np.sum((u[:, None, :] / self.length_scale - self.u_train[None, :, :] / self.length_scale) ** 2,
+                           axis=2))
+        K = self.constant * _matern(d, self.nu)
+        return plane(self.trend, U) + (K @ self.alpha) * self.y_std + self.y_mean
+
+
+def fit_plane(U: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Least-squares plane a + b k + c ssp through each column of C over U = (k, ssp): (3, n)."""
+    return np.linalg.lstsq(np.c_[np.ones(len(U)), U], C, rcond=None)[0]
+
+
+def plane(trend: np.ndarray, U: np.ndarray) -> np.ndarray:
+    return np.c_[np.ones(len(U)), U] @ trend
+
+
+class TimingGenerator(ABC):
+    """(step length k [m], single-support duration ssp [s]) -> free primitive parameters x.
+
+    Trained on a timing library (``optimization/data/timing``: one library per duration, each
+    the default OCP time-scaled by ssp / 0.6, :func:`~crunner_gym.primitives.ocp_config.with_ssp`).
+    Every duration's parameterization has the same 72 free parameters and the same cyclic
+    projection S (equal to 1e-12: the knots sit at the same phases), so x is a function of the
+    phase t / T and ``predict(k_m, ssp_s)`` is the parameter vector of a step of that duration:
+    ``parameterization(with_ssp(cfg, ssp_s)).full(x, k_m)`` is its control vector, cyclic and
+    impact-invariant by construction (eq. (8), (12), (13)).
+
+    The models work on PCA components of x (as the 1-D :class:`Generator`), one per branch: the
+    branch breaks of the durations (:func:`break_curves`) drawn as curves k_j(ssp) linear
+    between the durations; a point at or below a curve belongs to the branch below it.
+    Domain: ssp within the trained durations; k within the trained range of the duration, linear
+    in ssp between two durations (so the frontier, not its hull); outside: :class:`OutOfRangeError`.
+    """
+
+    kind: str
+    train_tol_std: float
+
+    def __init__(self, n_components: int = 20, seed: int = 0):
+        if n_components < 1:
+            raise ValueError(f"n_components must be >= 1, got {n_components}")
+        self.n_components, self.seed = n_components, seed
+        self.info: dict = {}
+        self.U_train: np.ndarray | None = None       # (m, 2): k [m], ssp [s]
+        self.P_train: np.ndarray | None = None
+        self.durations_s = np.zeros(0)
+        self.k_lo_m = self.k_hi_m = np.zeros(0)        # trained k range per duration
+        self.breaks_m = np.zeros((0, 0))               # (n_breaks, n_durations)
+        self.explained_variance = float("nan")
+        self._pca: _Pca | None = None
+        self._pieces: list = []
+
+    # ---- interface -----------------------------------------------------------------------
+    def fit(self, k_m, ssp_s, P, breaks_m: np.ndarray | None = None) -> "TimingGenerator":
+        """Fit on step lengths ``k_m`` (m,) [m], durations ``ssp_s`` (m,) [s] (a few distinct
+        values: the library files) and parameters ``P`` (m, p); ``breaks_m`` (n_breaks,
+        n_durations) [m] the break curves (:func:`break_curves`; None: one branch). Every branch
+        needs two points at every duration."""
+        k, s, P = np.asarray(k_m, float).ravel(), np.asarray(ssp_s, float).ravel(), np.asarray(P, float)
+        if P.ndim != 2 or not len(k) == len(s) == len(P) or not (np.all(np.isfinite(k)) and np.all(np.isfinite(s))
+                                                               and np.all(np.isfinite(P))):
+            raise ValueError(f"fit needs finite k (m,), ssp (m,) and P (m, p), got {k.shape}, {s.shape}, {P.shape}")
+        order = np.lexsort((k, s))
+        self.U_train, self.P_train = np.c_[k, s][order], P[order]
+        self.durations_s = np.unique(s)
+        if len(self.durations_s) < 2:
+            raise ValueError(f"fit needs two durations or more, got {self.durations_s.tolist()}")
+        d = self.U_train[:, 1]
+        self.k_lo_m = np.array([self.U_train[d == v, 0].min() for v in self.durations_s])
+        self.k_hi_m = np.array([self.U_train[d == v, 0].max() for v in self.durations_s])
+        self.breaks_m = (np.zeros((0, len(self.durations_s))) if breaks_m is None
+                         else np.asarray(breaks_m, float).reshape(-1, len(self.durations_s)))
+        self._check_pieces()
+        self._pca, self.explained_variance = _Pca.fit(self.P_train, self.n_components)
+        self._fit_pieces()
+        return self
+
+    def predict(self, k_m, ssp_s) -> np.ndarray:
+        """Parameters x for step length(s) ``k_m`` [m] at single-support duration(s) ``ssp_s``
+        [s] (broadcast): shape (p,) for scalars, else (n, p)."""
+        return self._predict_with(k_m, ssp_s, self._pieces, self._predict)
+
+    def k_range(self, ssp_s: float) -> tuple[float, float]:
+        """The trained step-length range [m] at duration ``ssp_s`` [s] (linear between durations)."""
+        s = float(ssp_s)
+        lo_s, hi_s = self.ssp_range
+        if not (np.isfinite(s) and lo_s - 1e-9 <= s <= hi_s + 1e-9):
+            raise OutOfRangeError(f"duration {ssp_s} s outside the trained range [{lo_s:.3f}, {hi_s:.3f}] s")
+        return (float(np.interp(s, self.durations_s, self.k_lo_m)), float(np.interp(s, self.durations_s, self.k_hi_m)))
+
+    @property
+    def ssp_range(self) -> tuple[float, float]:
+        return float(self.durations_s[0]), float(self.durations_s[-1])
+
+    def save(self, folder: str | Path, info: dict | None = None) -> Path:
+        if self._pca is None:
+            raise RuntimeError(f"{self.kind} timing generator is not fitted")
+        folder = Path(folder)
+        if info is not None:
+            self.info = dict(info)
+        arrays = {"U_train": self.U_train, "P_train": self.P_train, "breaks_m": self.breaks_m,
+                  "pca_mean": self._pca.mean, "pca_scale": self._pca.scale, "pca_basis": self._pca.basis,
+                  **self._extra_arrays()}
+        write_npz(folder / "arrays.npz", arrays)
+        meta = {"format": TIMING_FORMAT, "kind": self.kind, "format_version": TIMING_FORMAT_VERSION,
+                "n_components": self.n_components, "seed": self.seed, "durations_s": self.durations_s.tolist(),
+                "n_params": int(self.P_train.shape[1]), "explained_variance": self.explained_variance,
+                "info": self.info, **self._extra_meta()}
+        write_text_atomic(json.dumps(meta, indent=1), folder / "meta.json")   # last: marks a complete save
+        return folder
+
+    @staticmethod
+    def load(folder: str | Path) -> "TimingGenerator":
+        """The timing generator saved in ``folder``; :class:`CorruptModelError` naming the file."""
+        folder = Path(folder)
+        meta_path, arrays_path = folder / "meta.json", folder / "arrays.npz"
+        try:
+            meta = json.loads(meta_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise CorruptModelError(f"cannot read timing generator in {folder}: {meta_path}: {exc}") from exc
+        arrays = read_npz(arrays_path, CorruptModelError, "timing generator's arrays")[1]
+        if not isinstance(meta, dict) or meta.get("format") != TIMING_FORMAT:
+            raise CorruptModelError(f"{meta_path}: not a timing generator ({TIMING_FORMAT})")
+        kind, version = meta.get("kind"), meta.get("format_version")
+        if version != TIMING_FORMAT_VERSION or kind not in _TIMING_CLASSES:
+            raise CorruptModelError(f"{meta_path}: unknown kind/version {kind}/{version} (this code reads version "
+                                    f"{TIMING_FORMAT_VERSION} of {tuple(_TIMING_CLASSES)}; retrain with "
+                                    f"`crunner learn --timing`)")
+        n_params = _meta_value(meta, "n_params", meta_path, _is_int, "an integer")
+        cls = _TIMING_CLASSES[kind]
+        try:
+            gen = cls(n_components=_meta_value(meta, "n_components", meta_path, _is_int, "an integer"),
+                      seed=_meta_value(meta, "seed", meta_path, _is_int, "an integer"),
+                      **cls._meta_kwargs(meta, meta_path))
+        except (ValueError, TypeError) as exc:
+            if isinstance(exc, CorruptModelError):
+                raise
+            raise CorruptModelError(f"{meta_path}: {exc}") from exc
+        a = _Arrays(arrays, arrays_path)
+        U = a.get("U_train", (None, 2))
+        gen.P_train = a.get("P_train", (len(U), n_params))
+        gen.durations_s = np.unique(U[:, 1])
+        if not np.allclose(gen.durations_s, np.asarray(meta.get("durations_s", []), float)):
+            raise CorruptModelError(f"{arrays_path}: the training durations differ from meta.json's")
+        gen.U_train = U
+        gen.k_lo_m = np.array([U[U[:, 1] == v, 0].min() for v in gen.durations_s])
+        gen.k_hi_m = np.array([U[U[:, 1] == v, 0].max() for v in gen.durations_s])
+        gen.breaks_m = a.get("breaks_m", (None, len(gen.durations_s)))
+        basis = a.get("pca_basis", (None, n_params))
+        gen._pca = _Pca(a.get("pca_mean", (n_params,)), a.get("pca_scale", (n_params,)), basis)
+        try:
+            gen._check_pieces()
+        except ValueError as exc:
+            raise CorruptModelError(f"{arrays_path}: {exc}") from exc
+        gen.explained_variance = float(_meta_value(meta, "explained_variance", meta_path))
+        gen.info = meta.get("info", {}) if isinstance(meta.get("info", {}), dict) else {}
+        gen._load_extra(a)
+        return gen
+
+    def size_bytes(self, folder: str | Path) -> int:
+        return sum(f.stat().st_size for f in Path(folder).iterdir() if f.is_file())
+
+    # ---- branches --------------------------------------------------------------------------
+    def _piece_of(self, U: np.ndarray) -> np.ndarray:
+        """The branch of each (k, ssp): the number of break curves strictly below k at ssp."""
+        if not len(self.breaks_m):
+            return np.zeros(len(U), int)
+        curves = np.array([np.interp(U[:, 1], self.durations_s, b) for b in self.breaks_m])   # (n_b, m)
+        return np.sum(curves < U[None, :, 0], axis=0)
+
+    def _check_pieces(self) -> None:
+        piece, d = self._piece_of(self.U_train), self.U_train[:, 1]
+        for i in range(len(self.breaks_m) + 1):
+            counts = [int(np.sum((piece == i) & (d == v))) for v in self.durations_s]
+            if min(counts) < 2:
+                raise ValueError(f"branch {i} between the break curves has fewer than two points at a duration "
+                                 f"({dict(zip(self.durations_s.tolist(), counts))})")
+
+    def _piece_data(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(U, PCA components) of the training points of each branch."""
+        piece, C = self._piece_of(self.U_train), self._pca.encode(self.P_train)
+        return [(self.U_train[piece == i], C[piece == i]) for i in range(len(self.breaks_m) + 1)]
+
+    def _fit_pieces(self) -> None:
+        self._pieces = [self._fit(U, C) for U, C in self._piece_data()]
+
+    def _predict_with(self, k_m, ssp_s, pieces: list, predict_piece) -> np.ndarray:
+        if self._pca is None:
+            raise RuntimeError(f"{self.kind} timing generator is not fitted")
+        k, s = np.broadcast_arrays(np.atleast_1d(np.asarray(k_m, float)), np.atleast_1d(np.asarray(ssp_s, float)))
+        for kk, ss in zip(k, s):
+            lo, hi = self.k_range(ss)
+            if not (np.isfinite(kk) and lo - 1e-9 <= kk <= hi + 1e-9):
+                raise OutOfRangeError(f"step length {kk} m outside the trained range [{lo:.4f}, {hi:.4f}] m "
+                                      f"at ssp {ss} s")
+        U = np.c_[k, np.clip(s, *self.ssp_range)]
+        C = np.empty((len(U), self._pca.basis.shape[0]))
+        piece = self._piece_of(U)
+        for i, model in enumerate(pieces):
+            if np.any(piece == i):
+                C[piece == i] = predict_piece(model, U[piece == i])
+        P = self._pca.decode(C)
+        return P[0] if np.ndim(k_m) == 0 and np.ndim(ssp_s) == 0 else P
+
+    # ---- per model -----------------------------------------------------------------------
+    @abstractmethod
+    def _fit(self, U: np.ndarray, C: np.ndarray):
+        """A model of one branch: U (m, 2) = (k [m], ssp [s]) -> PCA components C (m, n)."""
+
+    @abstractmethod
+    def _predict(self, model, U: np.ndarray) -> np.ndarray: ...
+
+    @classmethod
+    def _meta_kwargs(cls, meta: dict, path: Path) -> dict:
+        return {}
+
+    def _extra_arrays(self) -> dict:
+        return {}
+
+    def _extra_meta(self) -> dict:
+        return {}
+
+    def _load_extra(self, arrays: _Arrays) -> None:
+        self._fit_pieces()
+
+
+class LinearTimingGenerator(TimingGenerator):
+    """The baseline: per branch, piecewise linear in k within each duration (extended linearly
+    past a branch's end, as :class:`InterpGenerator`), then linear in ssp between the two
+    durations around ssp: a bilinear interpolation on the library's (k, ssp) grid."""
+
+    kind = "linear"
+    train_tol_std = 1e-9
+
+    def _fit(self, U, C):
+        d = U[:, 1]
+        return [(U[d == v, 0], C[d == v]) for v in self.durations_s]
+
+    def _predict(self, model, U):
+        j = np.clip(np.searchsorted(self.durations_s, U[:, 1], side="right") - 1, 0, len(self.durations_s) - 2)
+        d0, d1 = self.durations_s[j], self.durations_s[j + 1]
+        w = ((U[:, 1] - d0) / (d1 - d0))[:, None]
+        out = np.empty((len(U), model[0][1].shape[1]))
+        for i in np.unique(j):
+            rows = j == i
+            c0 = interp_extended(*model[i], U[rows, 0])
+            c1 = interp_extended(*model[i + 1], U[rows, 0])
+            out[rows] = (1.0 - w[rows]) * c0 + w[rows] * c1
+        return out
+
+
+class GpTimingGenerator(TimingGenerator):
+    """A GP per branch over (k, ssp) around a least-squares plane: constant x anisotropic Matern
+    (nu) + white noise on u = (k / 0.05 m, ssp / 0.1 s) (the library's grid spacings), so the
+    length scales read in grid cells. NumPy prediction from :class:`GpPiece2D`; fitting
+    (scikit-learn) in :class:`learning.generators.SklearnGpTimingGenerator`."""
+
+    kind = "gp"
+    train_tol_std = 5e-4
+    UNIT = np.array([0.05, 0.1])     # [m, s] the grid spacings the inputs are scaled by
+
+    def __init__(self, n_components: int = 20, seed: int = 0, nu: float = 1.5):
+        super().__init__(n_components, seed)
+        if nu not in GP_NUS:
+            raise ValueError(f"Matern smoothness nu must be 0.5, 1.5 or 2.5, got {nu}")
+        self.nu = nu
+
+    def _fit(self, U, C):
+        raise NotImplementedError("fitting a GP needs scikit-learn: learning.generators.make_timing_generator('gp')")
+
+    def _predict(self, model: GpPiece2D, U):
+        return model.predict(U, U / self.UNIT)
+
+    def _extra_arrays(self):
+        out = {}
+        for i, p in enumerate(self._pieces):
+            out |= {f"gp_trend_{i}": p.trend, f"gp_u_train_{i}": p.u_train, f"gp_alpha_{i}": p.alpha,
+                    f"gp_constant_{i}": np.float64(p.constant), f"gp_length_scale_{i}": p.length_scale,
+                    f"gp_noise_level_{i}": np.float64(p.noise_level), f"gp_y_mean_{i}": p.y_mean,
+                    f"gp_y_std_{i}": p.y_std}
+        return out
+
+    def _extra_meta(self):
+        return {"nu": self.nu}
+
+    @classmethod
+    def _meta_kwargs(cls, meta, path):
+        return {"nu": _meta_value(meta, "nu", path, lambda v: _is_real(v) and v in GP_NUS, f"one of {GP_NUS}")}
+
+    def _load_extra(self, a):
+        n = self._pca.basis.shape[0]
+        self._pieces = []
+        for i, (U, _) in enumerate(self._piece_data()):
+            m = len(U)
+            piece = GpPiece2D(trend=a.get(f"gp_trend_{i}", (3, n)), u_train=a.get(f"gp_u_train_{i}", (m, 2)),
+                              alpha=a.get(f"gp_alpha_{i}", (m, n)), constant=a.scalar(f"gp_constant_{i}"),
+                              length_scale=a.get(f"gp_length_scale_{i}", (2,)), nu=self.nu,
+                              y_mean=a.get(f"gp_y_mean_{i}", (n,)), y_std=a.get(f"gp_y_std_{i}", (n,)),
+                              noise_level=a.scalar(f"gp_noise_level_{i}"))
+            if not np.allclose(piece.u_train, U / self.UNIT, rtol=0, atol=1e-12):
+                raise CorruptModelError(f"{a.path}: gp_u_train_{i} is not the branch's training inputs")
+            if np.any(piece.length_scale <= 0):
+                raise CorruptModelError(f"{a.path}: gp_length_scale_{i} must be positive")
+            self._pieces.append(piece)
+
+
+@dataclass
+class NnPiece2D:
+    """The network of one branch: inputs (k, ssp) mapped to [-1, 1] over ``lo`` .. ``hi``."""
+
+    layers: list
+    lo: np.ndarray            # (2,) [m, s]
+    hi: np.ndarray
+    c_scale: np.ndarray
+
+    def scale(self, U: np.ndarray) -> np.ndarray:
+        return 2.0 * (U - self.lo) / np.maximum(self.hi - self.lo, 1e-12) - 1.0
+
+    def predict(self, U: np.ndarray) -> np.ndarray:
+        return mlp_forward(self.layers, self.scale(U)) * self.c_scale
+
+
+class NnTimingGenerator(TimingGenerator):
+    """A ReLU MLP 2 -> hidden -> hidden -> n_components (float64) per branch; NumPy prediction
+    from :class:`NnPiece2D`; training (torch) in :class:`learning.generators.TorchNnTimingGenerator`."""
+
+    kind = "nn"
+    train_tol_std = 1e-3
+
+    def __init__(self, n_components: int = 20, seed: int = 0, hidden: int = 256, epochs: int = 3000,
+                 weight_decay: float = 1e-3):
+        super().__init__(n_components, seed)
+        self.hidden, self.epochs, self.weight_decay = hidden, epochs, weight_decay
+
+    def _fit(self, U, C):
+        raise NotImplementedError("training the network needs torch: learning.generators.make_timing_generator('nn')")
+
+    def _predict(self, model: NnPiece2D, U):
+        return model.predict(U)
+
+    def _extra_arrays(self):
+        out = {}
+        for i, p in enumerate(self._pieces):
+            out |= {f"nn_c_scale_{i}": p.c_scale, f"nn_range_{i}": np.array([p.lo, p.hi])}
+            for j, (w, b) in enumerate(p.layers):
+                out |= {f"nn_weight_{i}_{j}": w, f"nn_bias_{i}_{j}": b}
+        return out
+
+    def _extra_meta(self):
+        return {"hidden": self.hidden, "epochs": self.epochs, "weight_decay": self.weight_decay}
+
+    _meta_kwargs = NnGenerator._meta_kwargs
+
+    def _load_extra(self, a):
+        n, h = self._pca.basis.shape[0], self.hidden
+        sizes = [(h, 2), *[(h, h)] * (NN_LAYERS - 2), (n, h)]
+        self._pieces = []
+        for i in range(len(self.breaks_m) + 1):
+            layers = [(a.get(f"nn_weight_{i}_{j}", s), a.get(f"nn_bias_{i}_{j}", s[:1])) for j, s in enumerate(sizes)]
+            lo, hi = a.get(f"nn_range_{i}", (2, 2))
+            self._pieces.append(NnPiece2D(layers, lo, hi, a.get(f"nn_c_scale_{i}", (n,))))
+
+
+_TIMING_CLASSES = {"linear": LinearTimingGenerator, "gp": GpTimingGenerator, "nn": NnTimingGenerator}
+TIMING_KINDS = tuple(_TIMING_CLASSES)

@@ -1,0 +1,112 @@
+"""The generators over step length x step duration (issue [recovery] item 2): the NumPy
+prediction equal to the fitted scikit-learn / torch models, save and load, the domain, the
+shipped models at the library's grid points and on the cached 2-D held-out pairs."""
+
+import json
+
+import numpy as np
+import pytest
+
+from crunner_gym.primitives.generators import (TIMING_KINDS, CorruptModelError, OutOfRangeError, TimingGenerator,
+                                               break_curves)
+from crunner_gym.primitives.ocp_config import parameterization, with_ssp
+from learning.generators import make_timing_generator
+from learning.timing import HELDOUT_TIMING_PATH, MODELS_DIR, TimingDataset, evaluate_timing, heldout_pairs, \
+    load_heldout_timing
+
+DURATIONS = (0.4, 0.5, 0.6)
+
+
+def _synthetic(breaks=False):
+    """x(k, ssp) smooth in both, with a jump across k = 0.1 + 0.1 (ssp - 0.4) when ``breaks``."""
+    K, S, P = [], [], []
+    for d in DURATIONS:
+        for k in np.round(np.arange(-0.2, 0.301, 0.05), 6):
+            jump = 1.0 if breaks and k > 0.1 + 0.1 * (d - 0.4) else 0.0
+            K.append(k), S.append(d), P.append([np.sin(3 * k) + d + jump, k * d, np.cos(k + d), 0.1 * k])
+    curves = break_curves(np.array(DURATIONS), [[0.125 + 0.1 * (d - 0.4)] for d in DURATIONS]) if breaks else None
+    return np.array(K), np.array(S), np.array(P), curves
+
+
+FAST = {"linear": {}, "gp": {}, "nn": {"epochs": 200, "hidden": 32}}
+
+
+@pytest.mark.parametrize("kind", TIMING_KINDS)
+def test_numpy_prediction_is_the_fitted_model_and_survives_save_and_load(kind, tmp_path):
+    K, S, P, curves = _synthetic(breaks=True)
+    gen = make_timing_generator(kind, n_components=4, seed=0, **FAST[kind]).fit(K, S, P, curves)
+    k, s = np.array([-0.175, 0.025, 0.125, 0.275]), np.array([0.45, 0.55, 0.42, 0.6])
+    if kind != "linear":
+        np.testing.assert_allclose(gen.predict(k, s), gen.predict_fitted(k, s), rtol=0, atol=1e-10)
+    loaded = TimingGenerator.load(gen.save(tmp_path / kind, info={"note": "x"}))
+    np.testing.assert_array_equal(loaded.predict(k, s), gen.predict(k, s))
+    assert loaded.info == {"note": "x"} and loaded.kind == kind
+    scale = P.std(axis=0)
+    assert np.max(np.abs(gen.predict(K, S) - P) / scale) <= max(gen.train_tol_std, 1e-9)
+    assert gen.predict(0.0, 0.5).shape == (4,)
+
+
+def test_branches_follow_the_break_curves():
+    """Across the jump the baseline keeps each branch's own values: a point just above the curve
+    at 0.45 s is predicted from the upper branch (+1), just below from the lower."""
+    K, S, P, curves = _synthetic(breaks=True)
+    gen = make_timing_generator("linear", n_components=4).fit(K, S, P, curves)
+    s = 0.45
+    k_break = 0.125 + 0.1 * (s - 0.4)
+    below, above = gen.predict(k_break - 0.01, s)[0], gen.predict(k_break + 0.01, s)[0]
+    assert above - below > 0.9
+    with pytest.raises(ValueError, match="same number of branch breaks"):
+        break_curves(np.array(DURATIONS), [[0.1], [], [0.1]])
+
+
+def test_domain_and_corrupt_folders_are_named_errors(tmp_path):
+    K, S, P, _ = _synthetic()
+    gen = make_timing_generator("linear", n_components=4).fit(K[S < 0.55], S[S < 0.55], P[S < 0.55])
+    with pytest.raises(OutOfRangeError, match="duration"):
+        gen.predict(0.0, 0.55)
+    with pytest.raises(OutOfRangeError, match="step length"):
+        gen.predict(0.35, 0.45)
+    assert gen.k_range(0.45) == pytest.approx((-0.2, 0.3))
+    folder = gen.save(tmp_path / "g")
+    meta = json.loads((folder / "meta.json").read_text())
+    (folder / "meta.json").write_text(json.dumps({**meta, "format_version": 99}))
+    with pytest.raises(CorruptModelError, match="unknown kind/version"):
+        TimingGenerator.load(folder)
+    with pytest.raises(CorruptModelError, match="cannot read"):
+        TimingGenerator.load(tmp_path / "missing")
+
+
+# ---- the shipped models -----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def data():
+    return TimingDataset.from_folder()
+
+
+@pytest.mark.parametrize("kind", TIMING_KINDS)
+def test_shipped_timing_generators_reproduce_the_library_at_its_grid_points(kind, data):
+    gen = TimingGenerator.load(MODELS_DIR / kind)
+    assert gen.info["timing_fingerprint"] == data.fingerprint
+    scale = np.where(data.x.std(axis=0) > 1e-12, data.x.std(axis=0), 1.0)
+    err = np.abs(gen.predict(data.step_length_m, data.ssp_s) - data.x) / scale
+    assert err.max() <= gen.train_tol_std
+    # the parameters are the duration's own: the same cyclic projection at every duration
+    cfg = data.libraries[0.6].ocp_config
+    np.testing.assert_allclose(parameterization(with_ssp(cfg, 0.45)).S, data.libraries[0.6].par.S, atol=1e-10)
+
+
+def test_shipped_heldout_pairs_lie_between_the_grid_points(data):
+    heldout = load_heldout_timing(data, HELDOUT_TIMING_PATH)
+    assert len(heldout["cost"]) >= 20
+    assert not np.any(np.isin(np.round(heldout["ssp_s"], 6), data.durations_s))
+    assert np.all(np.abs(heldout["step_length_m"] / 0.05 - np.round(heldout["step_length_m"] / 0.05)) > 0.4)
+    assert set(map(tuple, np.round(heldout_pairs(data), 6))) >= set(
+        zip(np.round(heldout["step_length_m"], 6), np.round(heldout["ssp_s"], 6)))
+
+
+@pytest.mark.slow
+def test_shipped_gp_meets_the_acceptance_on_the_cached_heldout_pairs(data, tmp_path):
+    """The issue's acceptance, from the cache (no solve): the GP's worst cost increase <= 2 % and
+    its worst violation <= 5 % of a limit on the re-optimized held-out pairs."""
+    heldout = load_heldout_timing(data, HELDOUT_TIMING_PATH)
+    res = evaluate_timing(TimingGenerator.load(MODELS_DIR / "gp"), data, heldout, MODELS_DIR / "gp", repeats=1)
+    assert res["cost_increase_pct"] <= 2.0 and res["max_violation_pct"] <= 5.0
