@@ -13,7 +13,9 @@ Held-out set: pairs between the grid points in both directions: the midpoint dur
 0.55, ...) times step-length midpoints (-0.175, -0.075, ...) inside the range both neighbouring
 durations have, re-optimized with the OCP of that duration (the default time-scaled,
 :func:`optimization.library.timing_mapping`), warm-started from the ``linear`` baseline's
-prediction; cached in ``learning/data/heldout_timing.npz`` with the folder's fingerprint.
+prediction (a backward pair whose forward mirror is a pair too: that optimum reversed in time,
+exact by the OCP's symmetry); cached in ``learning/data/heldout_timing.npz`` with the
+folder's fingerprint.
 Metrics as in :mod:`learning.evaluation` (worst cost increase over the re-optimized optimum,
 worst violation relative to each limit, the pitch band included).
 """
@@ -118,22 +120,33 @@ def solve_heldout_timing(data: TimingDataset, warm_start, pairs: np.ndarray, pro
     """Re-optimize every pair (k, ssp) with the OCP of that duration, warm-started from
     ``warm_start.predict(k, ssp)`` (a fitted timing generator); a sweep with one job per pair, the
     jobs of one duration in a row (a worker builds each duration's solver once,
-    :class:`optimization.library.SolverCache`). Arrays of the feasible ones
-    (:data:`HELDOUT_TIMING_ARRAYS`) and "failed"."""
+    :class:`optimization.library.SolverCache`). A backward pair (-k, ssp) whose forward mirror
+    (k, ssp) is a pair too is the time reversal of that optimum
+    (:meth:`optimization.ocp.WalkingOCP.time_reversed`, exact like the library's backward
+    entries; ``solve_time_s`` 0). Arrays of the feasible ones (:data:`HELDOUT_TIMING_ARRAYS`),
+    the infeasible job ids and "failed"."""
     options = sweep or SweepOptions(workers=2)
     if options.progress != progress:
         options = dataclasses.replace(options, progress=progress)
-    order = np.lexsort((pairs[:, 0], pairs[:, 1]))
-    jobs = [Job(job_id(ssp=float(s), k=float(k)), _solve_timed,
-                {"ssp_s": float(s), "k": float(k), "x0": np.asarray(warm_start.predict(k, s), float)})
-            for k, s in pairs[order]]
+    pairs = [(round(float(k), 9), round(float(s), 9)) for k, s in pairs]
+    mirrored = {(k, s) for k, s in pairs if k < 0 and (-k, s) in pairs}
+    jobs = [Job(job_id(ssp=s, k=k), _solve_timed, {"ssp_s": s, "k": k, "x0": np.asarray(warm_start.predict(k, s))})
+            for k, s in sorted(set(pairs) - mirrored, key=lambda p: (p[1], p[0]))]
     base = data.libraries[float(data.durations_s[0])].meta["ocp"]
     with Runner(options, state=functools.partial(SolverCache, data.robot_mapping(), base), results=results,
                 context={"timing_fingerprint": data.fingerprint}, desc="held-out (k, ssp) optima", unit="solve",
                 ray_options={"memory": SOLVER_MEMORY_BYTES}) as runner:
         outcome = runner.run(jobs)
-    rows = [(job.params["ssp_s"], outcome.results[job.id]["solution"]) for job in jobs
-            if job.id in outcome.results and outcome.results[job.id]["status"] == "ok"]
+    solved = {(job.params["k"], job.params["ssp_s"]): outcome.results[job.id]["solution"] for job in jobs
+              if job.id in outcome.results and outcome.results[job.id]["status"] == "ok"}
+    for k, s in sorted(mirrored):             # the time reversal of the optimum at -k (exact, as in the library)
+        if (-k, s) in solved:
+            ocp, fwd = data.ocp(s), solved[(-k, s)]
+            x = ocp.time_reversed(np.asarray(fwd["controls"], float), -k)
+            margins, figs = ocp.check(ocp.par.full(x, k))
+            solved[(k, s)] = {**fwd, "step_length_m": k, "x": x, "cost": figs["cost"], "solve_time_s": 0.0,
+                              "max_violation": max(0.0, -min(margins.values()))}
+    rows = [(s, solved[(k, s)]) for k, s in sorted(solved, key=lambda p: (p[1], p[0]))]
     if not rows:
         raise RuntimeError(f"no held-out pair of {pairs.tolist()} could be re-optimized")
     return {"step_length_m": np.array([s["step_length_m"] for _, s in rows]),

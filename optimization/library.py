@@ -33,7 +33,7 @@ from crunner_gym.primitives.library import (DEFAULT_LIBRARY, FORMAT, FORMAT_VERS
                                             write_library)
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_ssp
 from crunner_gym.robot.params import DEFAULT_ROBOT_YAML, RobotParams
-from crunner_gym.sweep import Job, Runner, SweepOptions, job_id
+from crunner_gym.sweep import Job, Outcome, Runner, SweepOptions, job_id
 from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
 
 SOLVER_MEMORY_BYTES = 4.5e9    # what one worker's CasADi/IPOPT build takes (Ray schedules by it)
@@ -192,10 +192,11 @@ def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1,
             "sweep": meta["sweep"], "failed": failed}
 
 
-def _write_entries(path: Path, ocp, robot_map: dict, ocp_map: dict, results: dict, infeasible: dict):
+def _write_entries(path: Path, ocp, robot_map: dict, ocp_map: dict, results: dict, infeasible: dict,
+                   extra_meta: dict | None = None):
     """Write the library of ``results`` ({k: (sweep label, solution dict)}) with the
-    ``infeasible`` messages ({k: text}) in its metadata; (metadata, written path)."""
-    meta = _metadata(ocp, robot_map, ocp_map)
+    ``infeasible`` messages ({k: text}) and ``extra_meta`` in its metadata; (metadata, path)."""
+    meta = {**_metadata(ocp, robot_map, ocp_map), **(extra_meta or {})}
     sols = [results[k][1] for k in sorted(results)]
     groups = meta["groups"]
     arrays = {"step_length_m": [s["step_length_m"] for s in sols], "x": [s["x"] for s in sols],
@@ -349,7 +350,7 @@ def root_jobs(durations_s: list, walk: Walk, base_ssp_s: float, where: dict) -> 
 def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), workers: int = 2,
                     progress: bool = True, robot_yaml: str | Path = DEFAULT_ROBOT_YAML,
                     ocp_yaml: str | Path | None = None, ocp_overrides: dict | None = None,
-                    ray: str | None = None, resume: bool = False) -> dict:
+                    ray: str | None = None, resume: bool = False, write_only: bool = False) -> dict:
     """The 2-D library over step length x single-support duration (issue [recovery] item 1):
     per duration in ``durations_s`` [s] an ordinary library file :func:`timing_file` of the OCP
     :func:`timing_mapping` (the whole step time-scaled by ssp / 0.6, so every primitive has
@@ -361,7 +362,9 @@ def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), worker
     stays on the worker that built its solver, and a worker rebuilds only when it goes on to
     another duration. Progress and results go to ``timing.sweep.json`` in ``folder`` as they
     arrive; ``resume`` takes the finished solves from there (same settings); it is removed
-    when every file is written with no job failed.
+    when every file is written with no job failed. ``write_only``: solve nothing, write the
+    files of what the results file holds (a duration whose walk is unfinished is marked
+    ``walk_complete: false`` in its metadata and the frontier; the results file stays).
 
     Returns {"written": [paths], "frontier": the frontier mapping, "failed": [jobs that raised
     twice], "solve_time_s": {ssp: [per solve]}, "infeasible": {ssp: {k: message}}}."""
@@ -383,10 +386,13 @@ def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), worker
     options = SweepOptions(workers=None if ray is not None else max(1, int(workers)), ray=ray, resume=resume,
                            progress=progress)
     sweep_file = folder / "timing.sweep.json"
-    with Runner(options, state=functools.partial(SolverCache, robot_map, ocp_map), results=sweep_file,
-                context=context, desc="timing primitives", unit="solve",
-                ray_options={"memory": SOLVER_MEMORY_BYTES}) as runner:
-        outcome = runner.run(jobs, total=len(durations) * walk.jobs_per_duration())
+    if write_only:
+        outcome, unfinished = _replay(jobs, sweep_file, context)
+    else:
+        with Runner(options, state=functools.partial(SolverCache, robot_map, ocp_map), results=sweep_file,
+                    context=context, desc="timing primitives", unit="solve",
+                    ray_options={"memory": SOLVER_MEMORY_BYTES}) as runner:
+            outcome, unfinished = runner.run(jobs, total=len(durations) * walk.jobs_per_duration()), set()
     per = {d: ({}, {}) for d in durations}
     for job_key, res in outcome.results.items():
         d, label, k = where[job_key]
@@ -407,13 +413,34 @@ def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), worker
             add_reversed(ocp, walk, solved, infeasible)
         messages[f"{d:.2f}"] = {f"{k:.4f}": m for k, m in sorted(infeasible.items())}
         if solved:
-            written.append(str(_write_entries(timing_file(folder, d), ocp, robot_map, mapping, solved, infeasible)[1]))
+            extra = {"walk_complete": d not in {where[i][0] for i in unfinished}}
+            written.append(str(_write_entries(timing_file(folder, d), ocp, robot_map, mapping, solved, infeasible,
+                                              extra)[1]))
             times[f"{d:.2f}"] = [solved[k][1]["solve_time_s"] for k in sorted(solved) if solved[k][0] != "reversed"]
     front = write_frontier(folder) if written else None
-    if not outcome.failed:
+    if not outcome.failed and not unfinished:
         sweep_file.unlink(missing_ok=True)
     return {"written": written, "frontier": front, "failed": outcome.failed, "solve_time_s": times,
             "infeasible": messages}
+
+
+def _replay(jobs: list[Job], sweep_file: Path, context: dict) -> tuple[Outcome, set]:
+    """The finished results of ``jobs`` and of the follow-ups they make, from the results file
+    (an :class:`Outcome`), and the ids of the jobs not finished there."""
+    if not sweep_file.exists():
+        raise InputError(f"{sweep_file}: no results file to write the library from")
+    # a resumed Runner loads (and checks the settings of) the results file; nothing runs
+    done = dict(Runner(SweepOptions(workers=1, resume=True, progress=False), results=sweep_file,
+                       context=context)._done)
+    results, unfinished, queue = {}, set(), list(jobs)
+    while queue:
+        job = queue.pop(0)
+        if job.id not in done:
+            unfinished.add(job.id)
+            continue
+        results[job.id] = done[job.id]
+        queue[:0] = job.then(done[job.id]) if job.then is not None else []
+    return Outcome(results=results, failed=[]), unfinished
 
 
 def add_reversed(ocp: WalkingOCP, walk: Walk, solved: dict, infeasible: dict) -> None:
@@ -443,7 +470,8 @@ def frontier(folder: str | Path) -> dict:
     """The feasibility frontier of a timing folder, from its ``ssp_*.npz`` files: per duration
     (key ``"0.40"``) ssp_s, dsp_s, duration_s, the solved step lengths, the longest feasible
     forward (``k_max_m``) and backward (``k_min_m``) step and the step lengths found infeasible
-    (``infeasible_m``: the first beyond the frontier in each direction, and the bisections)."""
+    (``infeasible_m``: the first beyond the frontier in each direction, and the bisections);
+    ``walk_complete`` false where the walk was not finished (the frontier then a lower bound)."""
     out = {}
     for path in sorted(Path(folder).glob("ssp_*.npz")):
         meta, data = read_library(path)
@@ -452,6 +480,7 @@ def frontier(folder: str | Path) -> dict:
         out[f"{ssp:.2f}"] = {"file": path.name, "ssp_s": ssp, "dsp_s": float(meta["ocp"]["timing"]["dsp_s"]),
                              "duration_s": float(meta["duration_s"]), "solved_m": ks,
                              "k_max_m": max(ks), "k_min_m": min(ks),
+                             "walk_complete": bool(meta.get("walk_complete", True)),
                              "infeasible_m": sorted(float(k) for k in meta.get("infeasible", {}))}
     return {"format": TIMING_FORMAT, "version": TIMING_VERSION, "durations": out}
 

@@ -95,6 +95,23 @@ def test_walk_goes_outward_from_zero_bisects_the_frontier_and_resumes(tmp_path, 
         assert meta["sweep"][f"{0.0:.5f}"] == "zero" and meta["sweep"][f"{-0.15:.5f}"] == "down"
 
 
+def test_write_only_writes_the_files_of_an_unfinished_run(tmp_path, stand_in, monkeypatch):
+    """Stopped in the middle of the 0.6 s walk: --write-only solves nothing and writes what is
+    there, the unfinished duration marked; the results file stays for --resume."""
+    folder = tmp_path / "timing"
+    monkeypatch.setenv("STAND_IN_INTERRUPT_AT", "0.6 0.3")
+    with pytest.raises(KeyboardInterrupt):
+        library.generate_timing([0.6, 0.4], folder, WALK, workers=1, progress=False)
+    solves = len(stand_in.read_text().split())
+    out = library.generate_timing([0.6, 0.4], folder, WALK, workers=1, progress=False, write_only=True)
+    assert len(stand_in.read_text().split()) == solves and out["written"] == [str(library.timing_file(folder, 0.6))]
+    row = out["frontier"]["durations"]["0.60"]
+    assert row["walk_complete"] is False and row["solved_m"] == [0.0, 0.1, 0.2]
+    assert (folder / "timing.sweep.json").exists()
+    with pytest.raises(InputError, match="no results file"):
+        library.generate_timing([0.6], tmp_path / "none", WALK, workers=1, progress=False, write_only=True)
+
+
 def test_negative_step_lengths_are_validated_not_refused(tmp_path, stand_in):
     """The 1-D generation takes backward steps; a non-finite one is a named input error."""
     out = library.generate([-0.1, 0.0], tmp_path / "lib.npz", workers=1, progress=False)

@@ -68,6 +68,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              + " (dotted, value parsed as YAML; repeatable)")
     parser.add_argument("--workers", type=int, default=2,
                         help="solver processes (each about 4 GB while it holds a duration's solver)")
+    parser.add_argument("--write-only", action="store_true",
+                        help="solve nothing: write the files from <output-dir>/timing.sweep.json of a run that is "
+                             "still going or was stopped (same arguments); unfinished durations are marked "
+                             "walk_complete: false")
     parser.add_argument("--no-plot", action="store_true", help="no frontier.png")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_sweep_arguments(parser, workers=False)     # --ray, --resume (from <output-dir>/timing.sweep.json)
@@ -114,7 +118,7 @@ def run(args: argparse.Namespace) -> dict:
     overrides = ocp_overrides(SHIPPED_GAIT + list(args.ocp_set), load_yaml(args.ocp_config or DEFAULT_OCP_YAML))
     out = generate_timing(args.durations, args.output_dir, walk, workers=args.workers,
                           progress=not args.no_progress, ocp_yaml=args.ocp_config, ocp_overrides=overrides,
-                          ray=args.ray, resume=args.resume)
+                          ray=args.ray, resume=args.resume, write_only=args.write_only)
     front = out["frontier"]
     plot = None
     if front is not None and not args.no_plot:
@@ -122,7 +126,8 @@ def run(args: argparse.Namespace) -> dict:
     rows = (front or {"durations": {}})["durations"]
     return {"written": out["written"], "frontier_json": str(Path(args.output_dir) / "frontier.json") if front else None,
             "frontier_png": plot,
-            "frontier": {d: {"k_max_m": r["k_max_m"], "k_min_m": r["k_min_m"], "infeasible_m": r["infeasible_m"]}
+            "frontier": {d: {"k_max_m": r["k_max_m"], "k_min_m": r["k_min_m"], "infeasible_m": r["infeasible_m"],
+                             "walk_complete": r["walk_complete"]}
                          for d, r in rows.items()},
             "solve_time_s": out["solve_time_s"], "infeasible": out["infeasible"], "failed": out["failed"],
             "success": not out["failed"]}
