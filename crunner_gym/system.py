@@ -46,7 +46,8 @@ class WalkingSystem:
         over step durations (a :class:`~crunner_gym.primitives.grid.TimingGrid` or its folder of
         ``ssp_*.npz``: a :class:`~crunner_gym.primitives.grid.TimedPrimitiveSource`); ``generator``:
         a learned generator or its folder (default: interpolation between the library's
-        entries); ``source``: any step length -> primitive callable instead of library and
+        entries), with a 2-D library a fitted 2-D one (``predict(k_m, ssp_s)``; default the
+        grid's interpolation); ``source``: any step length -> primitive callable instead of library and
         generator (e.g. a test's stand-in); ``terrain``: unmodelled terrain (the see-saw);
         ``realism``: the plant's and the sensors' non-idealities (a profile of
         ``configs/realism.yaml``, a mapping of the fields to change from the ideal robot, or a
@@ -60,10 +61,12 @@ class WalkingSystem:
         self.library = None
         if source is None and (isinstance(library, TimingGrid) or (isinstance(library, (str, Path))
                                                                    and Path(library).is_dir())):
-            if generator is not None:
-                raise ValueError("a 1-D generator does not serve a 2-D (timing) library; leave generator out")
+            if generator is not None and (isinstance(generator, (str, Path, Generator))
+                                          or not callable(getattr(generator, "predict", None))):
+                raise ValueError("a 2-D (timing) library takes a fitted 2-D generator, an object with "
+                                 f"predict(k_m, ssp_s), got {type(generator).__name__}")
             grid = library if isinstance(library, TimingGrid) else TimingGrid.from_folder(library)
-            source = TimedPrimitiveSource(grid)
+            source = TimedPrimitiveSource(grid, predictor=generator)
             self.library = grid.nominal
         elif source is None:
             self.library = library if isinstance(library, PrimitiveLibrary) else (

@@ -102,7 +102,7 @@ Arguments
     ===================== ============================================= ===================
     keyword               meaning                                       default
     ===================== ============================================= ===================
-    ``step_planner``      "mpc", "heuristic" or "none"                  None: walking.yaml's
+    ``step_planner``      "mpc", "heuristic", "none" or "mpc-timing"    None: walking.yaml's
     ``target_speed_mps``  walking speed [m/s], within the library's     None: walking.yaml's
                           step lengths over the step duration (0 - 0.5625)
     ``control_rate_hz``   agent rate [Hz]; divides the 1 kHz physics    10
@@ -116,7 +116,8 @@ Arguments
     ``terrain``           "flat", "seesaw" or a                         "flat" (Seesaw-v0:
                           :class:`~crunner_gym.terrain.Seesaw`          "seesaw")
     ``generator``         a learned primitive generator or its folder   None: interpolation
-    ``library``           a PrimitiveLibrary or its .npz file           None: the shipped one
+    ``library``           a PrimitiveLibrary or its .npz file (or a     None: the shipped one
+                          2-D library folder: see CRunner-v1)
     ``realism``           actuator and sensing non-idealities           None: "ideal" (none)
                           (:mod:`crunner_gym.robot.realism`): a
                           profile of configs/realism.yaml ("ideal",
@@ -178,7 +179,10 @@ Version History
       ``ResetNeeded``;
     - rendering: sky gradient, coloured legs, a closer tracking camera;
     - ``realism``: motor friction, torque-sensing noise and bias, encoder quantization, control
-      latency, torque lag, base-estimate noise (default none: the states are those without it).
+      latency, torque lag, base-estimate noise (default none: the states are those without it);
+    - ``step_planner="mpc-timing"`` and 2-D library folders are accepted (with a zero action and
+      the defaults the states are unchanged); ``CRunner-v1`` (:mod:`crunner_gym.envs.walk_v1`) adds
+      the step-duration residual to the action and the step timing to the observation.
 """
 
 from __future__ import annotations

@@ -90,7 +90,7 @@ def capturability(library: str | None, speed_mps: float) -> dict:
     system.walker.reset()
     region = feasible_region(system.source)
     z = float(system.sim.com()[1])
-    k_fwd, k_bwd = max(region.k_hi_m), max(-min(region.k_lo_m), 0.0)
+    k_fwd, k_bwd = max(region.k_hi_m), max(-min(region.k_lo_m), 0.0) + 0.0     # + 0.0: no -0.0
     T_min = region.duration_s(region.ssp_s[0])
     foot = system.nominal_robot.foot
     bounds = {str(n): capture_bound(n, system.sim.total_mass_kg, z, k_fwd, k_bwd, T_min, foot.cop_range_m, speed_mps)
@@ -211,7 +211,7 @@ def run(args: argparse.Namespace) -> dict:
         table[c]["capturability_library"] = lib
         table[c]["achieved_over_bound"] = {d: table[c]["largest_90pct_Ns"][d] / limit[d] if limit[d] > 0 else None
                                            for d in ("forward", "backward")}
-    plot = _plot(table, impulses, out)
+    plot = _plot(table, impulses, out, bounds)
     return {"protocol": {"impulses_Ns": impulses, "phases": args.phases, "trials": args.trials,
                          "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
                          "realism": args.realism, "timing_library": timing_library},
@@ -219,7 +219,8 @@ def run(args: argparse.Namespace) -> dict:
             **report(outcome)}
 
 
-def _plot(table: dict, impulses: list, out: Path) -> str:
+def _plot(table: dict, impulses: list, out: Path, bounds: dict) -> str:
+    """Success rate versus impulse per controller; dashed: the capturability bounds (N = inf)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -230,7 +231,12 @@ def _plot(table: dict, impulses: list, out: Path) -> str:
     for c, row in table.items():
         rates = [row["success_rate"][_key(i)] for i in impulses]
         ax.plot(impulses, [np.nan if r is None else r for r in rates], "o-", label=c)
-    ax.set_xlabel("push impulse [N s] (+ forward)")
+    for i, (lib, b) in enumerate(bounds.items()):
+        limit = b["impulse_Ns"]["inf"]
+        name = "shipped library" if lib is None else Path(lib).name
+        for sign, d in ((1.0, "forward"), (-1.0, "backward")):
+            ax.axvline(sign * limit[d], color=f"C{7 + i}", ls="--", lw=1,
+                       label=f"capturability bound ({name}, T_min {b['step_time_min_s']:.2f} s)" if sign > 0 else None)    ax.set_xlabel("push impulse [N s] (+ forward)")
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.05, 1.05)
     ax.legend()

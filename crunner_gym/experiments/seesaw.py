@@ -16,9 +16,9 @@ import argparse
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=10, help="number of trials (seeds 0..N-1)")
     p.add_argument("--speed", type=float, default=None, help="target speed [m/s] (default: configs/walking.yaml)")
-    p.add_argument("--planner", choices=("mpc", "heuristic", "none"), default=None,
+    p.add_argument("--planner", choices=("mpc", "heuristic", "none", "mpc-timing"), default=None,
                    help="step planner (default: configs/walking.yaml)")
-    p.add_argument("--library", default=None, help="primitive library file (default: the shipped one)")
+    p.add_argument("--library", default=None, help="primitive library file or 2-D library folder (default: the shipped one)")
     p.add_argument("--start-min", type=float, default=0.8, help="nearest obstacle start [m]")
     p.add_argument("--start-max", type=float, default=1.2, help="farthest obstacle start [m]")
     p.add_argument("--beyond", type=float, default=0.5, help="CoM distance past the plank's end to count [m]")

@@ -24,10 +24,10 @@ PAPER_COT = {"cot_link": 0.13, "cot_mech": 1.21, "cot_electric": 3.16}
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float, default=None, help="target speed [m/s] (default: configs/walking.yaml)")
     p.add_argument("--distance", type=float, default=18.0, help="distance to walk [m]")
-    p.add_argument("--planner", choices=("mpc", "heuristic", "none"), default=None,
+    p.add_argument("--planner", choices=("mpc", "heuristic", "none", "mpc-timing"), default=None,
                    help="step planner (default: configs/walking.yaml)")
     p.add_argument("--generator", default=None, help="folder of a learned primitive generator (default: interp)")
-    p.add_argument("--library", default=None, help="primitive library file (default: the shipped one)")
+    p.add_argument("--library", default=None, help="primitive library file or 2-D library folder (default: the shipped one)")
     p.add_argument("--warmup-s", type=float, default=8.0, help="time excluded from the CoT and mean speed [s]")
     p.add_argument("--max-s", type=float, default=None, help="give up after this simulated time [s]")
     p.add_argument("--out", default="out/walk", help="folder for the PNG figures")
