@@ -236,7 +236,8 @@ def _plot(table: dict, impulses: list, out: Path, bounds: dict) -> str:
         name = "shipped library" if lib is None else Path(lib).name
         for sign, d in ((1.0, "forward"), (-1.0, "backward")):
             ax.axvline(sign * limit[d], color=f"C{7 + i}", ls="--", lw=1,
-                       label=f"capturability bound ({name}, T_min {b['step_time_min_s']:.2f} s)" if sign > 0 else None)    ax.set_xlabel("push impulse [N s] (+ forward)")
+                       label=f"capturability bound ({name}, T_min {b['step_time_min_s']:.2f} s)" if sign > 0 else None)
+    ax.set_xlabel("push impulse [N s] (+ forward)")
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.05, 1.05)
     ax.legend()

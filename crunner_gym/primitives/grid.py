@@ -16,7 +16,8 @@ ssp_i <= ssp <= ssp_i+1, linear in ssp:
 
     x(k, ssp) = (1 - w) x_i(k) + w x_i+1(k),   w = (ssp - ssp_i) / (ssp_i+1 - ssp_i),
 
-and the step's parameterization is that of ``with_ssp(cfg_i, ssp)``. At a grid duration the
+each x_i(k) at k clamped into duration i's own range, and the step's parameterization is
+that of ``with_ssp(cfg_i, ssp)``. At a grid duration the
 primitive is exactly that library's (:class:`~crunner_gym.primitives.source.PrimitiveSource`), so a
 grid of one duration walks bit for bit as the 1-D library.
 
