@@ -190,7 +190,10 @@ def constraint_bounds(b: Bounds, cfg: OcpConfig, t: np.ndarray) -> dict:
     out["contact_l_N"][1][:, ssp] = np.inf               # the left foot is in the air in single support
     lo, hi = cfg.swing.clearance_window
     z_lo = np.where(ssp, 0.0, -np.inf)
-    window = (t >= lo * cfg.timing.ssp_s) & (t <= hi * cfg.timing.ssp_s)
+    # the window's edges with a tolerance: on a time-scaled grid (with_ssp) a grid point at an
+    # edge falls 1e-17 s to either side, and the solve grid then lacked an edge the fine grid had
+    eps = 1e-9 * cfg.duration_s
+    window = (t >= lo * cfg.timing.ssp_s - eps) & (t <= hi * cfg.timing.ssp_s + eps)
     z_lo[window] = b.clearance_m
     out["swing_z_m"] = (np.vstack([z_lo, z_lo]), np.full((2, n), np.inf))
     if b.pitch_max_rad < np.inf:

@@ -17,7 +17,7 @@ from crunner_gym.experiments.optimize import ocp_overrides
 from crunner_gym.experiments.optimize_timing import SHIPPED_GAIT, plot_frontier
 from crunner_gym.primitives.library import PrimitiveLibrary, read_library
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_ssp
-from optimization.ocp import GROUPS, InfeasibleStepError, StepSolution, WalkingOCP
+from optimization.ocp import GROUPS, InfeasibleStepError, StepSolution, WalkingOCP, constraint_bounds
 
 TIMING = PACKAGE_ROOT / "optimization" / "data" / "timing"
 SHIPPED_DURATIONS_S = (0.4, 0.5, 0.6, 0.7, 0.8)
@@ -110,6 +110,22 @@ def test_write_only_writes_the_files_of_an_unfinished_run(tmp_path, stand_in, mo
     assert (folder / "timing.sweep.json").exists()
     with pytest.raises(InputError, match="no results file"):
         library.generate_timing([0.6], tmp_path / "none", WALK, workers=1, progress=False, write_only=True)
+
+
+@pytest.mark.parametrize("ssp", SHIPPED_DURATIONS_S)
+def test_the_clearance_window_has_the_same_edges_on_the_solve_and_the_fine_grid(ssp):
+    """On a time-scaled grid an edge point fell 1e-17 s outside the window on the solve grid
+    only: the fine check then asked for clearance where the solve had not (0.5 s, k = 0:
+    'swing_z_m by 0.00265'). The window is the same span on both grids at every duration."""
+    cfg = with_ssp(from_mapping(OcpConfig, load_yaml(DEFAULT_OCP_YAML), "ocp"), ssp)
+    ocp = WalkingOCP(cfg=cfg)
+    spans = []
+    for t in (ocp.t_solve, ocp.t_check):
+        z_lo = constraint_bounds(ocp.true_bounds, cfg, t)["swing_z_m"][0][0]
+        inside = t[z_lo > 0.0]
+        spans.append((inside[0], inside[-1]))
+    lo, hi = cfg.swing.clearance_window
+    np.testing.assert_allclose(spans, [(lo * ssp, hi * ssp)] * 2, atol=1e-12)
 
 
 def test_negative_step_lengths_are_validated_not_refused(tmp_path, stand_in):
