@@ -110,3 +110,15 @@ def test_shipped_gp_meets_the_acceptance_on_the_cached_heldout_pairs(data, tmp_p
     heldout = load_heldout_timing(data, HELDOUT_TIMING_PATH)
     res = evaluate_timing(TimingGenerator.load(MODELS_DIR / "gp"), data, heldout, MODELS_DIR / "gp", repeats=1)
     assert res["cost_increase_pct"] <= 2.0 and res["max_violation_pct"] <= 5.0
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--timing", "--evaluate"], "--timing trains the 2-D generators"),
+    (["--recompute-heldout-timing"], "need --evaluate"),
+    (["--timing", "--workers", "2"], "need --recompute-heldout"),
+])
+def test_learn_names_bad_2d_arguments(argv, message, capsys):
+    from crunner_gym.cli import main
+
+    assert main(["learn", "--json", *argv]) == 2
+    assert message in capsys.readouterr().err
