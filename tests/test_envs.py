@@ -287,7 +287,7 @@ def test_bad_actions_and_clipping():
 
 
 @pytest.mark.parametrize("kwargs, error, match", [
-    ({"step_planner": "magic"}, ValueError, r"step_planner must be one of \('mpc', 'heuristic', 'none'\)"),
+    ({"step_planner": "magic"}, ValueError, r"step_planner must be one of \('mpc', 'heuristic', 'none', 'mpc-timing'\)"),
     ({"step_planner": 3}, TypeError, "step_planner"),
     ({"target_speed_mps": "fast"}, TypeError, "target_speed_mps must be a number"),
     ({"target_speed_mps": 0.9}, ValueError, r"target_speed_mps must lie in \[0, 0.5625\] m/s"),
