@@ -209,3 +209,23 @@ def evaluate_timing(generator, data: TimingDataset, heldout: dict, model_folder:
             "per_pair": {"step_length_m": ks, "ssp_s": ss, "cost_increase_pct": cost_pct,
                          "max_violation_pct": [100.0 * max(v.values()) for v in viol]},
             "violation_pct_by_group": worst}
+
+
+def leave_duration_out(make_generator, data: TimingDataset, ssp_s: float, folder: str | Path) -> dict:
+    """Model selection with no new solve: the entries of the duration ``ssp_s`` (an interior one)
+    predicted by ``make_generator()`` fitted on the other durations (its neighbours then 2 grid
+    steps apart: a harder test than the held-out midpoints), re-checked with that duration's OCP
+    (:func:`evaluate_timing`, the entries' own optima as the reference), within the range the
+    neighbouring durations cover. The model is saved to ``folder`` (for its size)."""
+    s = float(ssp_s)
+    if not data.durations_s[0] < s < data.durations_s[-1] or s not in data.durations_s:
+        raise InputError(f"leave-one-duration-out needs an interior duration of {data.durations_s.tolist()}, got {s}")
+    keep = data.ssp_s != s
+    gen = make_generator().fit(data.step_length_m[keep], data.ssp_s[keep], data.x[keep],
+                               np.delete(data.breaks_m, int(np.flatnonzero(data.durations_s == s)[0]), axis=1))
+    out = data.ssp_s == s
+    lo, hi = gen.k_range(s)
+    rows = out & (data.step_length_m >= lo - 1e-9) & (data.step_length_m <= hi + 1e-9)
+    heldout = {"step_length_m": data.step_length_m[rows], "ssp_s": data.ssp_s[rows], "x": data.x[rows],
+               "cost": data.cost[rows]}
+    return evaluate_timing(gen, data, heldout, gen.save(folder), repeats=5)

@@ -79,8 +79,9 @@ def run(args: argparse.Namespace) -> dict:
 
     if (args.recompute_heldout or args.recompute_heldout_timing) and not args.evaluate:
         raise InputError("--recompute-heldout and --recompute-heldout-timing need --evaluate")
-    if args.timing and (args.evaluate or args.loo):
-        raise InputError("--timing trains the 2-D generators; --evaluate evaluates both; drop one")
+    if args.timing and args.evaluate:
+        raise InputError("--timing trains the 2-D generators (with --loo: leaves one duration out); --evaluate "
+                         "evaluates both; drop one")
     if args.loo and args.evaluate:
         raise SystemExit("--loo and --evaluate are two different evaluations; choose one")
     if (args.ray is not None or args.resume or args.workers is not None) and not (
@@ -89,7 +90,7 @@ def run(args: argparse.Namespace) -> dict:
                          "or --recompute-heldout-timing")
     models = Path(args.models) if args.models else (DATA_DIR if args.evaluate else Path("out/learn"))
     if args.timing:
-        return _train_timing(args, models / "timing")
+        return _leave_duration_out(args) if args.loo else _train_timing(args, models / "timing")
     library = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
     if args.evaluate:
         default_heldout = Path("out/learn/heldout.npz") if args.recompute_heldout else HELDOUT_PATH
@@ -280,3 +281,28 @@ def _evaluate_timing(args, folder) -> dict:
             "heldout_solve_time_s": heldout["solve_time_s"], "breaks_m": data.breaks_m,
             "breaks_note": data.breaks_note, **results, "meets_acceptance": meets, "accepted": meets["gp"],
             "beats_baseline": beats}
+
+
+def _leave_duration_out(args) -> dict:
+    """``--timing --loo``: every interior duration's entries predicted by the three 2-D models
+    fitted on the other durations (:func:`learning.timing.leave_duration_out`)."""
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from crunner_gym.primitives.generators import TIMING_KINDS, choose_n_components
+    from learning.generators import make_timing_generator
+    from learning.timing import TIMING_DIR, TimingDataset, leave_duration_out
+
+    t0 = time.perf_counter()
+    data = TimingDataset.from_folder(args.timing_dir or TIMING_DIR)
+    n = choose_n_components(data.x)
+    out = {"timing_dir": str(args.timing_dir or TIMING_DIR), "durations_s": data.durations_s,
+           "breaks_note": data.breaks_note}
+    with tempfile.TemporaryDirectory() as tmp:
+        for s in data.durations_s[1:-1]:
+            out[f"{s:.2f}"] = {kind: leave_duration_out(
+                lambda kind=kind: make_timing_generator(kind, n_components=n, **_kwargs(kind, args)), data, s,
+                Path(tmp) / f"{kind}_{s:.2f}") for kind in TIMING_KINDS}
+    out["wall_s"] = time.perf_counter() - t0
+    return out
