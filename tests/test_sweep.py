@@ -291,14 +291,17 @@ def test_train_seeds_one_run_per_seed_each_in_its_folder_and_resumes(tmp_path, c
     from crunner_gym.cli import main
 
     argv = ["train", "--json", "--no-progress", "--seeds", "3", "4", "--steps", "1", "--n-envs", "1",
-            "--checkpoint-steps", "512", "--workers", "2", "--out", str(tmp_path)]
+            "--checkpoint-steps", "512", "--eval-episodes", "1", "--workers", "2", "--out", str(tmp_path)]
     assert main(argv) == 0
     res = json.loads(capsys.readouterr().out)
     assert [r["seed"] for r in res["runs"]] == [3, 4] and res["failed"] == [] and res["success"] is True
     for s in (3, 4):
         meta = json.loads((tmp_path / f"seed_{s}" / "train.json").read_text())
         assert meta["seed"] == s and meta["steps"] == 512 and (tmp_path / f"seed_{s}" / "policy.zip").is_file()
-        assert meta["command"].endswith(f"--seed {s} --n-envs 1 --checkpoint-steps 512 --out {tmp_path / f'seed_{s}'}")
+        assert meta["command"] == (f"crunner train --algo ppo --env CRunnerPush-v0 --seed {s} "
+                                   f"--out {tmp_path / f'seed_{s}'} --steps 1 --n-envs 1")
+        assert meta["final_eval"]["steps"] == 512
+    assert res["best_seed"] in (3, 4) and (tmp_path / "curves.png").is_file()
     t0 = time.perf_counter()
     assert main([*argv, "--resume"]) == 0
     assert time.perf_counter() - t0 < 5.0 and json.loads(capsys.readouterr().out)["runs"] == res["runs"]
