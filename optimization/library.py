@@ -417,7 +417,8 @@ def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), worker
             written.append(str(_write_entries(timing_file(folder, d), ocp, robot_map, mapping, solved, infeasible,
                                               extra)[1]))
             times[f"{d:.2f}"] = [solved[k][1]["solve_time_s"] for k in sorted(solved) if solved[k][0] != "reversed"]
-    front = write_frontier(folder) if written else None
+    front = write_frontier(folder, {f"{d:.2f}": per[d][1].get(0.0, "not solved") for d in durations
+                                    if not per[d][0]}) if written else None
     if not outcome.failed and not unfinished:
         sweep_file.unlink(missing_ok=True)
     return {"written": written, "frontier": front, "failed": outcome.failed, "solve_time_s": times,
@@ -485,8 +486,9 @@ def frontier(folder: str | Path) -> dict:
     return {"format": TIMING_FORMAT, "version": TIMING_VERSION, "durations": out}
 
 
-def write_frontier(folder: str | Path) -> dict:
-    """:func:`frontier` of ``folder`` written to ``frontier.json`` there (atomically)."""
-    front = frontier(folder)
+def write_frontier(folder: str | Path, no_feasible_step: dict | None = None) -> dict:
+    """:func:`frontier` of ``folder`` written to ``frontier.json`` there (atomically), with
+    ``no_feasible_step`` ({"0.40": why}): the durations without a file, where even k = 0 failed."""
+    front = {**frontier(folder), "no_feasible_step": dict(no_feasible_step or {})}
     write_text_atomic(json.dumps(front, indent=1), Path(folder) / "frontier.json")
     return front

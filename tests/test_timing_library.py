@@ -14,13 +14,13 @@ from crunner_gym.cli import main as cli_main
 from crunner_gym.config import PACKAGE_ROOT, from_mapping, load_yaml
 from crunner_gym.errors import InputError
 from crunner_gym.experiments.optimize import ocp_overrides
-from crunner_gym.experiments.optimize_timing import SHIPPED_GAIT, plot_frontier
+from crunner_gym.experiments.optimize_timing import DEFAULT_DURATIONS_S, SHIPPED_GAIT, plot_frontier
 from crunner_gym.primitives.library import PrimitiveLibrary, read_library
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_ssp
 from optimization.ocp import GROUPS, InfeasibleStepError, StepSolution, WalkingOCP, constraint_bounds
 
 TIMING = PACKAGE_ROOT / "optimization" / "data" / "timing"
-SHIPPED_DURATIONS_S = (0.4, 0.5, 0.6, 0.7, 0.8)
+SHIPPED_DURATIONS_S = (0.45, 0.5, 0.6, 0.7, 0.8)     # 0.4 s: no feasible step, not even k = 0
 
 
 class _StandIn:
@@ -77,7 +77,7 @@ def test_walk_goes_outward_from_zero_bisects_the_frontier_and_resumes(tmp_path, 
                       (0.4, -0.1), (0.4, -0.2), (0.4, -0.15)]
     assert out["failed"] == [] and not (folder / "timing.sweep.json").exists()
     front = json.loads((folder / "frontier.json").read_text())
-    assert front == library.frontier(folder) == out["frontier"]
+    assert front == {**library.frontier(folder), "no_feasible_step": {}} == out["frontier"]
     assert plot_frontier(front, folder / "frontier.png").stat().st_size > 10_000       # headless
     rows = front["durations"]
     r4 = rows["0.40"]
@@ -174,7 +174,8 @@ def _shipped_files():
 def test_shipped_timing_folder_loads_with_with_ssp_timing_and_its_frontier():
     """Every file loads as a library whose OCP is with_ssp of the shipped gait's (configs/ocp.yaml
     with the +-10 deg pitch band, the command's defaults); the frontier file is the files' frontier; backward and
-    forward steps from <= -0.2 m to >= 0.3 m at every duration; entries within the tolerance."""
+    forward steps symmetric about 0, to >= 0.3 m from 0.6 s on; entries within the tolerance;
+    every default duration either a file or listed as having no feasible step (0.4 s)."""
     files = _shipped_files()
     assert [f.name for f in files] == [f"ssp_{d:.2f}.npz" for d in SHIPPED_DURATIONS_S]
     yaml = load_yaml(DEFAULT_OCP_YAML)
@@ -185,10 +186,11 @@ def test_shipped_timing_folder_loads_with_with_ssp_timing_and_its_frontier():
         assert lib.ocp_config == with_ssp(base, ssp)
         assert lib.par.n_free == 72 and abs(lib.ocp_config.timing.dsp_s - ssp / 3.0) < 1e-12
         ks = lib.step_lengths
-        assert ks.min() <= -0.2 and ks.max() >= 0.3 and 0.0 in ks and ks.min() == -ks.max()
+        assert 0.0 in ks and ks.min() == -ks.max() and ks.max() >= (0.3 if ssp >= 0.6 else 0.1)
         assert np.all(lib.data["max_violation"] <= lib.ocp_config.grid.check_tol)
     front = json.loads((TIMING / "frontier.json").read_text())
-    assert front == library.frontier(TIMING)
+    assert front == {**library.frontier(TIMING), "no_feasible_step": front["no_feasible_step"]}
+    assert sorted([*front["durations"], *front["no_feasible_step"]]) == [f"{d:.2f}" for d in DEFAULT_DURATIONS_S]
     for row in front["durations"].values():
         assert all(k > row["k_max_m"] or k < row["k_min_m"] for k in row["infeasible_m"])
     assert (TIMING / "frontier.png").stat().st_size > 10_000

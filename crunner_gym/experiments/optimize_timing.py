@@ -40,7 +40,7 @@ from crunner_gym.io import atomic_write
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML
 from crunner_gym.sweep import add_arguments as add_sweep_arguments
 
-DEFAULT_DURATIONS_S = (0.4, 0.5, 0.6, 0.7, 0.8)
+DEFAULT_DURATIONS_S = (0.4, 0.45, 0.5, 0.6, 0.7, 0.8)
 # the shipped gait's +-10 deg pitch band, and IPOPT's wall-time cap raised from 300 s: with four
 # solvers sharing two cores a feasible solve ran past 300 s and was reported infeasible
 SHIPPED_GAIT = ["shaping.pitch_max_rad=0.1745", "ipopt.max_wall_time_s=1800"]
@@ -90,6 +90,8 @@ def plot_frontier(front: dict, path: str | Path) -> Path:
                 label="feasible" if i == 0 else None)
         ax.plot([r["ssp_s"]] * len(r["infeasible_m"]), r["infeasible_m"], "x", color="tab:red", ms=6,
                 label="infeasible" if i == 0 else None)
+    none = [float(d) for d in front.get("no_feasible_step", {})]
+    ax.plot(none, [0.0] * len(none), "X", color="tab:red", ms=10, label="no feasible step (not even k = 0)")
     ssp = [r["ssp_s"] for r in rows]
     ax.plot(ssp, [r["k_max_m"] for r in rows], "-", color="tab:blue", lw=1.5, label="longest forward step")
     ax.plot(ssp, [r["k_min_m"] for r in rows], "--", color="tab:blue", lw=1.5, label="longest backward step")
