@@ -99,6 +99,14 @@ class TimingDataset:
         return make_ocp(self.robot_mapping(), self.ocp_mapping(ssp_s))
 
 
+def timing_components(data: TimingDataset) -> int:
+    """The PCA components of the 2-D generators: all of them (the PCA only decorrelates). The
+    1-D rule (:func:`~crunner_gym.primitives.generators.choose_n_components`, 1 - 1e-9 of the
+    variance) kept 59 of the 64 the 65 entries span, and the truncation alone moved the grid
+    entries by 3.3e-4 of a parameter's spread."""
+    return int(data.x.shape[1])
+
+
 def heldout_pairs(data: TimingDataset, spacing_m: float = 0.05, per_duration: int = 6) -> np.ndarray:
     """(k [m], ssp [s]) pairs between the grid points: at each midpoint duration, the step-length
     midpoints ((i + 1/2) spacing) inside the range both neighbouring files cover, thinned evenly

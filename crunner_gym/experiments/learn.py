@@ -215,12 +215,12 @@ def _train_timing(args, folder) -> dict:
     import numpy as np
     from tqdm import tqdm
 
-    from crunner_gym.primitives.generators import TIMING_KINDS, choose_n_components
+    from crunner_gym.primitives.generators import TIMING_KINDS
     from learning.generators import make_timing_generator
-    from learning.timing import TIMING_DIR, TimingDataset
+    from learning.timing import TIMING_DIR, TimingDataset, timing_components
 
     data = TimingDataset.from_folder(args.timing_dir or TIMING_DIR)
-    n = choose_n_components(data.x)
+    n = timing_components(data)
     out = {"timing_dir": str(args.timing_dir or TIMING_DIR), "timing_fingerprint": data.fingerprint,
            "n_entries": len(data.step_length_m), "durations_s": data.durations_s, "n_components": n,
            "breaks_m": data.breaks_m, "breaks_note": data.breaks_note}
@@ -290,13 +290,13 @@ def _leave_duration_out(args) -> dict:
     import time
     from pathlib import Path
 
-    from crunner_gym.primitives.generators import TIMING_KINDS, choose_n_components
+    from crunner_gym.primitives.generators import TIMING_KINDS
     from learning.generators import make_timing_generator
-    from learning.timing import TIMING_DIR, TimingDataset, leave_duration_out
+    from learning.timing import TIMING_DIR, TimingDataset, leave_duration_out, timing_components
 
     t0 = time.perf_counter()
     data = TimingDataset.from_folder(args.timing_dir or TIMING_DIR)
-    n = choose_n_components(data.x)
+    n = timing_components(data)
     out = {"timing_dir": str(args.timing_dir or TIMING_DIR), "durations_s": data.durations_s,
            "breaks_note": data.breaks_note}
     with tempfile.TemporaryDirectory() as tmp:
