@@ -296,23 +296,23 @@ class _Pool:
                                       initializer=_init_worker, initargs=(self.factory,))
 
     def submit(self, fn, params, key):
-        self._futures[self._executor.submit(_call_in_worker, fn, params)] = key
+        try:
+            fut = self._executor.submit(_call_in_worker, fn, params)
+        except cf.process.BrokenProcessPool:
+            # a worker died (killed, out of memory, a crash) since the last wait: the broken pool's
+            # jobs each end with BrokenProcessPool (a failed attempt); the new ones go to a new pool
+            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor = self._start()
+            fut = self._executor.submit(_call_in_worker, fn, params)
+        self._futures[fut] = key
 
     def wait(self):
         done, _ = cf.wait(list(self._futures), return_when=cf.FIRST_COMPLETED)
-        out, broken = [], False
+        out = []
         for fut in done:
             key = self._futures.pop(fut)
             exc = fut.exception()
-            if isinstance(exc, cf.process.BrokenProcessPool):
-                broken = True
             out.append((key, exc is None, fut.result() if exc is None else exc))
-        if broken:                       # a worker died (killed, out of memory, a crash): a new pool
-            for fut, key in self._futures.items():
-                out.append((key, False, cf.process.BrokenProcessPool("a worker process died")))
-            self._futures = {}
-            self._executor.shutdown(wait=False, cancel_futures=True)
-            self._executor = self._start()
         return out
 
     def close(self):

@@ -40,6 +40,8 @@ def seeded(params: dict) -> dict:
         time.sleep(params["sleep_s"])
     if params.get("interrupt"):
         raise KeyboardInterrupt
+    if params.get("die") == "once" and before == 0:
+        os._exit(3)                        # the worker process dies (as when killed for memory)
     if params.get("fail") == "always" or (params.get("fail") == "once" and before == 0):
         raise ValueError(f"job {params['name']} fails on purpose")
     rng = np.random.default_rng(params["seed"])
@@ -149,6 +151,25 @@ def test_an_interrupted_sweep_resumes_without_redoing_finished_jobs(tmp_path, wo
     assert all(runs.count(i) == 1 for i in finished) and runs.count("seed=3") == 2
     fresh = run_jobs(_jobs(6), SweepOptions(workers=1, progress=False))
     assert json.dumps(out.results) == json.dumps(fresh.results)
+
+
+def test_a_worker_that_dies_breaks_nothing_but_its_jobs_attempt(tmp_path):
+    """A worker process killed mid-job (out of memory, a crash): the pool is replaced, the jobs
+    it held run again, the rest go on; every result equals the in-process one."""
+    log = tmp_path / "log.txt"
+
+    def jobs(die: bool) -> list[Job]:
+        return [Job(job_id(name=f"j{i}"), seeded, {"name": f"j{i}", "seed": i, "log": str(log), "sleep_s": 0.05 * (i % 3),
+                                                   **({"die": "once"} if die and i == 2 else {})})
+                for i in range(10)]
+
+    here = run_jobs(jobs(False), SweepOptions(workers=1, progress=False), results=tmp_path / "here.json")
+    log.unlink()
+    pool = run_jobs(jobs(True), SweepOptions(workers=2, progress=False), results=tmp_path / "pool.json")
+    assert pool.failed == [] and here.failed == []
+    assert json.dumps(pool.results, sort_keys=True, default=str) == json.dumps(here.results, sort_keys=True,
+                                                                               default=str)
+    assert log.read_text().split().count("j2") == 2
 
 
 def test_a_killed_sweep_resumes_without_redoing_finished_jobs(tmp_path):
