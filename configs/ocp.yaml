@@ -15,6 +15,7 @@ margins:
   cop_fraction: 0.6           # [paper] only 60 % of the CoP range
   friction_fraction: 0.8      # [estimate] planning friction cone 80 % of the foot's mu
   motor_speed_fraction: 0.6   # [paper] only 60 % of the motor speed limit
+  link_torque_fraction: 1.0   # share of the link-torque limit the plan may use (1.0 = the paper's bound)
   solve_backoff: 0.98         # the solve uses this fraction of every bound, so the fine grid stays inside
   backoff_retries: 3          # fine-grid violation: re-solve with a wider margin (0.97, 0.955, 0.9325)
   backoff_growth: 1.5         # each re-solve multiplies the margin 1 - backoff by this (doubling cost the

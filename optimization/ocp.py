@@ -114,7 +114,7 @@ class Bounds:
         shrink = (1.0 - backoff) * 0.5 * (upper - lower)           # each joint bound moves inward
         sh = cfg.shaping
         off = lambda v, scale: backoff * scale * v if v > 0.0 else np.inf  # noqa: E731  (0 = no bound)
-        return cls(lower + shrink, upper - shrink, backoff * a.link_torque_max_Nm,
+        return cls(lower + shrink, upper - shrink, backoff * mg.link_torque_fraction * a.link_torque_max_Nm,
                    backoff * a.motor_torque_max_Nm,
                    backoff * mg.motor_speed_fraction * a.motor_speed_max_rad_s,
                    ContactModel.from_foot(p.foot, cop_fraction=backoff * mg.cop_fraction,

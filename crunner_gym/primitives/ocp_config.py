@@ -51,9 +51,13 @@ class Margins:
     # each re-solve multiplies the margin 1 - backoff by this; 2.0 (the default) is what
     # libraries written before the key existed used
     backoff_growth: float = positive(default=2.0)
+    # planning share of the link-torque limit |K (theta - q)| <= tau_max; 1.0 (the default)
+    # is what libraries written before the key existed used
+    link_torque_fraction: float = positive(default=1.0)
 
     def __post_init__(self) -> None:
-        for name in ("cop_fraction", "friction_fraction", "motor_speed_fraction", "solve_backoff"):
+        for name in ("cop_fraction", "friction_fraction", "motor_speed_fraction", "solve_backoff",
+                     "link_torque_fraction"):
             if getattr(self, name) > 1.0:
                 raise ValueError(f"{name} must be <= 1, got {getattr(self, name)}")
         if self.backoff_growth <= 1.0:
