@@ -454,28 +454,41 @@ class CRunnerEnv(gym.Env):
         self._apply_action(np.clip(a, -1.0, 1.0))
         rollout, sim = self.rollout, self.sim
         com_x0, effort0 = float(sim.com()[0]), rollout.effort_Nm2s
-        for _ in range(self.ticks_per_step):
-            self._last_tick = rollout.tick()
-            if rollout.fell:
-                break
+        duration_s = self._advance()
         fell = bool(rollout.fell)
         self._elapsed_steps += 1
-        reward, terms = self._get_rew(com_x0, effort0, fell)
+        reward, terms = self._get_rew(com_x0, effort0, fell, duration_s)
         obs = self._get_obs()
         if not np.all(np.isfinite(obs)):
             raise FloatingPointError("the simulation produced a non-finite state")
-        truncated = not fell and self._elapsed_steps >= self.max_episode_steps
+        truncated = not fell and self._out_of_time()
         return obs, reward, fell, truncated, self._get_info(terms)
 
     # ---- pieces ---------------------------------------------------------------------------
+    def _advance(self) -> float:
+        """The 1 kHz loop of one env step: ``ticks_per_step`` ticks, or fewer on a fall; returns
+        the simulated time it ran [s]."""
+        rollout = self.rollout
+        for n in range(1, self.ticks_per_step + 1):
+            self._last_tick = rollout.tick()
+            if rollout.fell:
+                break
+        return n * float(self.model.opt.timestep)
+
+    def _out_of_time(self) -> bool:
+        """The episode's ``episode_s`` are over (after ``max_episode_steps`` steps)."""
+        return self._elapsed_steps >= self.max_episode_steps
+
     def _apply_action(self, a: np.ndarray) -> None:
         """The clipped action into the walker: the landing residual [m]."""
         self.walker.set_residual(float(a[0]) * self.max_residual_m)
 
-    def _get_rew(self, com_x0: float, effort0: float, fell: bool) -> tuple[float, dict[str, float]]:
+    def _get_rew(self, com_x0: float, effort0: float, fell: bool, duration_s: float) -> tuple[float, dict[str, float]]:
+        """The reward terms of an env step that began with the CoM at ``com_x0`` [m] and the effort
+        integral at ``effort0`` [N^2 m^2 s] and ran ``duration_s`` [s] of simulated time."""
         w = self.weights
         terms = {"reward_progress": w["progress"] * (float(self.sim.com()[0]) - com_x0),
-                 "reward_alive": 0.0 if fell else w["alive"] * self.dt,
+                 "reward_alive": 0.0 if fell else w["alive"] * duration_s,
                  "reward_effort": -w["effort"] * (self.rollout.effort_Nm2s - effort0),
                  "reward_fall": -w["fall"] if fell else 0.0}
         return float(sum(terms.values())), terms
