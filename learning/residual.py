@@ -142,6 +142,37 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> ResidualPolicy:
     return ResidualPolicy(model, normalization)
 
 
+def policy_env(path: str | Path) -> str:
+    """The env id a saved policy was trained on: ``env`` of the run's ``train.json``, beside the
+    policy (the run's ``policy.zip``) or one folder up (``best/``, ``checkpoints/``)."""
+    path = _checked_file(Path(path), "residual policy")
+    for meta in (path.with_name("train.json"), path.parent.parent / "train.json"):
+        if meta.is_file():
+            env_id = json.loads(meta.read_text()).get("env")
+            if not isinstance(env_id, str):
+                raise InputError(f"{meta}: no env id in it (key 'env'); give the policy's env explicitly")
+            return env_id
+    raise InputError(f"{path}: no train.json beside it or one folder up to say which env it was trained on; "
+                     "give the policy's env explicitly")
+
+
+def check_policy_env(policy: ResidualPolicy, env_id: str) -> None:
+    """InputError naming both when the policy's observation or action shape is not ``env_id``'s."""
+    import gymnasium as gym
+
+    import crunner_gym  # noqa: F401
+
+    env = gym.make(env_id)
+    try:
+        for what, ours, theirs in (("observation", policy.observation_space, env.observation_space),
+                                   ("action", policy.action_space, env.action_space)):
+            if ours.shape != theirs.shape:
+                raise InputError(f"the policy's {what} shape {ours.shape} is not {env_id}'s {theirs.shape}: "
+                                 "it was trained on another env")
+    finally:
+        env.close()
+
+
 def policy_files(path: str | Path) -> dict[str, bytes]:
     """The files of a saved policy (the zip and its statistics, if any) as bytes, for
     :class:`PolicyFromBytes`."""
@@ -176,17 +207,20 @@ def act(policy, obs: np.ndarray) -> np.ndarray:
     return action
 
 
-def episode(env_id: str, policy: Callable[[np.ndarray], np.ndarray], seed: int,
+def episode(env_id: str, policy: Callable[[np.ndarray], np.ndarray] | None, seed: int,
             env_kwargs: dict | None = None) -> dict:
-    """Roll ``policy`` (observation -> action) for one episode of a fresh env reset with ``seed``
-    (the env ends it: a fall, or ``episode_s`` seconds): {"return", "fell", "distance_m" (CoM)}.
-    A fresh env per episode: the figures of a seed do not depend on the episodes run before it
-    (nor, in a sweep, on which worker ran it)."""
+    """Roll ``policy`` (observation -> action; None: the zero action, the env's planner alone) for
+    one episode of a fresh env reset with ``seed`` (the env ends it: a fall, or ``episode_s``
+    seconds): {"return", "fell", "distance_m" (CoM)}. A fresh env per episode: the figures of a
+    seed do not depend on the episodes run before it (nor, in a sweep, on which worker ran it)."""
     import gymnasium as gym
 
     import crunner_gym  # noqa: F401
 
     env = gym.make(env_id, **(env_kwargs or {}))
+    if policy is None:
+        zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+        policy = lambda obs: zero  # noqa: E731
     try:
         obs, info = env.reset(seed=seed)
         x0_m, total = info["com_x_m"], 0.0

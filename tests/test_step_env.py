@@ -243,3 +243,19 @@ def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_p
                  "--episodes", "1", "--workers", "1", "--out", str(tmp_path / "ev")]) == 0
     ev = json.loads(capsys.readouterr().out)
     assert ev["env"] == "CRunnerStepPush-v1" and ev["policy_falls"] is not None and ev["zero_falls"] is not None
+
+
+def test_which_env_a_controller_walks_and_a_policy_on_a_foreign_env():
+    from crunner_gym.errors import InputError
+    from crunner_gym.experiments.push_eval import CONTROLLERS, controller_env
+    from learning.residual import SHIPPED_POLICY, check_policy_env, load_policy, policy_env
+
+    assert {"heuristic+rl", "mpc+rl", "mpc-timing+rl", "none+rl"} <= set(CONTROLLERS)
+    assert controller_env("mpc", None, "1d.npz", "2d") == ("CRunner-v0", "mpc", "1d.npz")
+    assert controller_env("mpc-timing", None, "1d.npz", "2d") == ("CRunner-v1", "mpc-timing", "2d")
+    assert controller_env("mpc+rl", "CRunnerPush-v0", "1d.npz", "2d") == ("CRunnerPush-v0", "mpc", "1d.npz")
+    assert controller_env("heuristic+rl", "CRunnerStepPush-v1", "1d.npz", "2d") == (
+        "CRunnerStepPush-v1", "heuristic", "2d")
+    assert policy_env(SHIPPED_POLICY) == "CRunnerPush-v0"
+    with pytest.raises(InputError, match=r"observation shape \(41,\) is not CRunnerStep-v1's \(47,\)"):
+        check_policy_env(load_policy(SHIPPED_POLICY), "CRunnerStep-v1")

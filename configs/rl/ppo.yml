@@ -19,3 +19,22 @@ CRunnerPush-v0: &residual
   # MPC walker within 1.5-6 s on every seed tried (round 1)
   policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
 CRunner-v0: *residual
+# One decision per gait step (CRunnerStep*-v1, a semi-MDP): an env step is one gait step of
+# ~0.6 - 1.07 s (or the rest of one after a push), ~25 per 20 s episode.
+CRunnerStepPush-v1: &step
+  n_envs: 2
+  n_timesteps: 100000           # [estimate] ~60 min wall at ~15 env steps/s per env, 2 envs
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: false}
+  learning_rate: 3.0e-4
+  n_steps: 256                  # per env: ~10 episodes; one rollout is 512 env steps with 2 envs
+  batch_size: 64
+  n_epochs: 10
+  gamma: 0.8                    # per gait step: a ~5-step (~4 s) horizon, the span of a push recovery
+  gae_lambda: 0.9
+  clip_range: 0.2
+  ent_coef: 0.0
+  # std e^-1.5 = 0.22 -> 2.2 cm of landing and 22 ms of single support per step, once per
+  # step (not every 0.1 s as the per-tick envs' noise, which felled the walker at 3.7 cm)
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
+CRunnerStep-v1: *step

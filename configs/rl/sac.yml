@@ -16,3 +16,20 @@ CRunnerPush-v0: &residual
   ent_coef: auto
   policy_kwargs: {net_arch: [64, 64]}
 CRunner-v0: *residual
+# One decision per gait step (CRunnerStep*-v1, a semi-MDP; see ppo.yml).
+CRunnerStepPush-v1: &step
+  n_envs: 2
+  n_timesteps: 100000           # [estimate] ~60 min wall on this 2-core machine
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: false}
+  learning_rate: 3.0e-4
+  buffer_size: 100000
+  learning_starts: 500          # env steps (~20 episodes) of uniform random actions before the first update
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.8                    # per gait step: a ~5-step (~4 s) horizon
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+  policy_kwargs: {net_arch: [64, 64]}
+CRunnerStep-v1: *step

@@ -54,7 +54,7 @@ Observation Space
     43    velocity error: CoM x velocity minus the target speed             m/s
     44    instantaneous capture point relative to the stance sole point,    m
           x_CoM - x_stance + v_x / omega, omega = sqrt(g / z_CoM), z_CoM
-          the CoM height above the stance sole (Pratt et al. 2006; the
+          the CoM height above the stance sole, at least 0.1 m (Pratt et al. 2006; the
           point-mass model of Koolen et al. 2012 that
           :mod:`crunner_gym.planning.capturability` bounds pushes with)
     45    swing foot sole x relative to the stance sole point               m
@@ -106,6 +106,7 @@ from crunner_gym.envs.walk_v1 import CRunnerTimingEnv
 OBS_SIZE = OBS_SIZE_V1 + 4
 INFO_KEYS = INFO_KEYS_V0 + ("duration_s", "decision")
 DECISIONS = ("lift-off", "push", "fall", "time-limit")
+Z_MIN_M = 0.1               # the CoM height the capture point's omega takes at least [m]
 TIME_TOL_S = 1e-9           # simulated time accumulates 1 ms ticks: equal within this
 
 
@@ -172,7 +173,8 @@ class CRunnerStepEnv(CRunnerTimingEnv):
         stance = sim.foot_pose(gait.stance)
         swing = sim.foot_pose(1 - gait.stance)                    # sides 0 right, 1 left
         g = -float(self.model.opt.gravity[2])                     # [m/s^2]
-        omega = math.sqrt(g / (com[1] - stance[1]))               # [1/s]
+        # at least Z_MIN_M: while falling, the pattern's stance foot can swing up to the CoM
+        omega = math.sqrt(g / max(com[1] - stance[1], Z_MIN_M))  # [1/s]
         capture = com[0] - stance[0] + vcom[0] / omega            # [m]
         cur = pattern.current
         to_touchdown = max(cur.t_ssp_s - gait.phase * cur.duration_s, 0.0)

@@ -14,7 +14,8 @@ import argparse
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", default=None, help="SB3 zip of the policy (default the shipped one)")
-    p.add_argument("--env", default="CRunnerPush-v0", help="env id (default %(default)s)")
+    p.add_argument("--env", default=None, help="env id (default: the one the policy was trained on, its "
+                                                "train.json's)")
     p.add_argument("--episodes", type=int, default=10, help="episodes per controller (default %(default)s)")
     p.add_argument("--seed", type=int, default=100, help="seed of the first episode; episode k uses seed + k")
     p.add_argument("--out", default="out/evaluate", help="folder for episodes.json (the results)")
@@ -26,7 +27,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _episode(policy, job: dict) -> dict:
     """One episode (a sweep job) of the policy or of the zero action."""
-    import numpy as np
     import torch
 
     from learning.residual import act, episode
@@ -35,7 +35,7 @@ def _episode(policy, job: dict) -> dict:
     if job["controller"] == "policy":
         model = policy.get()
         return episode(job["env"], lambda obs: act(model, obs), job["seed"])
-    return episode(job["env"], lambda obs: np.zeros(1, dtype=np.float32), job["seed"])
+    return episode(job["env"], None, job["seed"])
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -44,21 +44,24 @@ def run(args: argparse.Namespace) -> dict:
     from pathlib import Path
 
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
-    from learning.residual import SHIPPED_POLICY, PolicyFromBytes, load_policy, policy_files, summarize
+    from learning.residual import (SHIPPED_POLICY, PolicyFromBytes, check_policy_env, load_policy, policy_env,
+                                   policy_files, summarize)
 
     path = str(SHIPPED_POLICY if args.policy is None else args.policy)
     if args.episodes <= 0:
         raise SystemExit(f"episodes must be > 0, got {args.episodes}")
     try:
-        load_policy(path)                # a missing or foreign file is named before any episode runs
+        policy = load_policy(path)       # a missing or foreign file is named before any episode runs
     except (FileNotFoundError, ValueError) as e:
         raise SystemExit(str(e))
+    env_id = args.env if args.env is not None else policy_env(path)
+    check_policy_env(policy, env_id)
     files = policy_files(path)
     jobs = {who: [Job(job_id(controller=who, seed=args.seed + k), _episode,
-                      {"controller": who, "seed": args.seed + k, "env": args.env})
+                      {"controller": who, "seed": args.seed + k, "env": env_id})
                   for k in range(args.episodes)] for who in ("policy", "zero")}
     out = Path(args.out)
-    context = {"command": "evaluate", "env": args.env, "policy": path,
+    context = {"command": "evaluate", "env": env_id, "policy": path,
                "policy_sha256": hashlib.sha256(files["policy.zip"]).hexdigest()[:16]}
     with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, files),
                 results=out / "episodes.json", context=context, desc="episodes", unit="episode") as runner:
@@ -68,5 +71,5 @@ def run(args: argparse.Namespace) -> dict:
         done = [outcome.results[j.id] for j in js if j.id in outcome.results]
         summary = summarize(done) if done else {"mean_return": None, "falls": None, "mean_distance_m": None}
         figures.update({f"{who}_{k}": v for k, v in summary.items()})
-    return {"env": args.env, "episodes": args.episodes, "seed": args.seed, "policy": path, **figures,
+    return {"env": env_id, "episodes": args.episodes, "seed": args.seed, "policy": path, **figures,
             "results": str(out / "episodes.json"), **report(outcome)}

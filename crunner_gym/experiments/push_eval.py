@@ -3,12 +3,16 @@
 Protocol (fixed, all arguments have these defaults):
 
 - controllers: ``none`` (nominal steps), ``heuristic`` (eq. (17)), ``mpc``
-  (eq. (15)-(16) + eq. (17)), ``mpc+rl`` (the MPC plus the shipped residual
-  policy, when ``--policy`` exists), ``mpc-timing`` (the MPC choosing the next step's
+  (eq. (15)-(16) + eq. (17)), ``mpc-timing`` (the MPC choosing the next step's
   length and duration together, :class:`~crunner_gym.planning.planners.TimingMpcPlanner`,
   on ``CRunner-v1`` with the 2-D library ``--timing-library``, default
   ``optimization/data/timing`` where it exists, else the 1-D library: then only its
-  extended eq. (17) differs from ``mpc``);
+  extended eq. (17) differs from ``mpc``); and each of them ``+rl`` (``mpc+rl``,
+  ``heuristic+rl``, ...): that planner with the residual policy ``--policy`` (default the
+  shipped one; skipped when it does not exist) acting on the env it was trained on
+  (``--policy-env``, default its run's ``train.json``), with that env's random pushes and
+  terrain off: the shipped policy walks ``CRunnerPush-v0`` (the 1-D library), a policy of
+  ``CRunnerStepPush-v1`` decides once per gait step on the 2-D library;
 - ``CRunner-v0`` at 0.175 m/s, pushes of 0.1 s on the trunk, impulses 0, 5,
   ..., 60 N s, forward (+) and backward (-) (issue [recovery]: the finer grid; the
   first protocol was 10 N s steps at phases 0.1, 0.4, 0.7: ``--impulse-step 10 --phases
@@ -16,7 +20,9 @@ Protocol (fixed, all arguments have these defaults):
 - gait phases 0, 0.25, 0.5, 0.75 of the nominal step (single support is 0 - 0.75);
 - N seeded trials per cell (``--trials``, default 2): trial i pushes during
   step 5 + i, so each meets a different state of the walk;
-- a trial succeeds if the robot has not fallen 4 s after the push.
+- a trial succeeds if the robot has not fallen by the end of the first env step that ends
+  4 s or more after the push (0.1 s steps for the per-tick envs, one gait step for the
+  ``CRunnerStep`` envs).
 
 Prints, per controller, the success rate at every signed impulse and the
 largest impulse (per direction) recovered with at least 90 % success (every
@@ -42,8 +48,8 @@ from pathlib import Path
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controllers", nargs="+", default=["none", "heuristic", "mpc", "mpc+rl", "mpc-timing"],
-                   help="controllers to compare: none, heuristic, mpc, mpc+rl (the MPC with the residual policy), "
-                        "mpc-timing (step length and duration together)")
+                   help="controllers to compare: none, heuristic, mpc, mpc-timing (step length and duration "
+                        "together), each also with the residual policy: mpc+rl, heuristic+rl, ...")
     p.add_argument("--impulse-max", type=float, default=60.0, help="largest impulse [N s]")
     p.add_argument("--impulse-step", type=float, default=5.0, help="impulse increment [N s]")
     p.add_argument("--phases", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75], help="gait phases in [0, 1)")
@@ -55,7 +61,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float, default=0.175, help="target speed [m/s]")
     p.add_argument("--library", default=None, help="primitive library file (default: the shipped one)")
     p.add_argument("--realism", default="ideal", help="non-idealities: a profile of configs/realism.yaml")
-    p.add_argument("--policy", default=None, help="residual policy for mpc+rl (default: the shipped one)")
+    p.add_argument("--policy", default=None, help="residual policy of the +rl controllers (default: the shipped one)")
+    p.add_argument("--policy-env", default=None,
+                   help="env id the policy acts on (default: the one it was trained on, its train.json's)")
     p.add_argument("--out", default="out/push_eval", help="folder for the plot and trials.json (the results)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     from crunner_gym.sweep import add_arguments as add_sweep_arguments
@@ -63,7 +71,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_sweep_arguments(p)
 
 
-CONTROLLERS = ("none", "heuristic", "mpc", "mpc+rl", "mpc-timing")
+PLANNER_CONTROLLERS = ("none", "heuristic", "mpc", "mpc-timing")
+RL = "+rl"                  # a planner with the residual policy
+CONTROLLERS = PLANNER_CONTROLLERS + tuple(c + RL for c in PLANNER_CONTROLLERS)
 DEFAULT_TIMING_LIBRARY = Path(__file__).resolve().parents[2] / "optimization" / "data" / "timing"
 
 
@@ -74,6 +84,19 @@ def _timing_library(args) -> str | None:
     if any(DEFAULT_TIMING_LIBRARY.glob("ssp_*.npz")):
         return str(DEFAULT_TIMING_LIBRARY)
     return args.library
+
+
+def controller_env(controller: str, policy_env: str | None, library: str | None,
+                   timing_library: str | None) -> tuple[str, str, str | None]:
+    """(env id, step planner, library) of a controller: ``P+rl`` the policy's env with planner P,
+    ``mpc-timing`` CRunner-v1, the others CRunner-v0; an env of the v1 action walks
+    ``timing_library``, a v0 one ``library``."""
+    planner = controller.removesuffix(RL)
+    if controller.endswith(RL):
+        env_id = policy_env
+    else:
+        env_id = "CRunner-v1" if planner == "mpc-timing" else "CRunner-v0"
+    return env_id, planner, timing_library if env_id.endswith("-v1") else library
 
 
 def capturability(library: str | None, speed_mps: float) -> dict:
@@ -114,14 +137,13 @@ def _trial(policies, job: dict) -> dict:
     from crunner_gym.pushes import Push
 
     controller, impulse, phase, i = job["controller"], job["impulse_Ns"], job["phase"], job["trial"]
-    planner = "mpc" if controller == "mpc+rl" else controller
-    env_id = "CRunner-v1" if controller == "mpc-timing" else "CRunner-v0"
-    library = job["timing_library"] if controller == "mpc-timing" else job["library"]
-    # the exact start (no reset noise): the protocol varies the pushed step, not the start
+    env_id, planner, library = controller_env(controller, job["policy_env"], job["library"], job["timing_library"])
+    # the exact start (no reset noise): the protocol varies the pushed step, not the start; the
+    # protocol's push only (a policy's training env may have random pushes, a see-saw)
     env = gym.make(env_id, step_planner=planner, target_speed_mps=job["speed_mps"], reset_noise_scale=0.0,
-                   library=library, realism=job["realism"])
+                   library=library, realism=job["realism"], pushes=None, terrain="flat")
     model = None
-    if controller == "mpc+rl":
+    if controller.endswith(RL):
         import torch
 
         from learning.residual import act
@@ -150,13 +172,18 @@ def run(args: argparse.Namespace) -> dict:
     unknown = set(controllers) - set(CONTROLLERS)
     if unknown:
         raise SystemExit(f"unknown controllers {sorted(unknown)}")
-    from learning.residual import SHIPPED_POLICY, PolicyFromBytes, policy_files
+    from learning.residual import SHIPPED_POLICY, PolicyFromBytes, check_policy_env, load_policy, policy_env, policy_files
 
     policy = str(args.policy or SHIPPED_POLICY)
-    skipped = {}
-    if "mpc+rl" in controllers and not Path(policy).exists():
-        controllers.remove("mpc+rl")
-        skipped["mpc+rl"] = f"no policy at {policy}"
+    skipped, env_of_policy = {}, None
+    rl = [c for c in controllers if c.endswith(RL)]
+    if rl and not Path(policy).exists():
+        for c in rl:
+            controllers.remove(c)
+            skipped[c] = f"no policy at {policy}"
+    elif rl:
+        env_of_policy = args.policy_env if args.policy_env is not None else policy_env(policy)
+        check_policy_env(load_policy(policy), env_of_policy)    # a foreign policy: named before any trial
     if not (args.impulse_max >= 0 and args.impulse_step > 0 and args.trials > 0):
         raise SystemExit("--impulse-max >= 0, --impulse-step > 0, --trials > 0 required")
     if not all(0.0 <= ph < 1.0 for ph in args.phases):
@@ -174,14 +201,15 @@ def run(args: argparse.Namespace) -> dict:
     jobs = [Job(job_id(controller=c, impulse_Ns=imp, phase=float(ph), trial=i), _trial,
                 {"controller": c, "impulse_Ns": imp, "phase": float(ph), "trial": i,
                  "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
-                 "realism": args.realism, "timing_library": timing_library})
+                 "realism": args.realism, "timing_library": timing_library, "policy_env": env_of_policy})
             for c in controllers for imp in impulses for ph in args.phases for i in range(args.trials)]
     out = Path(args.out)
     import functools
     import hashlib
 
-    files = policy_files(policy) if "mpc+rl" in controllers else None
+    files = policy_files(policy) if env_of_policy is not None else None
     context = {"command": "push-eval", "duration_s": args.duration, "speed_mps": args.speed, "policy": policy,
+               "policy_env": env_of_policy,
                "library": args.library, "realism": args.realism,
                "policy_sha256": None if files is None else hashlib.sha256(files["policy.zip"]).hexdigest()[:16]}
     with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, files),
@@ -203,10 +231,10 @@ def run(args: argparse.Namespace) -> dict:
                 best = float(m)
             largest[name] = best
         table[c] = {"success_rate": rates, "largest_90pct_Ns": largest}
-    bounds = {lib: capturability(lib, args.speed) for lib in
-              {timing_library if c == "mpc-timing" else args.library for c in controllers}}
+    walked = {c: controller_env(c, env_of_policy, args.library, timing_library)[2] for c in controllers}
+    bounds = {lib: capturability(lib, args.speed) for lib in set(walked.values())}
     for c in controllers:
-        lib = timing_library if c == "mpc-timing" else args.library
+        lib = walked[c]
         limit = bounds[lib]["impulse_Ns"]["inf"]
         table[c]["capturability_library"] = lib
         table[c]["achieved_over_bound"] = {d: table[c]["largest_90pct_Ns"][d] / limit[d] if limit[d] > 0 else None
@@ -215,7 +243,8 @@ def run(args: argparse.Namespace) -> dict:
     return {"protocol": {"impulses_Ns": impulses, "phases": args.phases, "trials": args.trials,
                          "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
                          "realism": args.realism, "timing_library": timing_library},
-            "controllers": table, "capturability": {str(lib): b for lib, b in bounds.items()}, "skipped": skipped, "plot": plot, "results": str(out / "trials.json"),
+            "controllers": table, "capturability": {str(lib): b for lib, b in bounds.items()}, "skipped": skipped,
+            "policy_env": env_of_policy, "plot": plot, "results": str(out / "trials.json"),
             **report(outcome)}
 
 
