@@ -1,7 +1,10 @@
 """Residual RL on step placement: PPO or SAC (stable-baselines3) on top of the env's step planner.
 
 The policy outputs the env's action, a residual on what its planner (the MPC by default)
-proposes (:mod:`crunner_gym.envs.walk`); observation and reward are the env's own.
+proposes (:mod:`crunner_gym.envs.walk`); observation and reward are the env's own. On the
+``CRunnerStep`` envs (:mod:`crunner_gym.envs.walk_step`) that is one action per gait step, held
+until the next lift-off or the end of a push, with hyperparameters of their own (a per-step
+``gamma``). :func:`policy_env` reads which env a saved policy was trained on.
 
 Hyperparameters: ``configs/rl/<algo>.yml`` in the layout of RL Baselines3 Zoo's
 ``hyperparams/<algo>.yml``: one block per env id with ``n_envs``, ``n_timesteps``, ``policy``

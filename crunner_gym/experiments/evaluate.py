@@ -1,5 +1,7 @@
 """``crunner evaluate``: a residual policy (:mod:`learning.residual`) versus the zero action (the
-env's planner alone) on the same episode seeds: mean return, falls, mean CoM distance walked.
+env's planner alone) on the same episode seeds: mean return, falls, mean CoM distance walked;
+on the env the policy was trained on (its run's ``train.json``) unless ``--env`` names another
+with the same observation and action shapes.
 
 The episodes are a sweep (:mod:`crunner_gym.sweep`), one job per (controller, seed), each on a
 fresh env: ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray

@@ -129,7 +129,8 @@ def _key(impulse: float) -> str:
 
 
 def _trial(policies, job: dict) -> dict:
-    """One push trial (a sweep job): {"recovered": not fallen 4 s after the push}."""
+    """One push trial (a sweep job): {"recovered": not fallen by the first env step's end 4 s or
+    more after the push}."""
     import gymnasium as gym
     import numpy as np
 
