@@ -175,7 +175,7 @@ def test_the_zero_action_is_the_planner_only_v1_system_tick_for_tick():
         assert np.array_equal(obs[:OBS_SIZE_V1], obs_t)
         assert reward == pytest.approx(total, rel=1e-9, abs=1e-9)
         kinds.add(info["decision"])
-    assert kinds == {"lift-off", "push", "time-limit"} and not terminated and truncated
+    assert kinds == {"lift-off", "push", "time-limit"} <= set(walk_step.DECISIONS) and not terminated and truncated
     step_env.close()
     tick_env.close()
 
@@ -259,3 +259,17 @@ def test_which_env_a_controller_walks_and_a_policy_on_a_foreign_env():
     assert policy_env(SHIPPED_POLICY) == "CRunnerPush-v0"
     with pytest.raises(InputError, match=r"observation shape \(41,\) is not CRunnerStep-v1's \(47,\)"):
         check_policy_env(load_policy(SHIPPED_POLICY), "CRunnerStep-v1")
+
+
+def test_a_touchdown_with_the_com_below_the_landed_sole_keeps_the_nominal_step():
+    """A tumbling robot (seen once in training: the landed sole 0.65 m above the CoM, before the
+    fall criterion) is no state for the MPC (its com_z_m > 0 check): the walker keeps the nominal
+    step and counts a planner failure instead of raising."""
+    env = gym.make("CRunnerStep-v1")
+    env.reset(seed=0)
+    walker, t = env.unwrapped.walker, env.unwrapped.sim.time
+    walker._landed = np.array([0.0, env.unwrapped.sim.com()[1] + 0.65])
+    walker._on_touchdown(walker.pattern.sample(t), walker.pattern.gait(t))
+    assert walker.planner.failures == 1 and walker.pattern.next_k == walker._nominal_next(walker.pattern.current_k)
+    assert walker.pattern.next_ssp_s is None
+    env.close()

@@ -230,9 +230,16 @@ class Walker:
         return float(np.clip(k_target, k_now - c.max_step_change_m, k_now + c.max_step_change_m))
 
     def _on_touchdown(self, ref: Reference, gait: GaitPhase) -> None:
-        """The next step task from the planner, given the measured and the planned touchdown."""
+        """The next step task from the planner, given the measured and the planned touchdown. A
+        touchdown with the CoM not above the landed sole (the robot tumbling, before the fall
+        criterion sees it) is no state to plan from: the nominal step, counted as a planner
+        failure."""
         sim = self.sim
         com, vcom = sim.com(), sim.com_velocity()
+        if not com[1] > self._landed[1]:
+            self.planner.failures += 1
+            self.pattern.request(self._nominal_next(self.pattern.current_k))
+            return
         c_ref, v_ref = self.reference_com(ref)
         stance_ref = self.pattern.anchor_x_m
         cur = self.pattern.current
