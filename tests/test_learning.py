@@ -89,7 +89,12 @@ def test_learn_retrains_the_shipped_generators(tmp_path, capsys):
     for kind in LEARNED:
         assert res[kind]["train_max_err_std"] <= res[kind]["train_tol_std"]
         shipped, retrained = Generator.load(DATA_DIR / kind), Generator.load(tmp_path / kind)
-        np.testing.assert_allclose(retrained.predict(OFF_GRID_M), shipped.predict(OFF_GRID_M), rtol=0, atol=1e-9)
+        # the GP's fit is exact arithmetic; the network's 3000 Adam epochs amplify the float
+        # differences between CPUs (AVX2 / AVX-512 kernels): on another CPU than the one that
+        # trained it the retrained network was 0.04 std of the parameters away (same seed)
+        atol = 1e-9 if kind == "gp" else 0.1 * shipped.P_train.std(axis=0)
+        err = np.abs(retrained.predict(OFF_GRID_M) - shipped.predict(OFF_GRID_M))
+        assert np.all(err <= atol), (kind, float(np.max(err - atol)))
 
 
 @pytest.mark.slow

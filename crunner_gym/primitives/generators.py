@@ -157,25 +157,195 @@ def _meta_value(meta: dict, key: str, path: Path, check=_is_real, what: str = "a
     return meta[key]
 
 
-class Generator(ABC):
-    """k [m] -> primitive parameter vector."""
+class _PiecewisePca(ABC):
+    """What :class:`Generator` (over k) and :class:`TimingGenerator` (over (k, ssp)) share:
+    the parameters standardized and compressed by PCA, one model per piece between the branch
+    breaks, and the folder format (``meta.json`` written last, ``arrays.npz``).
+
+    A subclass names its inputs X (``k_train`` (n,) or ``U_train`` (n, 2)) and says how a point
+    falls into a piece (:meth:`_piece_of`), how its training inputs are saved, loaded and
+    checked, and which keys its ``meta.json`` adds."""
 
     kind: str
     # stated tolerance: largest error at a training point, in units of each parameter's standard
     # deviation over the training set (PCA truncation included); checked by the tests
     train_tol_std: float
+    what: str                  # "generator" / "timing generator", in messages
+    format_version: int
+    retrain: str               # the command that writes this format
 
-    def __init__(self, n_components: int = 6, seed: int = 0):
+    def __init__(self, n_components: int, seed: int):
         if n_components < 1:
             raise ValueError(f"n_components must be >= 1, got {n_components}")
         self.n_components, self.seed = n_components, seed
         self.info: dict = {}      # free-form provenance saved in meta.json (e.g. the library fingerprint)
-        self.k_train: np.ndarray | None = None
         self.P_train: np.ndarray | None = None
         self.breaks_m = np.zeros(0)
         self.explained_variance = float("nan")
         self._pca: _Pca | None = None
         self._pieces: list = []       # one fitted model per piece between the breaks
+
+    # ---- inputs (per subclass) -------------------------------------------------------------
+    @property
+    @abstractmethod
+    def _X_train(self) -> np.ndarray:
+        """The training inputs, one row (or entry) per training point."""
+
+    @abstractmethod
+    def _piece_of(self, X: np.ndarray) -> np.ndarray:
+        """The piece of each input."""
+
+    @classmethod
+    @abstractmethod
+    def _registry(cls) -> dict:
+        """kind -> class of this format."""
+
+    @abstractmethod
+    def _input_arrays(self) -> dict:
+        """The training inputs as arrays.npz entries."""
+
+    @abstractmethod
+    def _input_meta(self) -> dict:
+        """The meta.json keys of this format (besides the common ones)."""
+
+    @abstractmethod
+    def _load_inputs(self, a: "_Arrays", meta: dict, n_params: int) -> None:
+        """Set the training inputs, ``P_train`` and ``breaks_m`` from ``a``; a ``ValueError`` where
+        they are inconsistent."""
+
+    # ---- save / load -----------------------------------------------------------------------
+    def _require_fitted(self) -> None:
+        if self._pca is None:
+            raise RuntimeError(f"{self.kind} {self.what} is not fitted")
+
+    def save(self, folder: str | Path, info: dict | None = None) -> Path:
+        """Write the model to ``folder``; ``info`` (JSON-able) replaces :attr:`info` and is saved with it."""
+        self._require_fitted()
+        folder = Path(folder)
+        if info is not None:
+            self.info = dict(info)
+        arrays = {**self._input_arrays(), "P_train": self.P_train, "breaks_m": self.breaks_m,
+                  "pca_mean": self._pca.mean, "pca_scale": self._pca.scale, "pca_basis": self._pca.basis,
+                  **self._extra_arrays()}
+        write_npz(folder / "arrays.npz", arrays)
+        (folder / "weights.pt").unlink(missing_ok=True)     # 1-D format 3's torch weights, now in arrays.npz
+        meta = {**self._input_meta(), "kind": self.kind, "format_version": self.format_version,
+                "n_components": self.n_components, "seed": self.seed, "n_params": int(self.P_train.shape[1]),
+                "explained_variance": self.explained_variance, "info": self.info, **self._extra_meta()}
+        write_text_atomic(json.dumps(meta, indent=1), folder / "meta.json")   # written last: marks a complete save
+        return folder
+
+    @classmethod
+    def _load(cls, folder: str | Path):
+        """The model saved in ``folder``: :class:`CorruptModelError` (naming the folder or file)
+        where a file is missing, unreadable, of another format or version, or inconsistent."""
+        folder = Path(folder)
+        meta_path, arrays_path = folder / "meta.json", folder / "arrays.npz"
+        try:
+            meta = json.loads(meta_path.read_text())
+        except (OSError, ValueError) as exc:          # JSONDecodeError, UnicodeDecodeError: ValueErrors
+            raise CorruptModelError(f"cannot read {cls.what} in {folder}: {meta_path}: {exc}") from exc
+        arrays = read_npz(arrays_path, CorruptModelError, f"{cls.what}'s arrays")[1]
+        if not isinstance(meta, dict):
+            raise CorruptModelError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
+        for key, value in cls._format_keys().items():
+            if meta.get(key) != value:
+                raise CorruptModelError(f"{meta_path}: not a {cls.what} ({key} {value!r})")
+        kind, version, classes = meta.get("kind"), meta.get("format_version"), cls._registry()
+        if version != cls.format_version or not isinstance(kind, str) or kind not in classes:
+            raise CorruptModelError(f"{meta_path}: unknown kind/version {kind}/{version} (this code reads "
+                                    f"version {cls.format_version} of {tuple(classes)}; retrain with "
+                                    f"`{cls.retrain}`)")
+        n_components = _meta_value(meta, "n_components", meta_path, _is_int, "an integer")
+        seed = _meta_value(meta, "seed", meta_path, _is_int, "an integer")
+        n_params = _meta_value(meta, "n_params", meta_path, _is_int, "an integer")
+        explained = _meta_value(meta, "explained_variance", meta_path)
+        info = meta.get("info", {})
+        if not isinstance(info, dict):
+            raise CorruptModelError(f"{meta_path}: 'info' must be an object, got {info!r}")
+        sub = classes[kind]
+        try:
+            gen = sub(n_components=n_components, seed=seed, **sub._meta_kwargs(meta, meta_path))
+        except (ValueError, TypeError) as exc:
+            if isinstance(exc, CorruptModelError):
+                raise
+            raise CorruptModelError(f"{meta_path}: {exc}") from exc
+        a = _Arrays(arrays, arrays_path)
+        try:
+            gen._load_inputs(a, meta, n_params)
+        except ValueError as exc:
+            if isinstance(exc, CorruptModelError):
+                raise
+            raise CorruptModelError(f"{arrays_path}: {exc}") from exc
+        basis = a.get("pca_basis", (None, n_params))
+        if not 1 <= len(basis) <= n_components:
+            raise CorruptModelError(f"{arrays_path}: {len(basis)} principal components, "
+                                    f"meta.json allows 1 to {n_components}")
+        gen._pca = _Pca(a.get("pca_mean", (n_params,)), a.get("pca_scale", (n_params,)), basis)
+        gen.explained_variance = float(explained)
+        gen.info = info
+        gen._load_extra(a)
+        return gen
+
+    @classmethod
+    def _format_keys(cls) -> dict:
+        """meta.json keys that must hold these values (beyond kind and version)."""
+        return {}
+
+    def size_bytes(self, folder: str | Path) -> int:
+        return sum(f.stat().st_size for f in Path(folder).iterdir() if f.is_file())
+
+    # ---- pieces ----------------------------------------------------------------------------
+    def _piece_data(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(inputs, PCA components) of the training points of each piece."""
+        X = self._X_train
+        piece, C = self._piece_of(X), self._pca.encode(self.P_train)
+        return [(X[piece == i], C[piece == i]) for i in range(len(self.breaks_m) + 1)]
+
+    def _fit_pieces(self) -> None:
+        self._pieces = [self._fit(X, C) for X, C in self._piece_data()]
+
+    def _decode(self, X: np.ndarray, pieces: list, predict_piece) -> np.ndarray:
+        """Parameters (n, p) at the inputs ``X`` (inside the domain) through ``predict_piece(model,
+        X)`` on the models ``pieces``."""
+        C = np.empty((len(X), self._pca.basis.shape[0]))
+        piece = self._piece_of(X)
+        for i, model in enumerate(pieces):
+            if np.any(piece == i):
+                C[piece == i] = predict_piece(model, X[piece == i])
+        return self._pca.decode(C)
+
+    # ---- per model -----------------------------------------------------------------------
+    @abstractmethod
+    def _fit(self, X: np.ndarray, C: np.ndarray):
+        """A model of one piece: its inputs X -> PCA components C (m, n)."""
+
+    @abstractmethod
+    def _predict(self, model, X: np.ndarray) -> np.ndarray: ...
+
+    @classmethod
+    def _meta_kwargs(cls, meta: dict, path: Path) -> dict:
+        """The constructor's model arguments from ``meta.json``."""
+        return {}
+
+    def _extra_arrays(self) -> dict:
+        return {}
+
+    def _extra_meta(self) -> dict:
+        return {}
+
+    def _load_extra(self, arrays: "_Arrays") -> None:
+        self._fit_pieces()
+
+
+class Generator(_PiecewisePca):
+    """k [m] -> primitive parameter vector."""
+
+    what, format_version, retrain = "generator", FORMAT_VERSION, "crunner learn"
+
+    def __init__(self, n_components: int = 6, seed: int = 0):
+        super().__init__(n_components, seed)
+        self.k_train: np.ndarray | None = None
 
     # ---- interface -----------------------------------------------------------------------
     def fit(self, k_m: np.ndarray, P: np.ndarray, breaks_m=()) -> "Generator":
@@ -194,10 +364,9 @@ class Generator(ABC):
         order = np.argsort(k_m)
         self.k_train, self.P_train = k_m[order], P[order]
         self.breaks_m = np.sort(np.asarray(breaks_m, float).ravel())
-        counts = np.bincount(self._piece_of(self.k_train), minlength=len(self.breaks_m) + 1)
-        if not np.all(np.isfinite(self.breaks_m)) or np.any(counts < 2):
-            raise ValueError(f"every piece between the breaks {self.breaks_m.tolist()} m needs two "
-                             f"training points, got {counts.tolist()}")
+        if not np.all(np.isfinite(self.breaks_m)):
+            raise ValueError(f"breaks must be finite, got {self.breaks_m.tolist()}")
+        self._check_pieces()
         self._pca, self.explained_variance = _Pca.fit(self.P_train, self.n_components)
         self._fit_pieces()
         return self
@@ -210,131 +379,54 @@ class Generator(ABC):
     def k_range(self) -> tuple[float, float]:
         return float(self.k_train[0]), float(self.k_train[-1])
 
-    def save(self, folder: str | Path, info: dict | None = None) -> Path:
-        """Write the model to ``folder``; ``info`` (JSON-able) replaces :attr:`info` and is saved with it."""
-        if self._pca is None:
-            raise RuntimeError(f"{self.kind} generator is not fitted")
-        folder = Path(folder)
-        if info is not None:
-            self.info = dict(info)
-        arrays = {"k_train": self.k_train, "P_train": self.P_train, "breaks_m": self.breaks_m,
-                  "pca_mean": self._pca.mean, "pca_scale": self._pca.scale, "pca_basis": self._pca.basis,
-                  **self._extra_arrays()}
-        write_npz(folder / "arrays.npz", arrays)
-        (folder / "weights.pt").unlink(missing_ok=True)     # format 3's torch weights, now in arrays.npz
-        meta = {"kind": self.kind, "format_version": FORMAT_VERSION, "n_components": self.n_components,
-                "seed": self.seed, "k_range_m": list(self.k_range), "n_params": int(self.P_train.shape[1]),
-                "explained_variance": self.explained_variance, "info": self.info, **self._extra_meta()}
-        write_text_atomic(json.dumps(meta, indent=1), folder / "meta.json")   # written last: marks a complete save
-        return folder
-
     @staticmethod
     def load(folder: str | Path) -> "Generator":
         """The generator saved in ``folder``: :class:`CorruptModelError` (naming the folder or file)
         where a file is missing, unreadable, of another format version or inconsistent."""
-        folder = Path(folder)
-        meta_path, arrays_path = folder / "meta.json", folder / "arrays.npz"
-        try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, ValueError) as exc:          # JSONDecodeError, UnicodeDecodeError: ValueErrors
-            raise CorruptModelError(f"cannot read generator in {folder}: {meta_path}: {exc}") from exc
-        arrays = read_npz(arrays_path, CorruptModelError, "generator's arrays")[1]
-        if not isinstance(meta, dict):
-            raise CorruptModelError(f"{meta_path}: expected a JSON object, got {type(meta).__name__}")
-        kind, version = meta.get("kind"), meta.get("format_version")
-        if version != FORMAT_VERSION or not isinstance(kind, str) or kind not in _CLASSES:
-            raise CorruptModelError(f"{meta_path}: unknown kind/version {kind}/{version} (this code reads "
-                                    f"version {FORMAT_VERSION} of {KINDS}; retrain with `crunner learn`)")
-        n_components = _meta_value(meta, "n_components", meta_path, _is_int, "an integer")
-        seed = _meta_value(meta, "seed", meta_path, _is_int, "an integer")
-        n_params = _meta_value(meta, "n_params", meta_path, _is_int, "an integer")
-        explained = _meta_value(meta, "explained_variance", meta_path)
-        info = meta.get("info", {})
-        if not isinstance(info, dict):
-            raise CorruptModelError(f"{meta_path}: 'info' must be an object, got {info!r}")
-        cls = _CLASSES[kind]
-        try:
-            gen = cls(n_components=n_components, seed=seed, **cls._meta_kwargs(meta, meta_path))
-        except (ValueError, TypeError) as exc:
-            if isinstance(exc, CorruptModelError):
-                raise
-            raise CorruptModelError(f"{meta_path}: {exc}") from exc
-        a = _Arrays(arrays, arrays_path)
-        gen.k_train = a.get("k_train", (None,))
-        n = len(gen.k_train)
-        gen.P_train = a.get("P_train", (n, n_params))
-        gen.breaks_m = a.get("breaks_m", (None,))
-        basis = a.get("pca_basis", (None, n_params))
-        gen._pca = _Pca(a.get("pca_mean", (n_params,)), a.get("pca_scale", (n_params,)), basis)
-        if n < 2 or np.any(np.diff(gen.k_train) < 0) or np.any(np.diff(gen.breaks_m) < 0):
-            raise CorruptModelError(f"{arrays_path}: k_train must be sorted with two entries or more, "
-                                    f"and breaks_m sorted")
-        if not 1 <= len(basis) <= n_components:
-            raise CorruptModelError(f"{arrays_path}: {len(basis)} principal components, "
-                                    f"meta.json allows 1 to {n_components}")
-        counts = np.bincount(gen._piece_of(gen.k_train), minlength=len(gen.breaks_m) + 1)
-        if np.any(counts < 2):
-            raise CorruptModelError(f"{arrays_path}: a piece between the breaks has fewer than two "
-                                    f"training points ({counts.tolist()})")
-        gen.explained_variance = float(explained)
-        gen.info = info
-        gen._load_extra(a)
-        return gen
+        return Generator._load(folder)
 
-    def size_bytes(self, folder: str | Path) -> int:
-        return sum(f.stat().st_size for f in Path(folder).iterdir() if f.is_file())
+    # ---- inputs ----------------------------------------------------------------------------
+    @property
+    def _X_train(self) -> np.ndarray:
+        return self.k_train
 
-    # ---- pieces ---------------------------------------------------------------------------
+    @classmethod
+    def _registry(cls) -> dict:
+        return _CLASSES
+
+    def _input_arrays(self) -> dict:
+        return {"k_train": self.k_train}
+
+    def _input_meta(self) -> dict:
+        return {"k_range_m": list(self.k_range)}
+
+    def _load_inputs(self, a: "_Arrays", meta: dict, n_params: int) -> None:
+        self.k_train = a.get("k_train", (None,))
+        self.P_train = a.get("P_train", (len(self.k_train), n_params))
+        self.breaks_m = a.get("breaks_m", (None,))
+        if len(self.k_train) < 2 or np.any(np.diff(self.k_train) < 0) or np.any(np.diff(self.breaks_m) < 0):
+            raise ValueError("k_train must be sorted with two entries or more, and breaks_m sorted")
+        self._check_pieces()
+
     def _piece_of(self, k: np.ndarray) -> np.ndarray:
         return np.searchsorted(self.breaks_m, k, side="left")
 
-    def _piece_data(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(k, PCA components) of the training points of each piece."""
-        piece, C = self._piece_of(self.k_train), self._pca.encode(self.P_train)
-        return [(self.k_train[piece == i], C[piece == i]) for i in range(len(self.breaks_m) + 1)]
-
-    def _fit_pieces(self) -> None:
-        self._pieces = [self._fit(k, C) for k, C in self._piece_data()]
+    def _check_pieces(self) -> None:
+        counts = np.bincount(self._piece_of(self.k_train), minlength=len(self.breaks_m) + 1)
+        if np.any(counts < 2):
+            raise ValueError(f"every piece between the breaks {self.breaks_m.tolist()} m needs two "
+                             f"training points, got {counts.tolist()}")
 
     def _predict_with(self, k_m, pieces: list, predict_piece) -> np.ndarray:
         """:meth:`predict` through ``predict_piece(model, k)`` on the models ``pieces``."""
-        if self._pca is None:
-            raise RuntimeError(f"{self.kind} generator is not fitted")
+        self._require_fitted()
         k = np.atleast_1d(np.asarray(k_m, float))
         lo, hi = self.k_range
         tol = 1e-9 * max(1.0, hi - lo)
         if not np.all(np.isfinite(k)) or np.any(k < lo - tol) or np.any(k > hi + tol):
             raise OutOfRangeError(f"step length {k_m} m outside the trained range [{lo:.4f}, {hi:.4f}] m")
-        k = np.clip(k, lo, hi)
-        C = np.empty((len(k), self._pca.basis.shape[0]))
-        piece = self._piece_of(k)
-        for i, model in enumerate(pieces):
-            if np.any(piece == i):
-                C[piece == i] = predict_piece(model, k[piece == i])
-        P = self._pca.decode(C)
+        P = self._decode(np.clip(k, lo, hi), pieces, predict_piece)
         return P[0] if np.ndim(k_m) == 0 else P
-
-    # ---- per model -----------------------------------------------------------------------
-    @abstractmethod
-    def _fit(self, k: np.ndarray, C: np.ndarray):
-        """A model of one piece: k (m,) [m] -> PCA components C (m, n)."""
-
-    @abstractmethod
-    def _predict(self, model, k: np.ndarray) -> np.ndarray: ...
-
-    @classmethod
-    def _meta_kwargs(cls, meta: dict, path: Path) -> dict:
-        """The constructor's model arguments from ``meta.json``."""
-        return {}
-
-    def _extra_arrays(self) -> dict:
-        return {}
-
-    def _extra_meta(self) -> dict:
-        return {}
-
-    def _load_extra(self, arrays: _Arrays) -> None:
-        self._fit_pieces()
 
 
 class InterpGenerator(Generator):
@@ -587,7 +679,7 @@ def plane(trend: np.ndarray, U: np.ndarray) -> np.ndarray:
     return np.c_[np.ones(len(U)), U] @ trend
 
 
-class TimingGenerator(ABC):
+class TimingGenerator(_PiecewisePca):
     """(step length k [m], single-support duration ssp [s]) -> free primitive parameters x.
 
     Trained on a timing library (``optimization/data/timing``: one library per duration, each
@@ -605,22 +697,14 @@ class TimingGenerator(ABC):
     in ssp between two durations (so the frontier, not its hull); outside: :class:`OutOfRangeError`.
     """
 
-    kind: str
-    train_tol_std: float
+    what, format_version, retrain = "timing generator", TIMING_FORMAT_VERSION, "crunner learn --timing"
 
     def __init__(self, n_components: int = 20, seed: int = 0):
-        if n_components < 1:
-            raise ValueError(f"n_components must be >= 1, got {n_components}")
-        self.n_components, self.seed = n_components, seed
-        self.info: dict = {}
+        super().__init__(n_components, seed)
         self.U_train: np.ndarray | None = None       # (m, 2): k [m], ssp [s]
-        self.P_train: np.ndarray | None = None
         self.durations_s = np.zeros(0)
         self.k_lo_m = self.k_hi_m = np.zeros(0)        # trained k range per duration
         self.breaks_m = np.zeros((0, 0))               # (n_breaks, n_durations)
-        self.explained_variance = float("nan")
-        self._pca: _Pca | None = None
-        self._pieces: list = []
 
     # ---- interface -----------------------------------------------------------------------
     def fit(self, k_m, ssp_s, P, breaks_m: np.ndarray | None = None) -> "TimingGenerator":
@@ -633,13 +717,10 @@ class TimingGenerator(ABC):
                                                                and np.all(np.isfinite(P))):
             raise ValueError(f"fit needs finite k (m,), ssp (m,) and P (m, p), got {k.shape}, {s.shape}, {P.shape}")
         order = np.lexsort((k, s))
-        self.U_train, self.P_train = np.c_[k, s][order], P[order]
-        self.durations_s = np.unique(s)
+        self._set_inputs(np.c_[k, s][order])
         if len(self.durations_s) < 2:
             raise ValueError(f"fit needs two durations or more, got {self.durations_s.tolist()}")
-        d = self.U_train[:, 1]
-        self.k_lo_m = np.array([self.U_train[d == v, 0].min() for v in self.durations_s])
-        self.k_hi_m = np.array([self.U_train[d == v, 0].max() for v in self.durations_s])
+        self.P_train = P[order]
         self.breaks_m = (np.zeros((0, len(self.durations_s))) if breaks_m is None
                          else np.asarray(breaks_m, float).reshape(-1, len(self.durations_s)))
         self._check_pieces()
@@ -664,75 +745,45 @@ class TimingGenerator(ABC):
     def ssp_range(self) -> tuple[float, float]:
         return float(self.durations_s[0]), float(self.durations_s[-1])
 
-    def save(self, folder: str | Path, info: dict | None = None) -> Path:
-        if self._pca is None:
-            raise RuntimeError(f"{self.kind} timing generator is not fitted")
-        folder = Path(folder)
-        if info is not None:
-            self.info = dict(info)
-        arrays = {"U_train": self.U_train, "P_train": self.P_train, "breaks_m": self.breaks_m,
-                  "pca_mean": self._pca.mean, "pca_scale": self._pca.scale, "pca_basis": self._pca.basis,
-                  **self._extra_arrays()}
-        write_npz(folder / "arrays.npz", arrays)
-        meta = {"format": TIMING_FORMAT, "kind": self.kind, "format_version": TIMING_FORMAT_VERSION,
-                "n_components": self.n_components, "seed": self.seed, "durations_s": self.durations_s.tolist(),
-                "n_params": int(self.P_train.shape[1]), "explained_variance": self.explained_variance,
-                "info": self.info, **self._extra_meta()}
-        write_text_atomic(json.dumps(meta, indent=1), folder / "meta.json")   # last: marks a complete save
-        return folder
-
     @staticmethod
     def load(folder: str | Path) -> "TimingGenerator":
         """The timing generator saved in ``folder``; :class:`CorruptModelError` naming the file."""
-        folder = Path(folder)
-        meta_path, arrays_path = folder / "meta.json", folder / "arrays.npz"
-        try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, ValueError) as exc:
-            raise CorruptModelError(f"cannot read timing generator in {folder}: {meta_path}: {exc}") from exc
-        arrays = read_npz(arrays_path, CorruptModelError, "timing generator's arrays")[1]
-        if not isinstance(meta, dict) or meta.get("format") != TIMING_FORMAT:
-            raise CorruptModelError(f"{meta_path}: not a timing generator ({TIMING_FORMAT})")
-        kind, version = meta.get("kind"), meta.get("format_version")
-        if version != TIMING_FORMAT_VERSION or kind not in _TIMING_CLASSES:
-            raise CorruptModelError(f"{meta_path}: unknown kind/version {kind}/{version} (this code reads version "
-                                    f"{TIMING_FORMAT_VERSION} of {tuple(_TIMING_CLASSES)}; retrain with "
-                                    f"`crunner learn --timing`)")
-        n_params = _meta_value(meta, "n_params", meta_path, _is_int, "an integer")
-        cls = _TIMING_CLASSES[kind]
-        try:
-            gen = cls(n_components=_meta_value(meta, "n_components", meta_path, _is_int, "an integer"),
-                      seed=_meta_value(meta, "seed", meta_path, _is_int, "an integer"),
-                      **cls._meta_kwargs(meta, meta_path))
-        except (ValueError, TypeError) as exc:
-            if isinstance(exc, CorruptModelError):
-                raise
-            raise CorruptModelError(f"{meta_path}: {exc}") from exc
-        a = _Arrays(arrays, arrays_path)
+        return TimingGenerator._load(folder)
+
+    # ---- inputs ----------------------------------------------------------------------------
+    @property
+    def _X_train(self) -> np.ndarray:
+        return self.U_train
+
+    @classmethod
+    def _registry(cls) -> dict:
+        return _TIMING_CLASSES
+
+    @classmethod
+    def _format_keys(cls) -> dict:
+        return {"format": TIMING_FORMAT}
+
+    def _input_arrays(self) -> dict:
+        return {"U_train": self.U_train}
+
+    def _input_meta(self) -> dict:
+        return {"format": TIMING_FORMAT, "durations_s": self.durations_s.tolist()}
+
+    def _set_inputs(self, U: np.ndarray) -> None:
+        """The training inputs (m, 2), sorted by duration then step length, and what follows from them."""
+        self.U_train, self.durations_s = U, np.unique(U[:, 1])
+        self.k_lo_m = np.array([U[U[:, 1] == v, 0].min() for v in self.durations_s])
+        self.k_hi_m = np.array([U[U[:, 1] == v, 0].max() for v in self.durations_s])
+
+    def _load_inputs(self, a: "_Arrays", meta: dict, n_params: int) -> None:
         U = a.get("U_train", (None, 2))
-        gen.P_train = a.get("P_train", (len(U), n_params))
-        gen.durations_s = np.unique(U[:, 1])
-        if not np.allclose(gen.durations_s, np.asarray(meta.get("durations_s", []), float)):
-            raise CorruptModelError(f"{arrays_path}: the training durations differ from meta.json's")
-        gen.U_train = U
-        gen.k_lo_m = np.array([U[U[:, 1] == v, 0].min() for v in gen.durations_s])
-        gen.k_hi_m = np.array([U[U[:, 1] == v, 0].max() for v in gen.durations_s])
-        gen.breaks_m = a.get("breaks_m", (None, len(gen.durations_s)))
-        basis = a.get("pca_basis", (None, n_params))
-        gen._pca = _Pca(a.get("pca_mean", (n_params,)), a.get("pca_scale", (n_params,)), basis)
-        try:
-            gen._check_pieces()
-        except ValueError as exc:
-            raise CorruptModelError(f"{arrays_path}: {exc}") from exc
-        gen.explained_variance = float(_meta_value(meta, "explained_variance", meta_path))
-        gen.info = meta.get("info", {}) if isinstance(meta.get("info", {}), dict) else {}
-        gen._load_extra(a)
-        return gen
+        self._set_inputs(U)
+        if not np.allclose(self.durations_s, np.asarray(meta.get("durations_s", []), float)):
+            raise ValueError("the training durations differ from meta.json's")
+        self.P_train = a.get("P_train", (len(U), n_params))
+        self.breaks_m = a.get("breaks_m", (None, len(self.durations_s)))
+        self._check_pieces()
 
-    def size_bytes(self, folder: str | Path) -> int:
-        return sum(f.stat().st_size for f in Path(folder).iterdir() if f.is_file())
-
-    # ---- branches --------------------------------------------------------------------------
     def _piece_of(self, U: np.ndarray) -> np.ndarray:
         """The branch of each (k, ssp): the number of break curves strictly below k at ssp."""
         if not len(self.breaks_m):
@@ -748,52 +799,16 @@ class TimingGenerator(ABC):
                 raise ValueError(f"branch {i} between the break curves has fewer than two points at a duration "
                                  f"({dict(zip(self.durations_s.tolist(), counts))})")
 
-    def _piece_data(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(U, PCA components) of the training points of each branch."""
-        piece, C = self._piece_of(self.U_train), self._pca.encode(self.P_train)
-        return [(self.U_train[piece == i], C[piece == i]) for i in range(len(self.breaks_m) + 1)]
-
-    def _fit_pieces(self) -> None:
-        self._pieces = [self._fit(U, C) for U, C in self._piece_data()]
-
     def _predict_with(self, k_m, ssp_s, pieces: list, predict_piece) -> np.ndarray:
-        if self._pca is None:
-            raise RuntimeError(f"{self.kind} timing generator is not fitted")
+        self._require_fitted()
         k, s = np.broadcast_arrays(np.atleast_1d(np.asarray(k_m, float)), np.atleast_1d(np.asarray(ssp_s, float)))
         for kk, ss in zip(k, s):
             lo, hi = self.k_range(ss)
             if not (np.isfinite(kk) and lo - 1e-9 <= kk <= hi + 1e-9):
                 raise OutOfRangeError(f"step length {kk} m outside the trained range [{lo:.4f}, {hi:.4f}] m "
                                       f"at ssp {ss} s")
-        U = np.c_[k, np.clip(s, *self.ssp_range)]
-        C = np.empty((len(U), self._pca.basis.shape[0]))
-        piece = self._piece_of(U)
-        for i, model in enumerate(pieces):
-            if np.any(piece == i):
-                C[piece == i] = predict_piece(model, U[piece == i])
-        P = self._pca.decode(C)
+        P = self._decode(np.c_[k, np.clip(s, *self.ssp_range)], pieces, predict_piece)
         return P[0] if np.ndim(k_m) == 0 and np.ndim(ssp_s) == 0 else P
-
-    # ---- per model -----------------------------------------------------------------------
-    @abstractmethod
-    def _fit(self, U: np.ndarray, C: np.ndarray):
-        """A model of one branch: U (m, 2) = (k [m], ssp [s]) -> PCA components C (m, n)."""
-
-    @abstractmethod
-    def _predict(self, model, U: np.ndarray) -> np.ndarray: ...
-
-    @classmethod
-    def _meta_kwargs(cls, meta: dict, path: Path) -> dict:
-        return {}
-
-    def _extra_arrays(self) -> dict:
-        return {}
-
-    def _extra_meta(self) -> dict:
-        return {}
-
-    def _load_extra(self, arrays: _Arrays) -> None:
-        self._fit_pieces()
 
 
 class LinearTimingGenerator(TimingGenerator):
