@@ -15,14 +15,15 @@ margins:
   cop_fraction: 0.6           # [paper] only 60 % of the CoP range
   friction_fraction: 0.8      # [estimate] planning friction cone 80 % of the foot's mu
   motor_speed_fraction: 0.6   # [paper] only 60 % of the motor speed limit
-  link_torque_fraction: 1.0   # share of the link-torque limit the plan may use (1.0 = the paper's bound)
+  link_torque_fraction: 0.95  # [estimate] share of the link-torque limit the plan may use (1.0 = the paper's
+                              # bound): the upright gait tracked its 196 N m knee plan with 201.5 N m peaks
   solve_backoff: 0.98         # the solve uses this fraction of every bound, so the fine grid stays inside
   backoff_retries: 3          # fine-grid violation: re-solve with a wider margin (0.97, 0.955, 0.9325)
   backoff_growth: 1.5         # each re-solve multiplies the margin 1 - backoff by this (doubling cost the
                               # 0.175 m entry 5 % against its 0.98 neighbours)
 swing:
-  clearance_m: 0.02           # [paper] lift the swing foot by at least 20 mm during the forward swing
-  clearance_window: [0.15, 0.85]   # part of the single support (fractions) that counts as forward swing
+  clearance_m: 0.02           # [paper] lift the swing foot by at least 20 mm during the swing
+  clearance_window: [0.15, 0.85]   # part of the single support (fractions) that counts as the swing
 knee_min_rad: 0.1             # knee flexion kept off the stretched-leg singularity of the leg IK
 guess:
   hip_height_m: 0.80
@@ -32,13 +33,14 @@ guess:
 ipopt:
   max_iter: 400
   tol: 1.0e-7
-  max_wall_time_s: 300.0
+  max_wall_time_s: 1200.0     # 300 s ran out on two shared cores (a feasible solve reported infeasible)
   print_level: 0
   hessian_approximation: exact   # or limited-memory (L-BFGS: quicker to build, more iterations)
 cost_scale: 1.0e-4            # IPOPT sees cost_scale * Gamma (eq. (5), [N^2 m^2 s])
 shaping:                      # optional posture/energy shaping (issue [fidelity] 3-4); 0 = off everywhere,
                               # which is the paper's OCP (and what libraries without this block used)
-  pitch_max_rad: 0.0          # > 0: |trunk pitch - pitch_center_rad| <= this all step (0.1745 = 10 deg)
+  pitch_max_rad: 0.1745       # > 0: |trunk pitch - pitch_center_rad| <= this all step; 0.1745 = 10 deg, the
+                              # shipped gait (issue [fidelity] item 4, optimization/data/variants/README.md)
   pitch_center_rad: 0.0       # centre of the pitch band (+ = leaning forward, 0 = upright)
   com_z_range_m: 0.0          # > 0: CoM height within +-this/2 of its step mean (vertical excursion <= this)
   normal_force_max_bw: 0.0    # > 0 (>= 1): f_z,r + f_z,l <= this * m g
