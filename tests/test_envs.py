@@ -290,7 +290,7 @@ def test_bad_actions_and_clipping():
     ({"step_planner": "magic"}, ValueError, r"step_planner must be one of \('mpc', 'heuristic', 'none', 'mpc-timing'\)"),
     ({"step_planner": 3}, TypeError, "step_planner"),
     ({"target_speed_mps": "fast"}, TypeError, "target_speed_mps must be a number"),
-    ({"target_speed_mps": 0.9}, ValueError, r"target_speed_mps must lie in \[0, 0.5625\] m/s"),
+    ({"target_speed_mps": 0.9}, ValueError, r"target_speed_mps must lie in \[0, 0.46875\] m/s"),
     ({"target_speed_mps": -0.1}, ValueError, "target_speed_mps must lie in"),
     ({"target_speed_mps": float("nan")}, ValueError, "target_speed_mps must be finite"),
     ({"control_rate_hz": 0.0}, ValueError, r"control_rate_hz must be > 0"),

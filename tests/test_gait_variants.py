@@ -1,6 +1,8 @@
 """The optional gait shaping of the walking OCP (issue [fidelity] items 3-4) and ``crunner
-gait-variants``: the defaults are the paper's OCP, unchanged for the shipped library; a trunk
-pitch band is honoured on the fine grid; the command's JSON contract."""
+gait-variants``: the shipped library is the default OCP of configs/ocp.yaml (the +-10 deg pitch
+band and the link-torque margin); with the block off it is the paper's OCP, which the leaning
+library made before the block (``variants/leaning_full.npz``) loads as; a trunk pitch band is
+honoured on the fine grid; the command's JSON contract."""
 
 import dataclasses
 import json
@@ -11,17 +13,22 @@ import pytest
 from crunner_gym.cli import main
 from crunner_gym.config import ConfigError, from_mapping, load_yaml
 from crunner_gym.errors import InputError
+from crunner_gym.primitives.library import DEFAULT_LIBRARY, PrimitiveLibrary
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, Shaping, load_ocp_config, parameterization
-from crunner_gym.primitives.library import PrimitiveLibrary
+
+PITCH_BAND_RAD = 0.1745      # the shipped gait's band (10 deg)
 
 
-def test_default_ocp_config_is_unchanged_by_the_shaping_block(library):
-    stored = library.meta["ocp"]
-    assert "shaping" not in stored                 # the shipped library predates the block
-    cfg = from_mapping(OcpConfig, stored, "ocp")
-    assert cfg == load_ocp_config()                # configs/ocp.yaml (with its all-off block) is the same OCP
-    assert cfg.shaping == Shaping() and not cfg.shaping.active
-    assert all(v == 0.0 for k, v in dataclasses.asdict(cfg.shaping).items() if k != "link_work_smoothing_W")
+@pytest.fixture(scope="module")
+def leaning() -> PrimitiveLibrary:
+    """The library of the paper's OCP (no shaping), the default until 2026-12-20."""
+    return PrimitiveLibrary(DEFAULT_LIBRARY.parent / "variants" / "leaning_full.npz")
+
+
+def test_the_shipped_library_is_the_default_ocp(library, leaning):
+    cfg = from_mapping(OcpConfig, library.meta["ocp"], "ocp")
+    assert cfg == load_ocp_config()                # configs/ocp.yaml makes the shipped library
+    assert cfg.shaping == Shaping(pitch_max_rad=PITCH_BAND_RAD) and cfg.margins.link_torque_fraction == 0.95
     par, shipped = parameterization(cfg), library.par
     assert (par.n_free, par.n_full) == (library.meta["n_free"], library.meta["n_full"])
     assert np.array_equal(par.S, shipped.S) and np.array_equal(par.shift, shipped.shift)
@@ -29,23 +36,39 @@ def test_default_ocp_config_is_unchanged_by_the_shaping_block(library):
     # the same parameters give the same step as stored
     i = int(np.argmin(np.abs(library.step_lengths - 0.15)))
     assert np.allclose(par.full(library.data["x"][i], library.step_lengths[i]), library.data["controls"][i])
+    # a library made before the shaping block and the margin loads as the paper's OCP (all off)
+    stored = leaning.meta["ocp"]
+    assert "shaping" not in stored and "link_torque_fraction" not in stored["margins"]
+    old = leaning.ocp_config
+    assert old.shaping == Shaping() and not old.shaping.active and old.margins.link_torque_fraction == 1.0
+    assert all(v == 0.0 for k, v in dataclasses.asdict(old.shaping).items() if k != "link_work_smoothing_W")
+    # the rest of the OCP is the same (the wall-time cap aside)
+    assert dataclasses.replace(old, shaping=cfg.shaping, margins=cfg.margins, ipopt=cfg.ipopt) == cfg
 
 
-def test_default_ocp_has_exactly_the_paper_constraints(library):
+def test_the_paper_ocp_has_exactly_the_paper_constraints(leaning, library):
     pytest.importorskip("casadi")
     from optimization.ocp import GROUPS, WalkingOCP
 
-    ocp = WalkingOCP(library.robot_params, library.ocp_config)
+    ocp = WalkingOCP(leaning.robot_params, leaning.ocp_config)
     assert ocp.groups == GROUPS
     lo, hi = ocp._solve_bounds(1.0)
     assert lo.shape == (36, len(ocp.t_solve))     # 6 + 6 + 6 + 6 + 5 + 5 + 2 rows per grid point
     b = ocp.true_bounds
     assert np.isinf([b.pitch_max_rad, b.com_z_half_range_m, b.f_z_total_max_N]).all()
+    assert b.tau_max == leaning.robot_params.actuators.link_torque_max_Nm
+    # the default: the same groups and the pitch band; the link torque planned to 95 % of its limit
+    default = WalkingOCP(library.robot_params, library.ocp_config)
+    assert default.groups == GROUPS + ("pitch_rad",)
+    assert default.true_bounds.pitch_max_rad == PITCH_BAND_RAD
+    assert default.true_bounds.tau_max == pytest.approx(0.95 * b.tau_max)
 
 
-def test_shaping_bounds_are_checked_on_the_fine_grid(library):
+def test_shaping_bounds_are_checked_on_the_fine_grid(leaning):
     pytest.importorskip("casadi")
     from optimization.ocp import GROUPS, WalkingOCP
+
+    library = leaning
 
     i = int(np.argmin(np.abs(library.step_lengths - 0.15)))
     controls = library.data["controls"][i]
@@ -58,7 +81,7 @@ def test_shaping_bounds_are_checked_on_the_fine_grid(library):
     assert {g: margins[g] for g in GROUPS} == base and figs2["cost"] == figs["cost"]
     e = library.primitive(library.step_lengths[i]).evaluate(ocp.t_check)
     weight = library.robot.model.total_mass * 9.81
-    # the shipped gait leans 13-26 deg, its CoM moves 7 cm and the stance foot carries 1.9 m g
+    # the leaning gait leans 13-26 deg, its CoM moves 7 cm and the stance foot carries 1.9 m g
     assert margins["pitch_rad"] == pytest.approx(np.radians(10.0) - np.max(np.abs(e["y"][:, 2])), abs=1e-9)
     assert margins["pitch_rad"] < -0.2 and margins["com_z_m"] < -0.02
     assert margins["f_z_total_N"] == pytest.approx(1.3 * weight - e["wrench"][:, :, 1].sum(axis=1).max(), rel=1e-6)
@@ -70,11 +93,11 @@ def test_ocp_set_overrides_dotted_keys():
     from crunner_gym.experiments.optimize import ocp_overrides
 
     base = load_yaml(DEFAULT_OCP_YAML)
-    out = ocp_overrides(["shaping.pitch_max_rad=0.1745", "guess.hip_height_m=0.82"], base)
+    out = ocp_overrides(["shaping.pitch_max_rad=0", "guess.hip_height_m=0.82"], base)
     assert set(out) == {"shaping", "guess"}
-    assert out["shaping"] == {**base["shaping"], "pitch_max_rad": 0.1745}
+    assert out["shaping"] == {**base["shaping"], "pitch_max_rad": 0}
     assert out["guess"]["hip_height_m"] == 0.82 and out["guess"]["lift_m"] == base["guess"]["lift_m"]
-    assert base["shaping"]["pitch_max_rad"] == 0.0                 # the base mapping is not changed
+    assert base["shaping"]["pitch_max_rad"] == PITCH_BAND_RAD      # the base mapping is not changed
     from_mapping(OcpConfig, {**base, **out}, "ocp")
     with pytest.raises(InputError, match="KEY=VALUE"):
         ocp_overrides(["no_equals_sign"], base)
@@ -83,9 +106,11 @@ def test_ocp_set_overrides_dotted_keys():
 
 
 @pytest.mark.slow
-def test_pitch_bound_is_active_in_a_solved_variant(library):
+def test_pitch_bound_is_active_in_a_solved_variant(leaning):
     pytest.importorskip("casadi")
     from optimization.ocp import WalkingOCP
+
+    library = leaning
 
     bound = np.radians(10.0)
     cfg = dataclasses.replace(library.ocp_config, shaping=Shaping(pitch_max_rad=bound))
@@ -108,7 +133,7 @@ def test_gait_variants_json_contract(capsys, library):
     lib = res["libraries"][0]
     assert lib["n_entries"] == len(library.step_lengths) == len(lib["entries"])
     assert lib["feasible_step_m"] == [0.0, pytest.approx(float(library.step_lengths[-1]))]
-    assert lib["shaping"] == dataclasses.asdict(Shaping())
+    assert lib["shaping"] == dataclasses.asdict(Shaping(pitch_max_rad=PITCH_BAND_RAD))
     i = int(np.argmin(np.abs(library.step_lengths - 0.15)))
     assert lib["cost_at"] == pytest.approx(float(library.data["cost"][i]))
     keys = {"step_length_m", "cost", "peak_abs_pitch_deg", "com_z_excursion_m", "peak_f_z_bw", "peak_f_z_total_bw",
@@ -120,5 +145,6 @@ def test_gait_variants_json_contract(capsys, library):
         assert row["link_work_J"] == pytest.approx(sum(row["link_work_per_joint_J"]))
         assert (row["cot_link_planned"] is None) == (k == 0.0)
     row = lib["entries"][i]
-    assert 20.0 < row["peak_abs_pitch_deg"] < 30.0          # the shipped gait's forward lean at 0.15 m
+    tol_deg = np.degrees(library.ocp_config.grid.check_tol)
+    assert 9.0 < row["peak_abs_pitch_deg"] <= 10.0 + tol_deg   # the shipped gait: at its 10 deg band at 0.15 m
     assert lib["peak_abs_pitch_deg"] == pytest.approx(max(r["peak_abs_pitch_deg"] for r in lib["entries"]))

@@ -19,7 +19,7 @@ from crunner_gym.primitives.source import PrimitiveSource
 from crunner_gym.primitives.library import PrimitiveLibrary
 
 LEARNED = ("gp", "nn")
-OFF_GRID_M = np.array([0.0125, 0.175, 0.4375])
+OFF_GRID_M = np.array([0.0125, 0.175, 0.3625])
 
 
 @pytest.fixture(scope="module")
@@ -54,13 +54,13 @@ def test_save_load_round_trip_is_exact(kind, tmp_path):
 def test_out_of_range_step_length_is_a_clear_error_and_the_source_clamps(lib):
     gen = Generator.load(DATA_DIR / "gp")
     lo, hi = gen.k_range
-    with pytest.raises(OutOfRangeError, match=r"outside the trained range \[0.0000, 0.4500\] m"):
+    with pytest.raises(OutOfRangeError, match=r"outside the trained range \[0.0000, 0.3750\] m"):
         gen.predict(hi + 0.01)
     source = PrimitiveSource(lib, generator=DATA_DIR / "gp")       # a saved folder serves directly
     prim = source(hi + 0.01)
     assert source.clamped == 1 and prim.step_length_m == pytest.approx(hi)
-    mid = source(0.5 * (lo + hi) + 0.0123)
-    assert mid.step_length_m == pytest.approx(0.5 * (lo + hi) + 0.012)  # 1 mm resolution
+    mid = source(0.2123)
+    assert mid.step_length_m == pytest.approx(0.212)                  # 1 mm resolution
     assert source.clamped == 1
 
 

@@ -117,7 +117,8 @@ def test_timing_planner_keeps_the_nominal_timing_undisturbed_and_shortens_pushed
     pushed = planner.next_task(Touchdown(0.0, 0.55, 0.85, -0.14, 0.0, **ref))
     assert pushed.k_m > 0.2 and pushed.ssp_s < 0.6
     lo, hi = planner.landing_bounds_m(0.14, 0.6, 0.1)
-    assert lo == pytest.approx(-0.14) and hi == pytest.approx(0.25)       # backward down to k_lo = 0
+    k_hi = feasible_region(src).k_range(0.6)[1]                     # the library's longest step
+    assert lo == pytest.approx(-0.14) and hi == pytest.approx(min(0.25, k_hi - 0.14))   # backward down to k_lo = 0
     times = []
     for v in np.linspace(0.0, 0.6, 40):
         planner.next_task(Touchdown(-0.02, v, 0.85, -0.14, 0.0, **ref))
