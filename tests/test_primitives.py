@@ -53,7 +53,7 @@ def test_every_shipped_primitive_satisfies_every_constraint_on_the_fine_grid(shi
     assert len(ocp.t_check) - 1 == lib.ocp_config.grid.check_refinement * (len(ocp.t_solve) - 1)
     for i, k in enumerate(lib.step_lengths):
         margins, figs = ocp.check(lib.data["controls"][i])
-        assert set(margins) == set(ocp.groups) == set(GROUPS) | {"pitch_rad"}    # + the shipped gait's band
+        assert set(margins) == set(ocp.groups) and set(GROUPS) <= set(margins)   # + the library's shaping
         worst = min(margins.values())
         assert worst >= -tol, f"k={k}: {margins}"
         assert abs(max(0.0, -worst) - lib.data["max_violation"][i]) < 1e-9
