@@ -40,26 +40,31 @@ class Push:
 
 @dataclass(frozen=True)
 class RandomPushes:
-    """Random pushes: one every ``interval_s`` on average (exponential gaps), impulse
-    uniform in +-[impulse_min_Ns, impulse_max_Ns], fixed duration."""
+    """Random pushes: one every ``interval_s`` on average (exponential gaps, the first one
+    ``start_after_s`` + a gap into the episode), impulse uniform in +-[impulse_min_Ns,
+    impulse_max_Ns], fixed duration; at most ``max_pushes`` per episode (None: no limit)."""
 
     interval_s: float = 3.0
     impulse_min_Ns: float = 5.0
     impulse_max_Ns: float = 20.0
     duration_s: float = 0.1
     start_after_s: float = 2.0
+    max_pushes: int | None = None
 
     def __post_init__(self) -> None:
         if not (self.interval_s > 0 and self.duration_s > 0 and self.start_after_s >= 0):
             raise ValueError("random pushes need interval_s > 0, duration_s > 0, start_after_s >= 0")
         if not 0.0 <= self.impulse_min_Ns <= self.impulse_max_Ns:
             raise ValueError("random pushes need 0 <= impulse_min_Ns <= impulse_max_Ns")
+        if self.max_pushes is not None and (isinstance(self.max_pushes, bool) or not isinstance(self.max_pushes, int)
+                                            or self.max_pushes < 1):
+            raise ValueError(f"random pushes need max_pushes None or an integer >= 1, got {self.max_pushes!r}")
 
     def sample(self, rng: np.random.Generator, horizon_s: float) -> list[Push]:
         pushes, t = [], self.start_after_s
         while True:
             t += rng.exponential(self.interval_s)
-            if t >= horizon_s:
+            if t >= horizon_s or len(pushes) == self.max_pushes:
                 return pushes
             impulse = rng.uniform(self.impulse_min_Ns, self.impulse_max_Ns) * rng.choice((-1.0, 1.0))
             pushes.append(Push.from_impulse(impulse, self.duration_s, t))

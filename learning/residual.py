@@ -7,9 +7,11 @@ until the next lift-off or the end of a push, with hyperparameters of their own 
 ``gamma``). :func:`policy_env` reads which env a saved policy was trained on.
 
 Hyperparameters: ``configs/rl/<algo>.yml`` in the layout of RL Baselines3 Zoo's
-``hyperparams/<algo>.yml``: one block per env id with ``n_envs``, ``n_timesteps``, ``policy``
-and ``normalize`` as in the Zoo, every other key a keyword of the SB3 algorithm. One
-difference: ``policy_kwargs`` and ``normalize`` are YAML mappings, not Python strings to eval.
+``hyperparams/<algo>.yml``: one block per env id with ``n_envs``, ``n_timesteps``, ``policy``,
+``normalize`` and ``env_kwargs`` (keywords of ``gym.make`` for the training and the held-out
+envs) as in the Zoo, every other key a keyword of the SB3 algorithm. Differences:
+``policy_kwargs`` and ``normalize`` are YAML mappings, not Python strings to eval, and
+``env_kwargs.pushes`` is a mapping of :class:`~crunner_gym.pushes.RandomPushes` fields.
 
 A training run's folder (:func:`train`):
 
@@ -59,7 +61,7 @@ HYPERPARAMS_DIR = CONFIG_DIR / "rl"
 ALGOS = ("ppo", "sac")
 EVAL_SEED0 = 1_000_000          # held-out episode seeds: EVAL_SEED0 + j (training resets to seed + i only)
 NORMALIZATION = "vecnormalize.pkl"
-ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")   # the Zoo's keys that are not algorithm keywords
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs")   # the Zoo's keys, not algorithm keywords
 
 
 def algorithm(algo: str):
@@ -71,11 +73,42 @@ def algorithm(algo: str):
     return {"ppo": PPO, "sac": SAC}[algo]
 
 
+def _env_kwargs(where: str, value) -> dict:
+    """The Zoo's ``env_kwargs`` of a block (``where`` names it in errors): keywords of ``gym.make``,
+    ``pushes`` a mapping of :class:`~crunner_gym.pushes.RandomPushes` fields made into one."""
+    import dataclasses
+
+    from crunner_gym.pushes import RandomPushes
+
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise InputError(f"{where} must be a mapping of env keywords, got {value!r}")
+    kwargs = dict(value)
+    pushes = kwargs.get("pushes")
+    if pushes is not None:
+        if not isinstance(pushes, dict):
+            raise InputError(f"{where}.pushes must be a mapping of RandomPushes fields, got {pushes!r}")
+        fields = {f.name for f in dataclasses.fields(RandomPushes)}
+        for name, v in pushes.items():
+            if name not in fields:
+                raise InputError(f"{where}.pushes.{name}: not a RandomPushes field (they are {sorted(fields)})")
+            if isinstance(v, bool) or (not isinstance(v, (int, float)) and not (name == "max_pushes" and v is None)):
+                raise InputError(f"{where}.pushes.{name} must be a number, got {v!r}")
+        try:
+            kwargs["pushes"] = RandomPushes(**pushes)
+        except ValueError as e:
+            raise InputError(f"{where}.pushes: {e}") from e
+    return kwargs
+
+
 def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> dict:
     """The hyperparameter block of ``env_id`` in ``path`` (default ``configs/rl/<algo>.yml``):
     ``{"n_envs", "n_timesteps", "policy", "normalize" (a VecNormalize keyword mapping or None),
+    "env_kwargs" (keywords of ``gym.make`` for the training and the held-out envs, :func:`_env_kwargs`),
     "kwargs" (the algorithm's keywords)}``; InputError naming the file for a missing block or
-    a bad Zoo key (an unknown algorithm keyword is the algorithm's own TypeError)."""
+    a bad Zoo key (an unknown algorithm keyword is the algorithm's own TypeError; an unknown env
+    keyword the env's, at its first ``gym.make``)."""
     algorithm(algo)
     path = Path(path) if path is not None else HYPERPARAMS_DIR / f"{algo}.yml"
     if not path.is_file():
@@ -99,6 +132,7 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> 
                          f"keywords, got {normalize!r}")
     return {"n_envs": int(block["n_envs"]), "n_timesteps": int(block["n_timesteps"]),
             "policy": block.get("policy", "MlpPolicy"), "normalize": normalize,
+            "env_kwargs": _env_kwargs(f"{path}: {env_id}.env_kwargs", block.get("env_kwargs")),
             "kwargs": {k: v for k, v in block.items() if k not in ZOO_KEYS}}
 
 
@@ -363,7 +397,8 @@ def train(algo: str, env_id: str, seed: int, out: str | Path, total_steps: int |
           progress_bar: bool = False, command: str | None = None):
     """Train a residual with ``algo`` on ``env_id`` into ``out`` (the folder layout in the module
     docstring). ``total_steps`` and ``n_envs`` default to the hyperparameter file's
-    ``n_timesteps`` and ``n_envs``; ``hyperparams`` overrides algorithm keywords; more than one
+    ``n_timesteps`` and ``n_envs``; ``hyperparams`` overrides algorithm keywords and
+    ``env_kwargs`` the block's ``env_kwargs`` (both for the training and the held-out envs); more than one
     env runs in a ``SubprocVecEnv`` (one process each). ``resume``: go on from the last
     checkpoint in ``out/checkpoints`` (none: start afresh).
 
@@ -381,10 +416,11 @@ def train(algo: str, env_id: str, seed: int, out: str | Path, total_steps: int |
         raise ValueError(f"total_steps, n_envs, checkpoint_steps, eval_freq and eval_episodes must be > 0, got "
                          f"{total_steps}, {n_envs}, {checkpoint_steps}, {eval_freq}, {eval_episodes}")
     kwargs = {**hp["kwargs"], **(hyperparams or {})}
+    env_kwargs = {**hp["env_kwargs"], **(env_kwargs or {})}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # make_vec_env defaults render_mode to "rgb_array"; the training never renders
-    envs = make_vec_env(functools.partial(_make_env, env_id), n_envs=n_envs, seed=seed, env_kwargs={"render_mode": None, **(env_kwargs or {})},
+    envs = make_vec_env(functools.partial(_make_env, env_id), n_envs=n_envs, seed=seed, env_kwargs={"render_mode": None, **env_kwargs},
                         vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv)
     cls = algorithm(algo)
     start = _last_checkpoint(out / "checkpoints") if resume else None

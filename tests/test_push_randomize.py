@@ -66,3 +66,11 @@ def test_randomization_rejects_bad_ranges_by_name():
         Randomization(stiffness_spread=-0.1)
     with pytest.raises(ValueError, match="friction_range"):
         Randomization(friction_range=(0.9, 0.5))
+
+
+def test_random_pushes_at_most_max_pushes():
+    often = RandomPushes(interval_s=0.5, start_after_s=0.0)
+    once = RandomPushes(interval_s=0.5, start_after_s=0.0, max_pushes=1)
+    many = often.sample(np.random.default_rng(3), 20.0)
+    assert len(many) > 5
+    assert once.sample(np.random.default_rng(3), 20.0) == many[:1]      # the same draws, cut after the first

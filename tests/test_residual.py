@@ -14,6 +14,7 @@ import yaml
 import crunner_gym  # noqa: F401  (registers the ids)
 from crunner_gym.cli import main
 from crunner_gym.errors import InputError
+from crunner_gym.pushes import RandomPushes
 from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, PolicyFromBytes, act, learning_curves, load_hyperparams,
                                load_policy, policy_files, train)
 
@@ -59,6 +60,28 @@ def test_hyperparameter_files_in_the_zoo_layout(tmp_path):
     bad.write_text(yaml.safe_dump({ENV: {"n_envs": 1, "n_timesteps": 10, "normalize": "yes"}}))
     with pytest.raises(InputError, match="normalize must be"):
         load_hyperparams("ppo", ENV, bad)
+
+
+def test_env_kwargs_of_a_block_with_pushes_as_a_mapping(tmp_path):
+    hp = load_hyperparams("ppo", "CRunnerStepPush-v1")      # the push-eval-like training task
+    pushes = hp["env_kwargs"]["pushes"]
+    assert isinstance(pushes, RandomPushes) and pushes.max_pushes == 1
+    assert (pushes.impulse_min_Ns, pushes.impulse_max_Ns, pushes.duration_s) == (10.0, 35.0, 0.1)
+    assert hp["env_kwargs"]["episode_s"] == 8.0 and "env_kwargs" not in hp["kwargs"]
+    assert load_hyperparams("ppo", "CRunnerStep-v1")["env_kwargs"] == {}     # the shared block without them
+    assert load_hyperparams("ppo", "CRunnerStep-v1")["kwargs"] == hp["kwargs"]
+    f = tmp_path / "hp.yml"
+    block = {"n_envs": 1, "n_timesteps": 10}
+    for env_kwargs, message in (({"pushes": {"impulse_max": 3.0}}, r"env_kwargs\.pushes\.impulse_max: not a RandomPushes"),
+                                ({"pushes": {"interval_s": "often"}}, r"env_kwargs\.pushes\.interval_s must be a number"),
+                                ({"pushes": {"impulse_min_Ns": 9.0, "impulse_max_Ns": 3.0}},
+                                 r"env_kwargs\.pushes: random pushes need 0 <= impulse_min_Ns"),
+                                ({"pushes": {"max_pushes": 0}}, r"env_kwargs\.pushes: .*max_pushes"),
+                                ({"pushes": [10.0, 35.0]}, r"env_kwargs\.pushes must be a mapping"),
+                                ([1, 2], r"env_kwargs must be a mapping")):
+        f.write_text(yaml.safe_dump({ENV: {**block, "env_kwargs": env_kwargs}}))
+        with pytest.raises(InputError, match=f"{f}: {ENV}\\.{message}"):
+            load_hyperparams("ppo", ENV, f)
 
 
 @pytest.mark.slow

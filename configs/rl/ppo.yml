@@ -1,7 +1,9 @@
 # PPO hyperparameters of the step-placement residual (learning/residual.py, `crunner train --algo ppo`).
 # Layout of RL Baselines3 Zoo's hyperparams/ppo.yml: one block per env id; n_envs, n_timesteps,
-# policy and normalize as in the Zoo, every other key a keyword of stable_baselines3.PPO.
-# Unlike the Zoo, policy_kwargs and normalize are YAML mappings, not Python strings to eval.
+# policy, normalize and env_kwargs (gym.make keywords of the training and held-out envs) as in the
+# Zoo, every other key a keyword of stable_baselines3.PPO. Unlike the Zoo, policy_kwargs and
+# normalize are YAML mappings, not Python strings to eval, and env_kwargs.pushes a mapping of
+# crunner_gym.pushes.RandomPushes fields.
 CRunnerPush-v0: &residual
   n_envs: 2                     # a SubprocVecEnv: one process per core of this 2-core machine
   n_timesteps: 300000           # [estimate] ~60 min wall at ~85 env steps/s per env, 2 envs
@@ -21,7 +23,7 @@ CRunnerPush-v0: &residual
 CRunner-v0: *residual
 # One decision per gait step (CRunnerStep*-v1, a semi-MDP): an env step is one gait step of
 # ~0.6 - 1.07 s (or the rest of one after a push), ~25 per 20 s episode.
-CRunnerStepPush-v1: &step
+CRunnerStep-v1: &step
   n_envs: 2
   n_timesteps: 100000           # [estimate] ~60 min wall at ~15 env steps/s per env, 2 envs
   policy: MlpPolicy
@@ -37,4 +39,14 @@ CRunnerStepPush-v1: &step
   # std e^-1.5 = 0.22 -> 2.2 cm of landing and 22 ms of single support per step, once per
   # step (not every 0.1 s as the per-tick envs' noise, which felled the walker at 3.7 cm)
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
-CRunnerStep-v1: *step
+# Trained as push-eval tests (a trial: one 0.1 s push, not fallen 4 s later): 8 s episodes with
+# one push 2 - ~4 s in (2 s + an exponential gap of mean 0.5 s: a random gait phase; 2 % after
+# 3.9 s), +-10 - 35 N s, straddling what the planners recover alone (~10-15 N s forward, ~15-20
+# N s backward). The env id's own 20 s with a push every ~3 s (5 - 30 N s) felled the planner in
+# 8 of 10 episodes and its fall penalty swamped the return: no learning in 20k steps (issue [rl]).
+CRunnerStepPush-v1:
+  <<: *step
+  env_kwargs:
+    episode_s: 8.0
+    pushes: {interval_s: 0.5, start_after_s: 2.0, impulse_min_Ns: 10.0, impulse_max_Ns: 35.0,
+             duration_s: 0.1, max_pushes: 1}

@@ -17,7 +17,7 @@ CRunnerPush-v0: &residual
   policy_kwargs: {net_arch: [64, 64]}
 CRunner-v0: *residual
 # One decision per gait step (CRunnerStep*-v1, a semi-MDP; see ppo.yml).
-CRunnerStepPush-v1: &step
+CRunnerStep-v1: &step
   n_envs: 2
   n_timesteps: 100000           # [estimate] ~60 min wall on this 2-core machine
   policy: MlpPolicy
@@ -32,4 +32,10 @@ CRunnerStepPush-v1: &step
   gradient_steps: 1
   ent_coef: auto
   policy_kwargs: {net_arch: [64, 64]}
-CRunnerStep-v1: *step
+# Trained as push-eval tests: one push per 8 s episode (why: ppo.yml's block of this id)
+CRunnerStepPush-v1:
+  <<: *step
+  env_kwargs:
+    episode_s: 8.0
+    pushes: {interval_s: 0.5, start_after_s: 2.0, impulse_min_Ns: 10.0, impulse_max_Ns: 35.0,
+             duration_s: 0.1, max_pushes: 1}
