@@ -469,10 +469,12 @@ def train(algo: str, env_id: str, seed: int, out: str | Path, total_steps: int |
     return ResidualPolicy(model, _frozen(model)), figures
 
 
-def learning_curves(runs: dict[str, str | Path], path: str | Path, title: str = "") -> str:
+def learning_curves(runs: dict[str, str | Path], path: str | Path, title: str = "",
+                    baseline: dict | None = None) -> str:
     """A PNG at ``path`` of the held-out mean return and success rate versus env steps of the
     training runs ``{label: run folder}`` (their ``evaluations.json``): each run thin, their
-    mean and min-max spread over the runs bold, on the steps all of them reached."""
+    mean and min-max spread over the runs bold, on the steps all of them reached; ``baseline``
+    (:func:`summarize` of the zero action on the same held-out seeds) a dashed level."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -494,6 +496,8 @@ def learning_curves(runs: dict[str, str | Path], path: str | Path, title: str = 
             ys = np.array([np.interp(grid, c["steps"], c[key]) for c in curves.values()])
             ax.plot(grid, ys.mean(axis=0), "k", lw=2, label="mean")
             ax.fill_between(grid, ys.min(axis=0), ys.max(axis=0), color="k", alpha=0.15, label="min-max")
+        if baseline is not None:
+            ax.axhline(baseline[key], color="r", ls="--", lw=1, label="zero action (planner alone)")
         ax.set_xlabel("env steps")
         ax.set_ylabel(name)
         ax.legend(fontsize=7)

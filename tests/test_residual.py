@@ -159,6 +159,9 @@ def test_learning_curves_over_seeds(tmp_path):
         (tmp_path / f"seed_{seed}" / "evaluations.json").write_text(json.dumps(rows))
     png = learning_curves({f"seed {s}": tmp_path / f"seed_{s}" for s in (0, 1)}, tmp_path / "curves.png")
     assert (tmp_path / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.endswith("curves.png")
+    learning_curves({f"seed {s}": tmp_path / f"seed_{s}" for s in (0, 1)}, tmp_path / "with_zero.png",
+                    baseline={"mean_return": 1.5, "success_rate": 0.3})
+    assert (tmp_path / "with_zero.png").read_bytes() != (tmp_path / "curves.png").read_bytes()
     with pytest.raises(FileNotFoundError, match="evaluations.json"):
         learning_curves({"x": tmp_path / "nope"}, tmp_path / "c.png")
 
