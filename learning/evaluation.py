@@ -1,7 +1,8 @@
 """Held-out evaluation of the learned primitive generators (paper sec. IV, ref. [4]).
 
-Held-out set: the midpoints between neighbouring library step lengths, which
-no generator sees in training. Each is re-optimized with the walking OCP
+Held-out set: the midpoints between neighbouring library step lengths (and, for a
+library of fewer than 21 entries, quarter points in its widest intervals, so that
+there are at least 20: :func:`heldout_step_lengths`), which no generator sees in training. Each is re-optimized with the walking OCP
 (:class:`optimization.ocp.WalkingOCP`), warm-started from either library
 neighbour; the feasible solution of lower cost is the reference optimum. The
 optima are cached in ``learning/data/heldout.npz`` together with the
@@ -93,10 +94,21 @@ def violation_fractions(ocp: WalkingOCP, controls: np.ndarray, t: np.ndarray | N
     return fractions
 
 
+MIN_HELDOUT = 20    # the [learning] acceptance: at least 20 re-optimized held-out steps
+
+
 def heldout_step_lengths(library_step_lengths_m: np.ndarray) -> np.ndarray:
-    """Midpoints [m] between neighbouring library step lengths."""
+    """The held-out step lengths [m], sorted: the midpoints between neighbouring library step
+    lengths; a library of fewer than MIN_HELDOUT + 1 entries has, in its widest intervals (the
+    lower one first on a tie), the quarter points instead of the midpoint, until there are
+    MIN_HELDOUT (or every interval has them)."""
     k = np.sort(np.asarray(library_step_lengths_m, float))
-    return 0.5 * (k[:-1] + k[1:])
+    lo, hi = k[:-1], k[1:]
+    split = np.zeros(len(lo), bool)
+    split[np.argsort(-(hi - lo), kind="stable")[:max(0, MIN_HELDOUT - len(lo))]] = True
+    points = [np.array([0.75 * a + 0.25 * b, 0.25 * a + 0.75 * b]) if s else np.array([0.5 * (a + b)])
+              for a, b, s in zip(lo, hi, split)]
+    return np.concatenate(points) if points else np.zeros(0)
 
 
 def _solve_heldout_job(ocp: WalkingOCP, params: dict) -> dict:
@@ -126,20 +138,21 @@ def solve_heldout(library, progress: bool = True, sweep: SweepOptions | None = N
     options = sweep or SweepOptions()
     if options.progress != progress:
         options = dataclasses.replace(options, progress=progress)
+    below = np.searchsorted(ks, targets) - 1          # the library neighbours of each target
     jobs = [Job(job_id(target_m=float(k), warm_start_m=float(ks[j])), _solve_heldout_job,
                 {"target_m": float(k), "warm_start_m": float(ks[j]), "x0": np.asarray(X[j], float)})
-            for i, k in enumerate(targets) for j in (i, i + 1)]
+            for i, k in zip(below, targets) for j in (i, i + 1)]
     with Runner(options, state=functools.partial(make_ocp, library.meta["robot"], library.meta["ocp"]),
                 results=results, context={"library_fingerprint": library.fingerprint},
                 desc="held-out optima", unit="solve", ray_options={"memory": SOLVER_MEMORY_BYTES}) as runner:
         outcome = runner.run(jobs)
     rows = []
-    for i, k in enumerate(targets):
+    for t, i in enumerate(below):
         best = None
-        for j in (i, i + 1):
-            r = outcome.results.get(jobs[2 * i + (j - i)].id)
+        for side in (0, 1):         # the jobs of target t: warm starts ks[i], ks[i + 1]
+            r = outcome.results.get(jobs[2 * t + side].id)
             if r is not None and r["feasible"] and (best is None or r["cost"] < best[0]["cost"]):
-                best = (r, float(ks[j]))
+                best = (r, float(ks[i + side]))
         if best is not None:
             rows.append(best)
     if not rows:

@@ -13,7 +13,7 @@ import pytest
 from crunner_gym.cli import main
 from crunner_gym.primitives.generators import choose_n_components
 from learning.dataset import PrimitiveDataset
-from learning.evaluation import DATA_DIR, load_heldout
+from learning.evaluation import DATA_DIR, MIN_HELDOUT, heldout_step_lengths, load_heldout
 from crunner_gym.primitives.generators import Generator, OutOfRangeError
 from crunner_gym.primitives.source import PrimitiveSource
 from crunner_gym.primitives.library import PrimitiveLibrary
@@ -131,3 +131,16 @@ def test_leave_one_out_of_the_library_by_interpolation(lib):
     assert lib.step_lengths[0] not in ks and lib.step_lengths[-1] not in ks and len(ks) >= len(lib.step_lengths) - 4
     assert abs(res["cost_increase_pct_median"]) < 0.5           # a left-out optimum is nearly recovered
     assert np.all(np.isfinite(res["per_step"]["max_violation_pct"]))
+
+
+def test_heldout_step_lengths_are_midpoints_and_at_least_twenty(lib):
+    grid = np.arange(21) * 0.025                       # 21 entries: the 20 midpoints
+    np.testing.assert_allclose(heldout_step_lengths(grid), grid[:-1] + 0.0125)
+    ks = lib.step_lengths                               # 18 entries: 17 intervals, 3 of them quartered
+    h = heldout_step_lengths(ks)
+    assert len(ks) < MIN_HELDOUT + 1 and len(h) == MIN_HELDOUT and np.all(np.diff(h) > 0)
+    inside = np.searchsorted(ks, h)
+    assert np.all((inside > 0) & (inside < len(ks))) and not np.isin(h, ks).any()
+    assert np.bincount(inside, minlength=len(ks))[1:].min() >= 1     # every interval keeps a point
+    np.testing.assert_allclose(heldout_step_lengths([0.0, 0.1]), [0.025, 0.075])
+
