@@ -456,6 +456,11 @@ class Runner:
         write_text_atomic(json.dumps(doc, indent=1), self.path)
 
     @property
+    def finished(self) -> dict:
+        """The results of the finished jobs so far by job id (on resume, those of the results file)."""
+        return dict(self._done)
+
+    @property
     def backend(self):
         if self._backend is None:
             o = self.options

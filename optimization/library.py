@@ -431,8 +431,7 @@ def _replay(jobs: list[Job], sweep_file: Path, context: dict) -> tuple[Outcome, 
     if not sweep_file.exists():
         raise InputError(f"{sweep_file}: no results file to write the library from")
     # a resumed Runner loads (and checks the settings of) the results file; nothing runs
-    done = dict(Runner(SweepOptions(workers=1, resume=True, progress=False), results=sweep_file,
-                       context=context)._done)
+    done = Runner(SweepOptions(workers=1, resume=True, progress=False), results=sweep_file, context=context).finished
     results, unfinished, queue = {}, set(), list(jobs)
     while queue:
         job = queue.pop(0)
