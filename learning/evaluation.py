@@ -99,9 +99,10 @@ MIN_HELDOUT = 20    # the [learning] acceptance: at least 20 re-optimized held-o
 
 def heldout_step_lengths(library_step_lengths_m: np.ndarray) -> np.ndarray:
     """The held-out step lengths [m], sorted: the midpoints between neighbouring library step
-    lengths; a library of fewer than MIN_HELDOUT + 1 entries has, in its widest intervals (the
-    lower one first on a tie), the quarter points instead of the midpoint, until there are
-    MIN_HELDOUT (or every interval has them)."""
+    lengths; a library of fewer than MIN_HELDOUT + 1 entries has, in its widest intervals, the
+    quarter points instead of the midpoint, until there are MIN_HELDOUT (or every interval has
+    them). Widest by the float64 widths, a stable sort: on the shipped library's 0.025 m grid the
+    widths differ in their last bits, which picks 0.175 - 0.2, 0.25 - 0.275 and 0.3 - 0.325 m."""
     k = np.sort(np.asarray(library_step_lengths_m, float))
     lo, hi = k[:-1], k[1:]
     split = np.zeros(len(lo), bool)
