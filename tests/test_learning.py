@@ -16,7 +16,6 @@ from learning.dataset import PrimitiveDataset
 from learning.evaluation import DATA_DIR, MIN_HELDOUT, heldout_step_lengths, load_heldout
 from crunner_gym.primitives.generators import Generator, OutOfRangeError
 from crunner_gym.primitives.source import PrimitiveSource
-from crunner_gym.primitives.library import PrimitiveLibrary
 
 LEARNED = ("gp", "nn")
 OFF_GRID_M = np.array([0.0125, 0.175, 0.3625])
