@@ -367,6 +367,13 @@ def _rank(row: dict) -> tuple:
     return row["success_rate"], row["mean_return"]
 
 
+def _jsonable_env_kwargs(env_kwargs: dict) -> dict:
+    """``env_kwargs`` for train.json and a sweep's results file: a RandomPushes as its fields."""
+    import dataclasses
+
+    return {k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v for k, v in env_kwargs.items()}
+
+
 def _save(model, folder: Path) -> None:
     """The policy and its statistics into ``folder`` (``policy.zip``, ``vecnormalize.pkl``)."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -462,7 +469,8 @@ def train(algo: str, env_id: str, seed: int, out: str | Path, total_steps: int |
                "final_mean_episode_reward": float(np.mean(last)) if last else None,
                "final_episodes_averaged": len(last), "final_eval": history[-1], "best_eval": best,
                "policy": str(out / "policy.zip"), "best_policy": str(out / "best" / "policy.zip"),
-               "evaluations": str(out / "evaluations.json"), "hyperparams": {**hp, "kwargs": kwargs},
+               "evaluations": str(out / "evaluations.json"), "hyperparams": {**hp, "env_kwargs": _jsonable_env_kwargs(env_kwargs),
+                                                                 "kwargs": kwargs},
                "command": command or f"crunner train --algo {algo} --env {env_id} --seed {seed} "
                                      f"--steps {total_steps} --n-envs {n_envs} --out {shlex.quote(str(out))}"}
     write_text_atomic(json.dumps(figures, indent=1, default=str), out / "train.json")

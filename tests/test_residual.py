@@ -15,8 +15,8 @@ import crunner_gym  # noqa: F401  (registers the ids)
 from crunner_gym.cli import main
 from crunner_gym.errors import InputError
 from crunner_gym.pushes import RandomPushes
-from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, PolicyFromBytes, act, learning_curves, load_hyperparams,
-                               load_policy, policy_files, train)
+from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, PolicyFromBytes, _jsonable_env_kwargs, act,
+                               learning_curves, load_hyperparams, load_policy, policy_files, train)
 
 ENV = "CRunnerPush-v0"
 SHORT = {"max_episode_steps": 16}                        # 1.6 s episodes: a short run completes some
@@ -70,6 +70,8 @@ def test_env_kwargs_of_a_block_with_pushes_as_a_mapping(tmp_path):
     assert hp["env_kwargs"]["episode_s"] == 8.0 and "env_kwargs" not in hp["kwargs"]
     assert load_hyperparams("ppo", "CRunnerStep-v1")["env_kwargs"] == {}     # the shared block without them
     assert load_hyperparams("ppo", "CRunnerStep-v1")["kwargs"] == hp["kwargs"]
+    recorded = json.loads(json.dumps(_jsonable_env_kwargs(hp["env_kwargs"])))     # as train.json and a sweep keep it
+    assert RandomPushes(**recorded["pushes"]) == pushes
     f = tmp_path / "hp.yml"
     block = {"n_envs": 1, "n_timesteps": 10}
     for env_kwargs, message in (({"pushes": {"impulse_max": 3.0}}, r"env_kwargs\.pushes\.impulse_max: not a RandomPushes"),
