@@ -21,6 +21,7 @@ from crunner_gym.envs import ENV_IDS
 from crunner_gym.envs import walk
 from crunner_gym.envs.randomize import Randomization
 from crunner_gym.pushes import Push, RandomPushes
+from step_results import run, same
 
 ZERO = np.zeros(1, dtype=np.float32)
 # pushes from 0.5 s on, about one a second, and a randomized robot: both inside a 5 s rollout
@@ -38,21 +39,6 @@ def _actions(n, seed=0, dim=1):
     """A fixed, small, varying action sequence (the walker falls under large landing noise)."""
     return [np.array([0.2 * np.sin(0.7 * i + seed), 0.3 * np.cos(0.5 * i + seed)][:dim], dtype=np.float32)
             for i in range(n)]
-
-
-def _run(env, actions):
-    """(obs, reward, terminated, truncated, info) of each step, stopping at the episode's end."""
-    out = []
-    for a in actions:
-        out.append(copy.deepcopy(env.step(a)))
-        if out[-1][2] or out[-1][3]:
-            break
-    return out
-
-
-def _same(a, b):
-    """Step results equal bit for bit (observations, rewards, flags, every info value)."""
-    return len(a) == len(b) and all(data_equivalence(x, y, exact=True) for x, y in zip(a, b))
 
 
 # ---- Gymnasium's generic checks ------------------------------------------------------------
@@ -80,18 +66,18 @@ def test_same_seed_same_rollout_with_pushes_and_randomization(env_id):
     runs = []
     for seed in (3, 3):
         env = gym.make(env_id, **PERTURBED)
-        runs.append((env.reset(seed=seed), _run(env, actions)))
+        runs.append((env.reset(seed=seed), run(env, actions)))
         pushes = env.unwrapped.pushes.pushes
         env.close()
     (reset_a, a), (reset_b, b) = runs
     assert len(a) == 50 and not a[-1][2], "the perturbed walk must last the 5 s"
     assert a[-1][4]["time_s"] == pytest.approx(5.0)
     assert len(pushes) >= 2 and pushes[0].start_s < 4.0                   # pushes inside the 5 s
-    assert data_equivalence(reset_a, reset_b, exact=True) and _same(a, b)
+    assert data_equivalence(reset_a, reset_b, exact=True) and same(a, b)
     assert all(np.isfinite(step[0]).all() for step in a)
     env = gym.make(env_id, **PERTURBED)
     obs_c, _ = env.reset(seed=4)
-    c = _run(env, actions[:5])
+    c = run(env, actions[:5])
     assert env.unwrapped.pushes.pushes != pushes
     assert not np.array_equal(obs_c, reset_a[0]) and not np.array_equal(c[-1][0], a[4][0])
     env.close()
@@ -102,10 +88,10 @@ def test_seeds_matter_without_perturbations_and_a_reset_forgets_the_last_episode
     first = [env.reset(seed=s)[0] for s in (0, 1)]
     assert not np.array_equal(*first)                   # the reset noise is seeded
     env.reset(seed=0)
-    a = _run(env, _actions(5))
-    _run(env, _actions(5, seed=1))
+    a = run(env, _actions(5))
+    run(env, _actions(5, seed=1))
     env.reset(seed=0)                                    # same seed after another episode: the same one
-    assert _same(a, _run(env, _actions(5)))
+    assert same(a, run(env, _actions(5)))
     env.close()
     exact = gym.make("CRunner-v0", reset_noise_scale=0.0)
     assert np.array_equal(exact.reset(seed=0)[0], exact.reset(seed=1)[0])
@@ -120,24 +106,24 @@ def test_pickle_and_deepcopy_round_trips(env_id):
     d = _dim(env_id)
     before = (pickle.loads(pickle.dumps(env)), copy.deepcopy(env))
     reset = env.reset(seed=5)
-    original = _run(env, _actions(2, dim=d))
+    original = run(env, _actions(2, dim=d))
     for dup in before:
-        assert data_equivalence(dup.reset(seed=5), reset, exact=True) and _same(_run(dup, _actions(2, dim=d)), original)
+        assert data_equivalence(dup.reset(seed=5), reset, exact=True) and same(run(dup, _actions(2, dim=d)), original)
         dup.close()
     env.reset(seed=7)
     after = (pickle.loads(pickle.dumps(env)), copy.deepcopy(env))
-    original = _run(env, _actions(2, dim=d))
+    original = run(env, _actions(2, dim=d))
     for dup in after:
-        assert _same(_run(dup, _actions(2, dim=d)), original)
+        assert same(run(dup, _actions(2, dim=d)), original)
         dup.close()
     env.reset(seed=7)
-    _run(env, _actions(12, dim=d))                                        # mid-episode, past pushes
+    run(env, _actions(12, dim=d))                                        # mid-episode, past pushes
     assert any(p.start_s < env.unwrapped.sim.time for p in env.unwrapped.pushes.pushes)
     pickled, copied = pickle.loads(pickle.dumps(env)), copy.deepcopy(env)
     actions = _actions(20, seed=2, dim=d)
-    original = _run(env, actions)
+    original = run(env, actions)
     assert len(original) == 20
-    assert _same(_run(pickled, actions), original) and _same(_run(copied, actions), original)
+    assert same(run(pickled, actions), original) and same(run(copied, actions), original)
     for e in (env, pickled, copied):
         e.close()
 
@@ -159,7 +145,7 @@ def test_episode_truncates_at_episode_s(env_id, rate):
     env = gym.make(env_id, control_rate_hz=rate, episode_s=0.5)
     assert env.spec.max_episode_steps is None                             # no TimeLimit: the env's own
     env.reset(seed=0)
-    steps = _run(env, [np.zeros(_dim(env_id), dtype=np.float32)] * 1000)
+    steps = run(env, [np.zeros(_dim(env_id), dtype=np.float32)] * 1000)
     assert len(steps) == round(0.5 * rate) and steps[-1][3] is True and steps[-1][2] is False
     assert not any(s[3] for s in steps[:-1])
     assert steps[-1][4]["time_s"] == pytest.approx(0.5)
@@ -173,7 +159,7 @@ def test_random_pushes_act_inside_an_episode_at_100_hz():
     seed = next(s for s in range(50) if env.reset(seed=s) and u.pushes.pushes and u.pushes.pushes[0].start_s < 3.0)
     push = u.pushes.pushes[0]
     assert abs(push.impulse_Ns) >= 5.0 and push.duration_s == pytest.approx(0.1)
-    steps = _run(env, [ZERO] * int(round((push.start_s + push.duration_s + 0.05) * 100)))
+    steps = run(env, [ZERO] * int(round((push.start_s + push.duration_s + 0.05) * 100)))
     assert not steps[-1][2], f"seed {seed}: fell"
     forces = [s[4]["push_force_N"] for s in steps]
     assert sum(f != 0.0 for f in forces) in (9, 10, 11)                   # 0.1 s of 10 ms steps
@@ -182,7 +168,7 @@ def test_random_pushes_act_inside_an_episode_at_100_hz():
     # the same seed without pushes walks differently after the push
     calm = gym.make("CRunner-v0", control_rate_hz=100.0, reset_noise_scale=0.0)
     calm.reset(seed=seed)
-    assert not np.array_equal(_run(calm, [ZERO] * len(steps))[-1][0], steps[-1][0])
+    assert not np.array_equal(run(calm, [ZERO] * len(steps))[-1][0], steps[-1][0])
     env.close()
     calm.close()
 
@@ -194,7 +180,7 @@ def test_a_users_force_on_the_trunk_acts_and_stays():
         env.reset(seed=0, options={"pushes": [Push(150.0, 0.1, start_s=0.1)]})
         u = env.unwrapped
         u.data.xfrc_applied[u.sim.trunk_body, 0] = force_N
-        steps = _run(env, [ZERO] * 4)
+        steps = run(env, [ZERO] * 4)
         assert u.data.xfrc_applied[u.sim.trunk_body, 0] == force_N       # still there after the push
         env.close()
         return steps[-1][4]["com_x_m"]
@@ -211,7 +197,7 @@ def test_scheduled_push_moves_the_robot_and_renders_headless(tmp_path):
     u = env.unwrapped
     assert u.data.xfrc_applied[u.sim.trunk_body, 0] == pytest.approx(0.0)
     assert u.pushes.force_at(0.25) == pytest.approx(150.0) and u.pushes.force_at(0.32) == pytest.approx(-30.0)
-    _run(env, [ZERO] * 9)
+    run(env, [ZERO] * 9)
     frame = env.render()
     assert frame.shape == (200, 320, 3) and frame.dtype == np.uint8 and frame.std() > 0
     sky = frame[:20].reshape(-1, 3).mean(0)
@@ -247,7 +233,7 @@ def test_default_reset_noise_still_walks():
     env = gym.make("CRunner-v0", episode_s=10.0)
     for seed in range(5):
         env.reset(seed=seed)
-        steps = _run(env, [ZERO] * 200)
+        steps = run(env, [ZERO] * 200)
         assert len(steps) == 100 and steps[-1][3] and not steps[-1][2], f"seed {seed} fell"
         assert steps[-1][4]["com_x_m"] > 1.0
     env.close()

@@ -24,6 +24,7 @@ from crunner_gym.envs import STEP_ENV_IDS, walk_step
 from crunner_gym.envs.randomize import Randomization
 from crunner_gym.envs.walk_v1 import OBS_SIZE as OBS_SIZE_V1
 from crunner_gym.pushes import Push, RandomPushes
+from step_results import run, same
 
 ZERO = np.zeros(2, dtype=np.float32)
 PERTURBED = dict(pushes=RandomPushes(interval_s=1.0, impulse_min_Ns=2.0, impulse_max_Ns=6.0, start_after_s=0.5),
@@ -37,25 +38,11 @@ def _actions(n, seed=0):
             for i in range(n)]
 
 
-def _run(env, actions):
-    """(obs, reward, terminated, truncated, info) of each step, stopping at the episode's end."""
-    out = []
-    for a in actions:
-        out.append(copy.deepcopy(env.step(a)))
-        if out[-1][2] or out[-1][3]:
-            break
-    return out
-
-
-def _same(a, b):
-    return len(a) == len(b) and all(data_equivalence(x, y, exact=True) for x, y in zip(a, b))
-
-
 def _episode(episode_s, pushes=(), seed=0, **kwargs):
     """A zero-action episode of CRunnerStep-v1 (exact start): (env, reset result, steps)."""
     env = gym.make("CRunnerStep-v1", episode_s=episode_s, reset_noise_scale=0.0, **kwargs)
     reset = env.reset(seed=seed, options={"pushes": list(pushes)})
-    return env, reset, _run(env, [ZERO] * 1000)
+    return env, reset, run(env, [ZERO] * 1000)
 
 
 # ---- the checkers ---------------------------------------------------------------------------
@@ -166,7 +153,7 @@ def test_the_zero_action_is_the_planner_only_v1_system_tick_for_tick():
     obs_t, _ = tick_env.reset(seed=2)
     assert np.array_equal(obs_s[:OBS_SIZE_V1], obs_t)
     kinds = set()
-    for obs, reward, terminated, truncated, info in _run(step_env, [ZERO] * 100):
+    for obs, reward, terminated, truncated, info in run(step_env, [ZERO] * 100):
         total = 0.0
         for _ in range(round(info["duration_s"] / 1e-3)):
             obs_t, r, *_, info_t = tick_env.step(ZERO)
@@ -186,17 +173,17 @@ def test_same_seed_same_rollout_and_a_copy_mid_episode_goes_on_alike():
     runs = []
     for seed in (3, 3, 4):
         env = gym.make("CRunnerStepPush-v1", episode_s=5.0, **PERTURBED)
-        runs.append((env.reset(seed=seed), _run(env, actions)))
+        runs.append((env.reset(seed=seed), run(env, actions)))
         env.close()
     (ra, a), (rb, b), (rc, c) = runs
-    assert data_equivalence(ra, rb, exact=True) and _same(a, b) and a[-1][3] and not a[-1][2]
+    assert data_equivalence(ra, rb, exact=True) and same(a, b) and a[-1][3] and not a[-1][2]
     assert not np.array_equal(ra[0], rc[0])
     env = gym.make("CRunnerStepPush-v1", episode_s=5.0, **PERTURBED)
     env.reset(seed=3)
-    _run(env, actions[:3])
+    run(env, actions[:3])
     pickled, copied = pickle.loads(pickle.dumps(env)), copy.deepcopy(env)
-    rest = _run(env, actions[3:])
-    assert _same(rest, a[3:]) and _same(_run(pickled, actions[3:]), rest) and _same(_run(copied, actions[3:]), rest)
+    rest = run(env, actions[3:])
+    assert same(rest, a[3:]) and same(run(pickled, actions[3:]), rest) and same(run(copied, actions[3:]), rest)
     for e in (env, pickled, copied):
         e.close()
 
