@@ -23,4 +23,6 @@ timing:                       # the timing-adapting planner `mpc-timing` (issue 
   candidates_ssp_s: [0.4, 0.45, 0.5, 0.6, 0.7]   # [choice] clipped into the primitive library's durations
   timing_weight: 1.0          # [tuned] cost of ((T - T_nominal) / T_nominal)^2 beside the change of eq. (15)'s cost
   landing_max_m: 0.25         # [tuned] eq. (17) bound of this planner, also kept inside the step's feasible k range
+  recovery_cop_fraction: 1.0  # [choice] no candidate feasible at the 60 % CoP margin: the QP again with the whole foot
+                              # (then, if none is, the capture-point step: TimingMpcPlanner.capture_step)
   first_dsp_hull: true        # [choice] the CoP of the DSP in progress anywhere between both feet (not the load ramp's window)

@@ -6,7 +6,8 @@ import math
 import pytest
 
 from crunner_gym.cli import main
-from crunner_gym.planning.capturability import capture_bound, capture_offset_m
+from crunner_gym.planning.capturability import (capture_bound, capture_offset_m, region_capture_bound,
+                                                region_capture_offset_m)
 from crunner_gym.robot.params import GRAVITY_M_S2
 
 
@@ -38,6 +39,31 @@ def test_capture_bound_as_impulse():
         capture_bound(1, m, z, 0.4, 0.3, 0.6, (0.06, 0.18))
 
 
+def test_the_region_bound_couples_step_length_and_time():
+    """Over a region each step picks its duration: one pair is the plain bound, several give at
+    least each one's bound (N steps: the best sequence, which may mix them; the limit: the best
+    single duration's fixed point), and a region of short-short / long-slow steps stays below
+    the plain bound of its longest step at its shortest time."""
+    omega, r = 3.5, 0.18
+    pairs = [(0.15, 0.6), (0.35, 0.8), (0.40, 0.93)]
+    for n in (0, 1, 2, 5, math.inf):
+        assert region_capture_offset_m(n, omega, pairs[:1], r) == pytest.approx(capture_offset_m(n, omega, 0.15, 0.6, r))
+        each = [capture_offset_m(n, omega, l, T, r) for l, T in pairs]
+        assert region_capture_offset_m(n, omega, pairs, r) >= max(each) - 1e-15
+        assert region_capture_offset_m(n, omega, pairs, r) < capture_offset_m(n, omega, 0.40, 0.6, r) or n == 0
+    inf = region_capture_offset_m(math.inf, omega, pairs, r)
+    assert inf == pytest.approx(max(capture_offset_m(math.inf, omega, l, T, r) for l, T in pairs))
+    d = [region_capture_offset_m(n, omega, pairs, r) for n in range(8)]
+    assert all(b > a for a, b in zip(d, d[1:])) and d[-1] < inf
+    m, z = 67.0, 0.81
+    one = region_capture_bound(2, m, z, [(0.3, 0.7)], [(0.2, 0.7)], (-0.06, 0.18), speed_mps=0.175)
+    assert one == capture_bound(2, m, z, 0.3, 0.2, 0.7, (-0.06, 0.18), speed_mps=0.175)
+    with pytest.raises(ValueError, match="at least one"):
+        region_capture_offset_m(1, omega, [], r)
+    with pytest.raises(ValueError, match="capturability"):
+        region_capture_offset_m(1, omega, [(0.1, -0.5)], r)
+
+
 @pytest.mark.slow
 def test_push_eval_reports_the_bound_and_the_timing_controller(capsys, tmp_path):
     main(["push-eval", "--json", "--controllers", "mpc", "mpc-timing", "--impulse-max", "5", "--impulse-step", "5",
@@ -50,3 +76,6 @@ def test_push_eval_reports_the_bound_and_the_timing_controller(capsys, tmp_path)
     bound = next(iter(res["capturability"].values()))
     assert bound["step_time_min_s"] > 0 and set(bound["impulse_Ns"]) == {"1", "2", "3", "inf"}
     assert bound["impulse_Ns"]["inf"]["forward"] >= bound["impulse_Ns"]["1"]["forward"] > 0
+    for d in ("forward", "backward"):
+        assert 0 < bound["region_impulse_Ns"]["inf"][d] <= bound["impulse_Ns"]["inf"][d]
+    assert set(res["controllers"]["mpc-timing"]["achieved_over_region_bound"]) == {"forward", "backward"}

@@ -256,7 +256,7 @@ def test_a_touchdown_with_the_com_below_the_landed_sole_keeps_the_nominal_step()
     env.reset(seed=0)
     walker, t = env.unwrapped.walker, env.unwrapped.sim.time
     walker._landed = np.array([0.0, env.unwrapped.sim.com()[1] + 0.65])
-    walker._on_touchdown(walker.pattern.sample(t), walker.pattern.gait(t))
+    walker._plan(walker.pattern.sample(t), walker.pattern.gait(t), 0.2)
     assert walker.planner.failures == 1 and walker.pattern.next_k == walker._nominal_next(walker.pattern.current_k)
     assert walker.pattern.next_ssp_s is None
     env.close()

@@ -138,6 +138,62 @@ def test_step_timing_reduces_to_the_fixed_timing():
     assert a[np.searchsorted(t, 0.66), 2] > 0.0 and a[np.searchsorted(t, 0.64), 2] == 0.0   # p_2 lands at 0.65 s
 
 
+def test_later_steps_at_their_own_timing_and_bounds():
+    """StepTiming's later steps: the same timing given twice is the uniform plan bit for bit; a
+    short next step before nominal ones moves every later touchdown; the bounds on the later
+    steps hold in the plan."""
+    robot = load_robot()
+    cfg = load_planner_config()
+    make = lambda tm: FootstepMpc(cfg, robot.total_mass_kg, robot.foot, tm, True)  # noqa: E731
+    state = (-0.02, 0.5, 0.85, -0.14, 0.0, 0.175)
+    same, uniform = make(StepTiming(0.2, 0.45, 0.15, 0.45, 0.15)), make(StepTiming(0.2, 0.45, 0.15))
+    t = np.linspace(0.0, 2.0, 201)
+    assert np.array_equal(same.load_weights(t), uniform.load_weights(t))
+    assert np.array_equal(same.plan(*state).decision, uniform.plan(*state).decision)
+    mixed = make(StepTiming(0.2, 0.45, 0.15, 0.6, 0.2))
+    np.testing.assert_allclose(StepTiming(0.2, 0.45, 0.15, 0.6, 0.2).touchdowns_s(2.0), [0.65, 1.4, 2.2])
+    a = mixed.load_weights(t)
+    assert mixed.n_contacts == 4 and np.allclose(a.sum(axis=1), 1.0)
+    assert a[np.searchsorted(t, 1.41), 3] > 0.0 and a[np.searchsorted(t, 1.39), 3] == 0.0   # p_3 lands at 1.4 s
+    assert a[81, 1] == 0.0 < a[79, 1]                          # p_1 unloads over the next step's 0.15 s DSP
+    free = mixed.plan(*state)
+    bounded = mixed.plan(*state, later_step_bounds_m=(-0.1, 0.1))
+    assert free.success and bounded.success and np.diff(free.footholds_m)[2:].max() > 0.1
+    assert np.all(np.abs(np.diff(bounded.footholds_m)[2:]) <= 0.1 + 1e-9)
+    with pytest.raises(ValueError, match="go together"):
+        StepTiming(0.2, 0.45, 0.15, 0.6)
+
+
+def test_timing_planner_replans_at_lift_off_and_recovers_without_a_feasible_qp(grid_folder):
+    """mpc-timing asks again at lift-off; a state no QP admits (the capture point far beyond the
+    toe) gives the capture-point step: the longest the candidates allow, counted as a failure;
+    one only the whole foot admits is solved by the recovery QP."""
+    robot = load_robot()
+    region = feasible_region(TimedPrimitiveSource(TimingGrid.from_folder(grid_folder)))
+    planner = make_planner("mpc-timing", load_planner_config(), robot.total_mass_kg, robot.foot, region)
+    assert planner.replans_at_liftoff and not make_planner("mpc", load_planner_config(), robot.total_mass_kg,
+                                                           robot.foot).replans_at_liftoff
+    ref = dict(ref_com_x_m=-0.04, ref_com_vx_mps=0.15, ref_com_height_m=0.85, ref_stance_x_m=-0.14,
+               ref_landed_x_m=0.0, target_speed_mps=0.175, nominal_step_m=0.14, dsp_s=0.2)
+    lost = planner.next_task(Touchdown(0.05, 1.5, 0.85, -0.14, 0.0, **ref))
+    assert planner.failures == 1
+    assert lost == planner.capture_step(Touchdown(0.05, 1.5, 0.85, -0.14, 0.0, **ref))
+    assert lost.k_m == pytest.approx(max(region.k_range(s)[1] for s in planner.candidates_ssp_s))
+    back = planner.capture_step(Touchdown(-0.05, -1.5, 0.85, -0.14, 0.0, **ref))
+    assert back.k_m == pytest.approx(min(region.k_range(s)[0] for s in planner.candidates_ssp_s))
+    still = planner.capture_step(Touchdown(0.0, 0.0, 0.85, -0.14, 0.0, **ref))
+    assert still.k_m == pytest.approx(0.0) and still.ssp_s == region.nominal_ssp_s       # xi on the foot: stay
+    margin, whole = planner.mpc(0.2, 0.6), planner.mpc(0.2, 0.6, recovery=True)
+    vs = np.linspace(0.3, 1.5, 25)
+    ok = [(margin.plan(0.0, v, 0.85, -0.14, 0.0, 0.175).success, whole.plan(0.0, v, 0.85, -0.14, 0.0, 0.175).success)
+          for v in vs]
+    assert any(w and not m for m, w in ok) and all(w for m, w in ok if m)
+    v = vs[[w and not m for m, w in ok].index(True)]
+    before = planner.failures
+    task = planner.next_task(Touchdown(0.0, v, 0.85, -0.14, 0.0, **ref))
+    assert planner.failures == before and task != planner.capture_step(Touchdown(0.0, v, 0.85, -0.14, 0.0, **ref))
+
+
 @pytest.mark.slow
 def test_v1_env_walks_with_the_timing_residual(grid_folder):
     env = gym.make("CRunner-v1", library=str(grid_folder), reset_noise_scale=0.0)

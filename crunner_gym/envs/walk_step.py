@@ -35,14 +35,14 @@ Action Space
       3 s^2 - 2 s^3 ramp from lift-off);
     - ``action[1]``: a residual on the single support of the step after this one (the time the
       robot will stand on the foot that is landing), times ``max_timing_residual_s`` (default
-      0.1 s) [s], added to the planner's choice at this step's touchdown and clipped into the
-      library's durations (double support ssp / 3), as in v1.
+      0.1 s) [s], added to the planner's choice at this step's touchdown (and at the next
+      lift-off, where ``mpc-timing`` decides that step again from the state then) and clipped
+      into the library's durations (double support ssp / 3), as in v1.
 
     Both parts can still change at a push decision, which is always before the touchdown. The
     current step's own duration cannot: the pattern generator (:mod:`crunner_gym.gait.pattern`)
     switches primitives only at step boundaries, so re-timing a step in progress is not
-    supported; its timing was fixed at the previous touchdown (by the previous decision's
-    ``action[1]``). Out-of-bound actions are clipped; a non-finite action or a shape other than
+    supported; its timing was fixed at its lift-off (by the previous decision's ``action[1]``). Out-of-bound actions are clipped; a non-finite action or a shape other than
     (2,) is a ``ValueError``.
 
 Observation Space

@@ -45,7 +45,11 @@ Version History
     ``mpc-timing`` on the 2-D library; eq. (17)'s landing shift of that planner reaches
     ``planner.timing.landing_max_m`` (0.25 m) inside the step's feasible (k, T) range, backward
     landings included. With the v0 planner, a 1-D library and a zero ``action[1]`` the states
-    are those of v0.
+    are those of v0. Since 2026-12-20 (the same spaces, so the same id) ``mpc-timing`` decides each
+    step again at its lift-off, plans the steps after the next at the nominal timing inside their
+    feasible range, and falls back to the whole foot, then to the capture-point step, when its QP
+    is infeasible (:class:`~crunner_gym.planning.planners.TimingMpcPlanner`); the 2-D library
+    was regenerated with the link-torque planning margin on a 0.05 s duration grid.
 """
 
 from __future__ import annotations

@@ -30,7 +30,9 @@ smaller impulse too); writes a PNG plot of success rate versus impulse. Beside
 it the physical limit (:mod:`crunner_gym.planning.capturability`): the N-step
 capturability bound (N = 1, 2, 3, inf) of a point mass at this robot's CoM height,
 with its feet, the step-length range and the shortest step time of the library the
-controller walks, as impulses forward and backward, and achieved / bound (N = inf).
+controller walks, as impulses forward and backward, and achieved / bound (N = inf); and the
+tighter bound over the library's region, each duration with its own longest step
+(``region_impulse_Ns``, ``achieved_over_region_bound``; dotted in the plot).
 
 The trials are a sweep (:mod:`crunner_gym.sweep`), one job per (controller, impulse, phase,
 trial): ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray
@@ -105,7 +107,7 @@ def capturability(library: str | None, speed_mps: float) -> dict:
     start state, the feet's CoP range, its longest forward / backward step, its shortest step."""
     import math
 
-    from crunner_gym.planning.capturability import capture_bound
+    from crunner_gym.planning.capturability import capture_bound, region_capture_bound
     from crunner_gym.primitives.grid import feasible_region
     from crunner_gym.system import WalkingSystem
 
@@ -118,10 +120,16 @@ def capturability(library: str | None, speed_mps: float) -> dict:
     foot = system.nominal_robot.foot
     bounds = {str(n): capture_bound(n, system.sim.total_mass_kg, z, k_fwd, k_bwd, T_min, foot.cop_range_m, speed_mps)
               for n in (1, 2, 3, math.inf)}
+    T = [region.duration_s(s) for s in region.ssp_s]
+    fwd, bwd = list(zip(region.k_hi_m, T)), [(max(-lo, 0.0), t) for lo, t in zip(region.k_lo_m, T)]
+    coupled = {str(n): region_capture_bound(n, system.sim.total_mass_kg, z, fwd, bwd, foot.cop_range_m, speed_mps)
+               for n in (1, 2, 3, math.inf)}
     return {"com_height_m": z, "step_forward_max_m": k_fwd, "step_backward_max_m": k_bwd, "step_time_min_s": T_min,
             "cop_range_m": list(foot.cop_range_m), "speed_mps": speed_mps,
             "impulse_Ns": {n: {"forward": b.impulse_forward_Ns, "backward": b.impulse_backward_Ns}
-                           for n, b in bounds.items()}}
+                           for n, b in bounds.items()},
+            "region_impulse_Ns": {n: {"forward": b.impulse_forward_Ns, "backward": b.impulse_backward_Ns}
+                                  for n, b in coupled.items()}}
 
 
 def _key(impulse: float) -> str:
@@ -240,6 +248,9 @@ def run(args: argparse.Namespace) -> dict:
         table[c]["capturability_library"] = lib
         table[c]["achieved_over_bound"] = {d: table[c]["largest_90pct_Ns"][d] / limit[d] if limit[d] > 0 else None
                                            for d in ("forward", "backward")}
+        region = bounds[lib]["region_impulse_Ns"]["inf"]
+        table[c]["achieved_over_region_bound"] = {d: table[c]["largest_90pct_Ns"][d] / region[d] if region[d] > 0
+                                                  else None for d in ("forward", "backward")}
     plot = _plot(table, impulses, out, bounds)
     return {"protocol": {"impulses_Ns": impulses, "phases": args.phases, "trials": args.trials,
                          "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
@@ -264,9 +275,12 @@ def _plot(table: dict, impulses: list, out: Path, bounds: dict) -> str:
     for i, (lib, b) in enumerate(bounds.items()):
         limit = b["impulse_Ns"]["inf"]
         name = "shipped library" if lib is None else Path(lib).name
+        region = b["region_impulse_Ns"]["inf"]
         for sign, d in ((1.0, "forward"), (-1.0, "backward")):
             ax.axvline(sign * limit[d], color=f"C{7 + i}", ls="--", lw=1,
                        label=f"capturability bound ({name}, T_min {b['step_time_min_s']:.2f} s)" if sign > 0 else None)
+            ax.axvline(sign * region[d], color=f"C{7 + i}", ls=":", lw=1,
+                       label=f"bound over its (k, T) region ({name})" if sign > 0 else None)
     ax.set_xlabel("push impulse [N s] (+ forward)")
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.05, 1.05)

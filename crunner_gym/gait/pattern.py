@@ -146,11 +146,15 @@ class PatternGenerator:
         self._beta = BlendWeight(0.0, new.t_ssp_s)
         self._rho = None if same_timing else rho
 
+    def step_over(self, t_s: float) -> bool:
+        """The current step is over at ``t_s``: :meth:`advance` begins the next one."""
+        return t_s >= self._t0 + self._new.duration_s - 1e-9
+
     def advance(self, t_s: float, touchdown_xz_m=None) -> bool:
         """Start the next step if the current one is over at ``t_s``. ``touchdown_xz_m``:
         the measured sole point (x, z) of the foot that becomes the stance foot (default:
         where it was planned). Returns True when a new step began."""
-        if t_s < self._t0 + self._new.duration_s - 1e-9:
+        if not self.step_over(t_s):
             return False
         planned = self._anchor_to + [self._new.step_length_m, 0.0]
         landed = planned if touchdown_xz_m is None else np.asarray(touchdown_xz_m, dtype=float)

@@ -39,6 +39,7 @@ from crunner_gym.primitives.reference import Reference
 from crunner_gym.robot.sim import CRunnerSim
 
 DEFAULT_WALKING_YAML = CONFIG_DIR / "walking.yaml"
+LIFTOFF_DSP_S = 0.01    # [s] the double support a lift-off re-plan tells the planner (none left: a short one)
 
 
 @dataclass(frozen=True)
@@ -176,6 +177,10 @@ class Walker:
     def tick(self) -> TickInfo:
         sim, pattern = self.sim, self.pattern
         t = sim.time
+        if self.planner.replans_at_liftoff and self._landed is not None and pattern.step_over(t):
+            # the step that begins now, decided again from the state at its lift-off (a push in the
+            # double support, which the touchdown's decision did not know)
+            self._plan(pattern.sample(t), pattern.gait(t), LIFTOFF_DSP_S)
         if pattern.advance(t, self._landed):
             self._landed = None
             self._bound_landing()
@@ -190,7 +195,8 @@ class Walker:
         if touchdown:
             self._landed = sim.foot_pose(swing)[:2]
             self._t_touchdown, self._felt = t, False
-            self._on_touchdown(ref, gait)
+            cur = pattern.current
+            self._plan(ref, gait, cur.duration_s - cur.t_ssp_s)
         if in_dsp and not self._felt:
             # planned down: balance on it once it feels the floor; until then it reaches lower
             # (an unmodelled step down), landing shift kept, the other foot carrying the robot
@@ -229,11 +235,12 @@ class Walker:
         k_target = c.target_speed_mps * self._nominal_T
         return float(np.clip(k_target, k_now - c.max_step_change_m, k_now + c.max_step_change_m))
 
-    def _on_touchdown(self, ref: Reference, gait: GaitPhase) -> None:
-        """The next step task from the planner, given the measured and the planned touchdown. A
-        touchdown with the CoM not above the landed sole (the robot tumbling, before the fall
-        criterion sees it) is no state to plan from: the nominal step, counted as a planner
-        failure."""
+    def _plan(self, ref: Reference, gait: GaitPhase, dsp_s: float) -> None:
+        """The next step task from the planner, given the measured and the planned state with the
+        double support of ``dsp_s`` [s] ahead: at the touchdown (the whole DSP) and, for a planner
+        that ``replans_at_liftoff``, again at the lift-off (:data:`LIFTOFF_DSP_S`). A state with
+        the CoM not above the landed sole (the robot tumbling, before the fall criterion sees
+        it) is no state to plan from: the nominal step, counted as a planner failure."""
         sim = self.sim
         com, vcom = sim.com(), sim.com_velocity()
         if not com[1] > self._landed[1]:
@@ -246,7 +253,7 @@ class Walker:
         task = self.planner.next_task(Touchdown(
             com[0], vcom[0], com[1] - self._landed[1], float(sim.foot_pose(gait.stance)[0]), float(self._landed[0]),
             c_ref[0], v_ref, c_ref[1] - self.pattern.anchor_z_m, stance_ref, stance_ref + self.pattern.current_k,
-            self.config.target_speed_mps, self._nominal_next(self.pattern.current_k), cur.duration_s - cur.t_ssp_s))
+            self.config.target_speed_mps, self._nominal_next(self.pattern.current_k), dsp_s))
         ssp = None
         if self.adapts_timing and (task.ssp_s is not None or self.timing_residual_s != 0.0):
             base = self.region.nominal_ssp_s if task.ssp_s is None else task.ssp_s

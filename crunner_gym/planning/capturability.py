@@ -21,6 +21,14 @@ ankle, xi starts v / omega ahead, so the largest recoverable impulses are
 forward with the toe (r = toe length) and the longest forward step, backward with the heel and the
 longest backward step (|k_lo|). An upper bound for this robot: it ignores the swing time left at
 the push, the double support, the motors' limits and the trunk's angular momentum.
+
+The bound over the primitives' region (:func:`region_capture_bound`): the longest step l(T) and
+the step time T coupled as the library has them (its frontier: 0.15 m at T = 0.6 s, 0.40 m at
+0.93 s), each step of any of them. With e = d - r the recursion is e_N = max_T e^(-omega T)
+(e_N-1 + l(T)), e_0 = 0 (a dynamic program over the durations of each step), and its limit the
+largest of the single durations' fixed points, r + max_T l(T) / (e^(omega T) - 1) (the fixed point
+of a maximum of increasing affine contractions is the maximum of their fixed points). Still an
+upper bound, and a tighter one: the shortest step time and the longest step no longer meet.
 """
 
 from __future__ import annotations
@@ -63,14 +71,38 @@ def capture_bound(n_steps, mass_kg: float, com_height_m: float, step_forward_max
     (heel <= 0 <= toe, as :attr:`crunner_gym.robot.params.Foot.cop_range_m`), step lengths as
     magnitudes [m], ``step_time_s`` the shortest time between touchdowns, ``speed_mps`` the
     walking speed at the push."""
+    return region_capture_bound(n_steps, mass_kg, com_height_m, [(step_forward_max_m, step_time_s)],
+                                [(step_backward_max_m, step_time_s)], cop_range_m, speed_mps)
+
+
+def region_capture_offset_m(n_steps, omega_1ps: float, steps: list[tuple[float, float]], cop_m: float) -> float:
+    """d_N over a region (module docstring): ``steps`` the (longest step [m], step time [s]) pairs
+    a step may take; ``n_steps`` an integer >= 0 or math.inf."""
+    if not steps:
+        raise ValueError("region_capture_offset_m needs at least one (step_max_m, step_time_s) pair")
+    if math.isinf(n_steps):
+        return max(capture_offset_m(math.inf, omega_1ps, l, T, cop_m) for l, T in steps)
+    for l, T in steps:
+        capture_offset_m(0, omega_1ps, l, T, cop_m)            # validates every pair
+    e = 0.0
+    for _ in range(int(n_steps)):
+        e = max(math.exp(-omega_1ps * T) * (e + l) for l, T in steps)
+    return cop_m + e
+
+
+def region_capture_bound(n_steps, mass_kg: float, com_height_m: float, forward: list[tuple[float, float]],
+                         backward: list[tuple[float, float]], cop_range_m: tuple[float, float],
+                         speed_mps: float = 0.0) -> CaptureBound:
+    """The bound over the primitives' region: ``forward`` / ``backward`` the (longest step [m], as
+    a magnitude, step time [s]) pairs per duration; the rest as :func:`capture_bound`."""
     if not (mass_kg > 0 and com_height_m > 0):
         raise ValueError(f"mass_kg and com_height_m must be > 0, got {mass_kg}, {com_height_m}")
     heel, toe = cop_range_m
     if not heel <= 0.0 <= toe:
         raise ValueError(f"cop_range_m must be (heel <= 0, toe >= 0), got {cop_range_m}")
     omega = math.sqrt(GRAVITY_M_S2 / com_height_m)
-    fwd = capture_offset_m(n_steps, omega, step_forward_max_m, step_time_s, toe)
-    bwd = capture_offset_m(n_steps, omega, step_backward_max_m, step_time_s, -heel)
+    fwd = region_capture_offset_m(n_steps, omega, forward, toe)
+    bwd = region_capture_offset_m(n_steps, omega, backward, -heel)
     xi0 = speed_mps / omega
     return CaptureBound(n_steps if math.isinf(n_steps) else int(n_steps), fwd, bwd,
                         max(mass_kg * omega * (fwd - xi0), 0.0), max(mass_kg * omega * (bwd + xi0), 0.0))

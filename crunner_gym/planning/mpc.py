@@ -90,11 +90,14 @@ class TimingConfig:
     candidates_ssp_s: tuple[float, ...]         # single supports tried for the next step (within the library's)
     timing_weight: float = nonnegative()        # [1] cost per ((T - T_nominal) / T_nominal)^2, relative to eq. (15)'s
     landing_max_m: float = positive()           # eq. (17) bound, inside the feasible k range of the step
+    recovery_cop_fraction: float = positive()   # (0, 1]: the CoP share of the QP again when none is feasible
     first_dsp_hull: bool                        # the CoP of the DSP in progress anywhere between both feet
 
     def __post_init__(self) -> None:
         if not self.candidates_ssp_s or not all(c > 0.0 for c in self.candidates_ssp_s):
             raise ValueError(f"candidates_ssp_s must be positive durations, got {self.candidates_ssp_s}")
+        if self.recovery_cop_fraction > 1.0:
+            raise ValueError(f"recovery_cop_fraction must be in (0, 1], got {self.recovery_cop_fraction}")
 
 
 @dataclass(frozen=True)
@@ -134,19 +137,44 @@ def load_planner_config(path: str | Path = DEFAULT_PLANNER_YAML) -> PlannerConfi
 @dataclass(frozen=True)
 class StepTiming:
     """The contact timing of one plan [s]: the double support in progress at the touchdown
-    ``first_dsp_s``, then steps of single support ``ssp_s`` and double support ``dsp_s``."""
+    ``first_dsp_s``, then the next step of single support ``ssp_s`` and double support ``dsp_s``,
+    then the later steps of ``later_ssp_s`` / ``later_dsp_s`` (None: the same as the next)."""
 
     first_dsp_s: float
     ssp_s: float
     dsp_s: float
+    later_ssp_s: float | None = None
+    later_dsp_s: float | None = None
 
     def __post_init__(self) -> None:
-        if not all(np.isfinite(v) and v > 0.0 for v in (self.first_dsp_s, self.ssp_s, self.dsp_s)):
+        if (self.later_ssp_s is None) != (self.later_dsp_s is None):
+            raise ValueError(f"later_ssp_s and later_dsp_s go together, got {self}")
+        values = (self.first_dsp_s, self.ssp_s, self.dsp_s) + (() if self.later_ssp_s is None else
+                                                             (self.later_ssp_s, self.later_dsp_s))
+        if not all(np.isfinite(v) and v > 0.0 for v in values):
             raise ValueError(f"step timing must be positive durations, got {self}")
 
     @property
     def step_time_s(self) -> float:
+        """The next step's duration (its single and double support) [s]."""
         return self.ssp_s + self.dsp_s
+
+    @property
+    def later_step_time_s(self) -> float:
+        """A later step's duration [s]."""
+        return self.step_time_s if self.later_ssp_s is None else self.later_ssp_s + self.later_dsp_s
+
+    def touchdowns_s(self, horizon_s: float) -> np.ndarray:
+        """The touchdown times [s] from this touchdown of the contacts j = 2, 3, ... up to the
+        first at or beyond ``horizon_s`` (included): t_2 = first_dsp + ssp, t_3 = t_2 + dsp +
+        later_ssp, then later steps apart."""
+        later_ssp = self.ssp_s if self.later_ssp_s is None else self.later_ssp_s
+        out = [self.first_dsp_s + self.ssp_s]
+        step = self.dsp_s + later_ssp
+        while out[-1] < horizon_s - 1e-9:
+            out.append(out[-1] + step)
+            step = self.later_step_time_s
+        return np.array(out)
 
     @classmethod
     def of(cls, config: PlannerConfig) -> "StepTiming":
@@ -201,11 +229,18 @@ class FootstepMpc:
         self.spline = UniformBSpline(0.0, c.horizon_s, c.n_free_params + 2 - c.spline_degree, c.spline_degree)
         n_grid = int(round(c.horizon_s / c.grid_dt_s))
         self.t_grid = np.linspace(0.0, c.horizon_s, n_grid + 1)
-        # contacts j = 0, 1, ... touch down at (j - 1) T_step (+ d_0 - dsp for j >= 2); those landing
-        # within the horizon
-        self._lag = tm.first_dsp_s - tm.dsp_s
-        self.n_contacts = 2 + int(np.ceil((c.horizon_s - self._lag) / tm.step_time_s - 1.0 - 1e-9))
+        # contact 1 touched down at 0, contacts j >= 2 touch down at tm.touchdowns_s: those landing
+        # within the horizon are planned; the next one's time closes the last interval
+        later = tm.touchdowns_s(c.horizon_s)
+        self.n_contacts = 2 + len(later) - 1
         self.n_future = self.n_contacts - 2
+        self._touchdown_s = np.concatenate([[-tm.later_step_time_s, 0.0], later[:-1]])
+        self._interval_s = np.diff(np.concatenate([self._touchdown_s, later[-1:]]))   # contact 0 unloads from 0
+        later_dsp = tm.dsp_s if tm.later_dsp_s is None else tm.later_dsp_s
+        self._loading_s = np.array([tm.dsp_s, tm.first_dsp_s, tm.dsp_s] + [later_dsp] * (self.n_contacts - 3))[
+            :self.n_contacts]                                  # the ramp onto each contact: its DSP
+        # the nominal length of each future step (the step regularization's target): speed times its duration
+        self._step_times_s = np.array([tm.step_time_s] + [tm.later_step_time_s] * (self.n_future - 1))[:self.n_future]
         self.n_vars = c.n_free_params + self.n_future
         start = self.spline.basis(0.0, 0)[0], self.spline.basis(0.0, 1)[0]
         if np.any(start[0][1:] != 0.0) or np.any(start[1][2:] != 0.0):
@@ -268,12 +303,7 @@ class FootstepMpc:
         the load ramps linearly onto a foot over the DSP after its touchdown and off it over
         the next DSP; the weights sum to one."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        tm = self.timing
-        j = np.arange(self.n_contacts)
-        touchdown = (j - 1.0) * tm.step_time_s + np.where(j >= 2, self._lag, 0.0)
-        interval = np.full(self.n_contacts, tm.step_time_s)       # to the next contact's touchdown
-        interval[1] += self._lag
-        loading = np.where(j == 1, tm.first_dsp_s, tm.dsp_s)      # the ramp onto each contact
+        touchdown, interval, loading = self._touchdown_s, self._interval_s, self._loading_s
         ramp = lambda s: np.clip(s, 0.0, 1.0)  # noqa: E731
         on = ramp((t[:, None] - touchdown[None, :]) / loading[None, :])
         off = ramp((t[:, None] - touchdown[None, :] - interval[None, :]) / np.roll(loading, -1)[None, :])
@@ -287,7 +317,7 @@ class FootstepMpc:
         return L, np.array([0.0, m * g, 0.0])
 
     # ---- the QP ---------------------------------------------------------------------------
-    def _qp(self, x0, v0, z, p0, speed, next_step_bounds_m=None):
+    def _qp(self, x0, v0, z, p0, speed, next_step_bounds_m=None, later_step_bounds_m=None):
         """H, f, A, b of min 1/2 v'Hv + f'v s.t. A v <= b (coordinates relative to p_1), and the
         offsets s (control points), p (footholds)."""
         c = self.config
@@ -296,7 +326,7 @@ class FootstepMpc:
         p = np.zeros(self.n_contacts)
         p[0] = p0
         fixed_steps = (p[1:] - p[:-1])[1:]
-        k_nominal = speed * self.timing.step_time_s
+        k_nominal = speed * self._step_times_s
         r = np.concatenate([[x0 + speed * c.horizon_s, speed], np.zeros(len(self._B_cost) - 2)]) - self._B_cost @ s
         f = -self._GW @ np.concatenate([r, k_nominal - fixed_steps])
         L, w_g = self._wrench_coefficients(z)
@@ -310,19 +340,23 @@ class FootstepMpc:
         A = (self._R0 + z * self._R1)[self._varies]
         A = np.vstack([A, self._steps, -self._steps])               # maximum step length
         upper, lower = c.step_length_max_m - fixed_steps, c.step_length_max_m + fixed_steps
-        if next_step_bounds_m is not None:          # the next step p_2 - p_1 within [lo, hi]
-            lo, hi = next_step_bounds_m
-            upper[0], lower[0] = min(upper[0], hi), min(lower[0], -lo)
+        for rows, bounds in ((slice(0, 1), next_step_bounds_m), (slice(1, None), later_step_bounds_m)):
+            if bounds is not None:                  # the next step p_2 - p_1 / the later ones within [lo, hi]
+                lo, hi = bounds
+                upper[rows] = np.minimum(upper[rows], hi - fixed_steps[rows])
+                lower[rows] = np.minimum(lower[rows], fixed_steps[rows] - lo)
         b = np.concatenate([bound[self._varies], upper, lower])
         return self._H, f, A, b, s, p, r, fixed_steps, k_nominal
 
     def plan(self, com_x_m: float, com_vx_mps: float, com_z_m: float, stance_x_m: float,
              touchdown_x_m: float, target_speed_mps: float, warm_start: StepPlan | None = None,
-             next_step_bounds_m: tuple[float, float] | None = None) -> StepPlan:
+             next_step_bounds_m: tuple[float, float] | None = None,
+             later_step_bounds_m: tuple[float, float] | None = None) -> StepPlan:
         """Plan from a touchdown: CoM state (x [m], x' [m/s], height z [m]), the old stance
         foot p_0 and the landed foot p_1 (sole points below the ankles, x [m]), the target
         walking speed [m/s]; ``next_step_bounds_m``: the next step k within [lo, hi] [m] (the
-        primitives' feasible range at this timing; default only the maximum step length).
+        primitives' feasible range at this timing; default only the maximum step length),
+        ``later_step_bounds_m`` the same for every later step.
         Returns a :class:`StepPlan`; on failure the fallback (the nominal step v_hat T_step,
         clipped to the maximum) with ``success = False``."""
         t_start = time.perf_counter()
@@ -336,7 +370,7 @@ class FootstepMpc:
         origin = float(touchdown_x_m)
         H, f, A, bu, s, p, r, fixed_steps, k_nominal = self._qp(com_x_m - origin, com_vx_mps, com_z_m,
                                                                  stance_x_m - origin, target_speed_mps,
-                                                                 next_step_bounds_m)
+                                                                 next_step_bounds_m, later_step_bounds_m)
         kwargs = {}
         if warm_start is not None and warm_start.decision is not None:
             kwargs["primal_start"] = np.asarray(warm_start.decision, dtype=float)

@@ -18,6 +18,7 @@ Every planner starts from the nominal step the walking configuration asks for
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -26,7 +27,7 @@ import numpy as np
 
 from crunner_gym.planning.mpc import FootstepMpc, PlannerConfig, StepPlan, StepTiming
 from crunner_gym.primitives.grid import FeasibleRegion
-from crunner_gym.robot.params import Foot
+from crunner_gym.robot.params import GRAVITY_M_S2, Foot
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,7 @@ class StepPlanner(ABC):
 
     name: str
     adjusts_landing: bool
+    replans_at_liftoff = False      # decides the next step again at its lift-off (the walker asks)
 
     def __init__(self) -> None:
         self.reset()
@@ -144,12 +146,13 @@ class TimingMpcPlanner(StepPlanner):
 
     For every candidate single support ssp_c (``planner.timing.candidates_ssp_s`` taken onto the
     primitives' walkable durations, :meth:`~crunner_gym.primitives.grid.FeasibleRegion.quantize`,
-    so a 1-D library leaves only its own), with T_c = ssp_c (1 + dsp
-    ratio), the MPC of eq. (15)-(16) on that timing (:class:`~crunner_gym.planning.mpc.StepTiming`:
-    the double support in progress, then steps of ssp_c; the CoP of the double support in
-    progress anywhere between both feet with ``timing.first_dsp_hull``) is solved from the reference's and the
-    measured touchdown state, as :class:`MpcPlanner` does, the next step held inside the
-    feasible range [k_lo(ssp_c), k_hi(ssp_c)]:
+    so a 1-D library leaves only its own), with T_c = ssp_c (1 + dsp ratio), the MPC of eq.
+    (15)-(16) on that timing (:class:`~crunner_gym.planning.mpc.StepTiming`: the double support
+    in progress, the next step of ssp_c, the later steps at the nominal timing; the CoP of the
+    double support in progress anywhere between both feet with ``timing.first_dsp_hull``) is
+    solved from the reference's and the measured state, as :class:`MpcPlanner` does, the next
+    step held inside the feasible range [k_lo(ssp_c), k_hi(ssp_c)] and the later ones inside the
+    nominal duration's:
 
         k_c = clip(k_nom T_c / T_nom + k_MPC,c(measured) - k_MPC,c(reference), k_lo, k_hi),
         J_c = Gamma_c(measured) - Gamma_c(reference) + w ((T_c - T_nom) / T_nom)^2,
@@ -157,11 +160,18 @@ class TimingMpcPlanner(StepPlanner):
     Gamma the eq. (15) cost at the solution (with the regularization, in its own units), w
     ``timing.timing_weight``; the candidate of least J_c is kept (undisturbed,
     the Gamma difference vanishes and the nominal timing wins). Candidates whose solve fails are
-    dropped; with none left the nominal step and timing stand and the failure is counted.
+    dropped; with none left the QPs are solved again with ``timing.recovery_cop_fraction`` of
+    the foot (the planning margin given up), and with none left then the step is
+    :meth:`capture_step`'s, counted as a failure.
+
+    It decides at the touchdown and again at the lift-off that begins the step
+    (``replans_at_liftoff``: the walker asks, with a double support of
+    :data:`crunner_gym.gait.walker.LIFTOFF_DSP_S`), so a push in the double support is answered by
+    the step it precedes, not one step later.
     Eq. (17)'s shift is bounded by ``timing.landing_max_m`` and by the step's feasible range, so
     a pushed robot may land up to k_lo (behind the stance foot) or k_hi."""
 
-    name, adjusts_landing = "mpc-timing", True
+    name, adjusts_landing, replans_at_liftoff = "mpc-timing", True, True
 
     def __init__(self, config: PlannerConfig, mass_kg: float, foot: Foot, region: FeasibleRegion):
         self.config, self.mass_kg, self.foot, self.region = config, float(mass_kg), foot, region
@@ -174,13 +184,18 @@ class TimingMpcPlanner(StepPlanner):
         super().reset()
         self.chosen_ssp_s: list[float] = []
 
-    def mpc(self, first_dsp_s: float, ssp_s: float) -> FootstepMpc:
-        """The MPC of this timing (built once, kept for the 32 latest timings)."""
-        key = (round(first_dsp_s, 6), round(ssp_s, 6))
+    def mpc(self, first_dsp_s: float, ssp_s: float, recovery: bool = False) -> FootstepMpc:
+        """The MPC of this timing (built once, kept for the 32 latest timings); ``recovery``: with
+        ``timing.recovery_cop_fraction`` of the foot instead of the planning margin."""
+        key = (round(first_dsp_s, 6), round(ssp_s, 6), recovery)
         hit = self._mpcs.get(key)
         if hit is None:
-            hit = FootstepMpc(self.config, self.mass_kg, self.foot,
-                              StepTiming(first_dsp_s, ssp_s, ssp_s * self.region.dsp_ratio),
+            config = self.config if not recovery else dataclasses.replace(
+                self.config, contact=dataclasses.replace(self.config.contact,
+                                                         cop_fraction=self.config.timing.recovery_cop_fraction))
+            hit = FootstepMpc(config, self.mass_kg, self.foot,
+                              StepTiming(first_dsp_s, ssp_s, ssp_s * self.region.dsp_ratio, self.region.nominal_ssp_s,
+                                         self.region.nominal_ssp_s * self.region.dsp_ratio),
                               self.config.timing.first_dsp_hull)
             self._mpcs[key] = hit
             if len(self._mpcs) > 32:
@@ -192,12 +207,28 @@ class TimingMpcPlanner(StepPlanner):
         return self.next_task(td).k_m
 
     def next_task(self, td: Touchdown) -> StepTask:
+        best, elapsed = self._cheapest(td, recovery=False)
+        if best is None:        # no candidate feasible at the planning margins: the whole foot
+            best, more = self._cheapest(td, recovery=True)
+            elapsed += more
+        self.times_s.append(elapsed)
+        if best is None:
+            self.failures += 1
+            task = self.capture_step(td)
+        else:
+            self.plan, task = best[2], best[1]
+        self.chosen_ssp_s.append(task.ssp_s)
+        return task
+
+    def _cheapest(self, td: Touchdown, recovery: bool) -> tuple[tuple | None, float]:
+        """The candidate of least J_c (score, task, plan), or None; and the solve time [s]."""
         region, w = self.region, self.config.timing.timing_weight
         first_dsp = td.dsp_s if td.dsp_s is not None else region.nominal_ssp_s * region.dsp_ratio
         T_nom = region.duration_s(region.nominal_ssp_s)
+        later_lo, later_hi = region.k_range(region.nominal_ssp_s)
         elapsed, best = 0.0, None
         for ssp in (region.nominal_ssp_s, *[c for c in self.candidates_ssp_s if c != region.nominal_ssp_s]):
-            mpc = self.mpc(first_dsp, ssp)
+            mpc = self.mpc(first_dsp, ssp, recovery)
             T = region.duration_s(ssp)
             lo, hi = region.k_range(ssp)
             k_nom = td.nominal_step_m * T / T_nom
@@ -208,7 +239,8 @@ class TimingMpcPlanner(StepPlanner):
                 continue
             offset = k_nom - ref.step_length_m
             meas = mpc.plan(td.com_x_m, td.com_vx_mps, td.com_height_m, td.stance_x_m, td.landed_x_m,
-                            td.target_speed_mps, next_step_bounds_m=(lo - offset, hi - offset))
+                            td.target_speed_mps, next_step_bounds_m=(lo - offset, hi - offset),
+                            later_step_bounds_m=(later_lo - offset, later_hi - offset))
             elapsed += meas.solve_time_s
             if not meas.success:
                 continue
@@ -216,13 +248,28 @@ class TimingMpcPlanner(StepPlanner):
             if best is None or score < best[0]:
                 best = (score, StepTask(float(np.clip(k_nom + meas.step_length_m - ref.step_length_m, lo, hi)), ssp),
                         meas)
-        self.times_s.append(elapsed)
-        if best is None:
-            self.failures += 1
-            self.chosen_ssp_s.append(region.nominal_ssp_s)
-            return StepTask(td.nominal_step_m, region.nominal_ssp_s)
-        self.plan = best[2]
-        self.chosen_ssp_s.append(best[1].ssp_s)
+        return best, elapsed
+
+    def capture_step(self, td: Touchdown) -> StepTask:
+        """The step when no candidate's QP is feasible, not even with the whole foot: towards the
+        instantaneous capture point of the linear inverted pendulum (Koolen et al. 2012),
+        xi = x + x-dot / omega, omega = sqrt(g / z), relative to the landed foot. With the CoP
+        held at the foot's edge r on xi's side (xi itself while it lies on the foot), xi at the
+        next touchdown t_c = d_0 + ssp_c is r + (xi - r) e^(omega t_c); the step of each candidate
+        is that, clipped into its feasible range, and the candidate that misses it by the least
+        is kept (ties: the nearest to the nominal timing)."""
+        region = self.region
+        omega = float(np.sqrt(GRAVITY_M_S2 / td.com_height_m))
+        xi = td.com_x_m + td.com_vx_mps / omega - td.landed_x_m
+        r = float(np.clip(xi, *self.foot.cop_range_m))
+        first_dsp = td.dsp_s if td.dsp_s is not None else region.nominal_ssp_s * region.dsp_ratio
+        best = None
+        for ssp in self.candidates_ssp_s:
+            want = r + (xi - r) * np.exp(omega * (first_dsp + ssp))
+            k = float(np.clip(want, *region.k_range(ssp)))
+            key = (abs(want - k), abs(ssp - region.nominal_ssp_s))
+            if best is None or key < best[0]:
+                best = (key, StepTask(k, ssp))
         return best[1]
 
     def landing_bounds_m(self, k_m: float, ssp_s: float, max_m: float) -> tuple[float, float]:
