@@ -73,7 +73,7 @@ def algorithm(algo: str):
     return {"ppo": PPO, "sac": SAC}[algo]
 
 
-def _env_kwargs(where: str, value) -> dict:
+def env_kwargs_from_mapping(where: str, value) -> dict:
     """The Zoo's ``env_kwargs`` of a block (``where`` names it in errors): keywords of ``gym.make``,
     ``pushes`` a mapping of :class:`~crunner_gym.pushes.RandomPushes` fields made into one."""
     import dataclasses
@@ -105,7 +105,7 @@ def _env_kwargs(where: str, value) -> dict:
 def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> dict:
     """The hyperparameter block of ``env_id`` in ``path`` (default ``configs/rl/<algo>.yml``):
     ``{"n_envs", "n_timesteps", "policy", "normalize" (a VecNormalize keyword mapping or None),
-    "env_kwargs" (keywords of ``gym.make`` for the training and the held-out envs, :func:`_env_kwargs`),
+    "env_kwargs" (keywords of ``gym.make`` for the training and the held-out envs, :func:`env_kwargs_from_mapping`),
     "kwargs" (the algorithm's keywords)}``; InputError naming the file for a missing block or
     a bad Zoo key (an unknown algorithm keyword is the algorithm's own TypeError; an unknown env
     keyword the env's, at its first ``gym.make``)."""
@@ -132,7 +132,7 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> 
                          f"keywords, got {normalize!r}")
     return {"n_envs": int(block["n_envs"]), "n_timesteps": int(block["n_timesteps"]),
             "policy": block.get("policy", "MlpPolicy"), "normalize": normalize,
-            "env_kwargs": _env_kwargs(f"{path}: {env_id}.env_kwargs", block.get("env_kwargs")),
+            "env_kwargs": env_kwargs_from_mapping(f"{path}: {env_id}.env_kwargs", block.get("env_kwargs")),
             "kwargs": {k: v for k, v in block.items() if k not in ZOO_KEYS}}
 
 
@@ -179,18 +179,31 @@ def load_policy(path: str | Path = SHIPPED_POLICY) -> ResidualPolicy:
     return ResidualPolicy(model, normalization)
 
 
-def policy_env(path: str | Path) -> str:
-    """The env id a saved policy was trained on: ``env`` of the run's ``train.json``, beside the
-    policy (the run's ``policy.zip``) or one folder up (``best/``, ``checkpoints/``)."""
+def _train_json(path: str | Path) -> tuple[Path, dict]:
+    """The run's ``train.json`` of a saved policy (beside the policy, the run's ``policy.zip``, or
+    one folder up: ``best/``, ``checkpoints/``): its path and contents."""
     path = _checked_file(Path(path), "residual policy")
     for meta in (path.with_name("train.json"), path.parent.parent / "train.json"):
         if meta.is_file():
-            env_id = json.loads(meta.read_text()).get("env")
-            if not isinstance(env_id, str):
-                raise InputError(f"{meta}: no env id in it (key 'env'); give the policy's env explicitly")
-            return env_id
+            return meta, json.loads(meta.read_text())
     raise InputError(f"{path}: no train.json beside it or one folder up to say which env it was trained on; "
                      "give the policy's env explicitly")
+
+
+def policy_env(path: str | Path) -> str:
+    """The env id a saved policy was trained on: ``env`` of the run's ``train.json``."""
+    meta, run = _train_json(path)
+    env_id = run.get("env")
+    if not isinstance(env_id, str):
+        raise InputError(f"{meta}: no env id in it (key 'env'); give the policy's env explicitly")
+    return env_id
+
+
+def policy_env_kwargs(path: str | Path) -> dict:
+    """The ``gym.make`` keywords a saved policy was trained with (its block's ``env_kwargs`` in
+    ``train.json``; {} for a run without them)."""
+    meta, run = _train_json(path)
+    return env_kwargs_from_mapping(f"{meta}: hyperparams.env_kwargs", (run.get("hyperparams") or {}).get("env_kwargs"))
 
 
 def check_policy_env(policy: ResidualPolicy, env_id: str) -> None:
@@ -367,7 +380,7 @@ def _rank(row: dict) -> tuple:
     return row["success_rate"], row["mean_return"]
 
 
-def _jsonable_env_kwargs(env_kwargs: dict) -> dict:
+def jsonable_env_kwargs(env_kwargs: dict) -> dict:
     """``env_kwargs`` for train.json and a sweep's results file: a RandomPushes as its fields."""
     import dataclasses
 
@@ -469,7 +482,7 @@ def train(algo: str, env_id: str, seed: int, out: str | Path, total_steps: int |
                "final_mean_episode_reward": float(np.mean(last)) if last else None,
                "final_episodes_averaged": len(last), "final_eval": history[-1], "best_eval": best,
                "policy": str(out / "policy.zip"), "best_policy": str(out / "best" / "policy.zip"),
-               "evaluations": str(out / "evaluations.json"), "hyperparams": {**hp, "env_kwargs": _jsonable_env_kwargs(env_kwargs),
+               "evaluations": str(out / "evaluations.json"), "hyperparams": {**hp, "env_kwargs": jsonable_env_kwargs(env_kwargs),
                                                                  "kwargs": kwargs},
                "command": command or f"crunner train --algo {algo} --env {env_id} --seed {seed} "
                                      f"--steps {total_steps} --n-envs {n_envs} --out {shlex.quote(str(out))}"}

@@ -15,7 +15,7 @@ import crunner_gym  # noqa: F401  (registers the ids)
 from crunner_gym.cli import main
 from crunner_gym.errors import InputError
 from crunner_gym.pushes import RandomPushes
-from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, PolicyFromBytes, _jsonable_env_kwargs, act,
+from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, PolicyFromBytes, act, jsonable_env_kwargs,
                                learning_curves, load_hyperparams, load_policy, policy_files, train)
 
 ENV = "CRunnerPush-v0"
@@ -70,7 +70,7 @@ def test_env_kwargs_of_a_block_with_pushes_as_a_mapping(tmp_path):
     assert hp["env_kwargs"]["episode_s"] == 8.0 and "env_kwargs" not in hp["kwargs"]
     assert load_hyperparams("ppo", "CRunnerStep-v1")["env_kwargs"] == {}     # the shared block without them
     assert load_hyperparams("ppo", "CRunnerStep-v1")["kwargs"] == hp["kwargs"]
-    recorded = json.loads(json.dumps(_jsonable_env_kwargs(hp["env_kwargs"])))     # as train.json and a sweep keep it
+    recorded = json.loads(json.dumps(jsonable_env_kwargs(hp["env_kwargs"])))     # as train.json and a sweep keep it
     assert RandomPushes(**recorded["pushes"]) == pushes
     f = tmp_path / "hp.yml"
     block = {"n_envs": 1, "n_timesteps": 10}

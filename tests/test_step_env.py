@@ -230,6 +230,8 @@ def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_p
                  "--episodes", "1", "--workers", "1", "--out", str(tmp_path / "ev")]) == 0
     ev = json.loads(capsys.readouterr().out)
     assert ev["env"] == "CRunnerStepPush-v1" and ev["policy_falls"] is not None and ev["zero_falls"] is not None
+    # on the block's env_kwargs, as trained (8 s episodes, one push), not the id's 20 s defaults
+    assert ev["env_kwargs"]["episode_s"] == 8.0 and ev["env_kwargs"]["pushes"]["max_pushes"] == 1
 
 
 def test_which_env_a_controller_walks_and_a_policy_on_a_foreign_env():

@@ -1,7 +1,8 @@
 """``crunner evaluate``: a residual policy (:mod:`learning.residual`) versus the zero action (the
 env's planner alone) on the same episode seeds: mean return, falls, mean CoM distance walked;
-on the env the policy was trained on (its run's ``train.json``) unless ``--env`` names another
-with the same observation and action shapes.
+on the env the policy was trained on, with the keywords it was trained with (its run's
+``train.json``: ``env``, ``hyperparams.env_kwargs``), unless ``--env`` names another with the
+same observation and action shapes (then with that env's defaults).
 
 The episodes are a sweep (:mod:`crunner_gym.sweep`), one job per (controller, seed), each on a
 fresh env: ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray
@@ -28,16 +29,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _episode(policy, job: dict) -> dict:
-    """One episode (a sweep job) of the policy or of the zero action."""
+    """One episode (a sweep job) of the policy or of the zero action, on the job's env with its
+    keywords (as train.json keeps them)."""
     import torch
 
-    from learning.residual import act, episode
+    from learning.residual import act, env_kwargs_from_mapping, episode
 
     torch.set_num_threads(1)
-    if job["controller"] == "policy":
-        model = policy.get()
-        return episode(job["env"], lambda obs: act(model, obs), job["seed"])
-    return episode(job["env"], None, job["seed"])
+    kwargs = env_kwargs_from_mapping("train.json: hyperparams.env_kwargs", job["env_kwargs"])
+    model = policy.get() if job["controller"] == "policy" else None
+    return episode(job["env"], None if model is None else (lambda obs: act(model, obs)), job["seed"], kwargs)
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -46,8 +47,8 @@ def run(args: argparse.Namespace) -> dict:
     from pathlib import Path
 
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
-    from learning.residual import (SHIPPED_POLICY, PolicyFromBytes, check_policy_env, load_policy, policy_env,
-                                   policy_files, summarize)
+    from learning.residual import (SHIPPED_POLICY, PolicyFromBytes, check_policy_env, jsonable_env_kwargs,
+                                   load_policy, policy_env, policy_env_kwargs, policy_files, summarize)
 
     path = str(SHIPPED_POLICY if args.policy is None else args.policy)
     if args.episodes <= 0:
@@ -57,13 +58,15 @@ def run(args: argparse.Namespace) -> dict:
     except (FileNotFoundError, ValueError) as e:
         raise SystemExit(str(e))
     env_id = args.env if args.env is not None else policy_env(path)
+    # the training keywords, as train.json has them (JSON: a sweep job's parameters travel as JSON)
+    kwargs = jsonable_env_kwargs(policy_env_kwargs(path)) if args.env is None else {}
     check_policy_env(policy, env_id)
     files = policy_files(path)
     jobs = {who: [Job(job_id(controller=who, seed=args.seed + k), _episode,
-                      {"controller": who, "seed": args.seed + k, "env": env_id})
+                      {"controller": who, "seed": args.seed + k, "env": env_id, "env_kwargs": kwargs})
                   for k in range(args.episodes)] for who in ("policy", "zero")}
     out = Path(args.out)
-    context = {"command": "evaluate", "env": env_id, "policy": path,
+    context = {"command": "evaluate", "env": env_id, "env_kwargs": kwargs, "policy": path,
                "policy_sha256": hashlib.sha256(files["policy.zip"]).hexdigest()[:16]}
     with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, files),
                 results=out / "episodes.json", context=context, desc="episodes", unit="episode") as runner:
@@ -73,5 +76,5 @@ def run(args: argparse.Namespace) -> dict:
         done = [outcome.results[j.id] for j in js if j.id in outcome.results]
         summary = summarize(done) if done else {"mean_return": None, "falls": None, "mean_distance_m": None}
         figures.update({f"{who}_{k}": v for k, v in summary.items()})
-    return {"env": env_id, "episodes": args.episodes, "seed": args.seed, "policy": path, **figures,
+    return {"env": env_id, "env_kwargs": kwargs, "episodes": args.episodes, "seed": args.seed, "policy": path, **figures,
             "results": str(out / "episodes.json"), **report(outcome)}
