@@ -202,3 +202,14 @@ print("ok")
     res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip().endswith("ok")
+
+
+def test_find_breaks_never_leaves_an_entry_alone():
+    """Two neighbouring jumps (the 2-D library's 0.75 s file near its frontier) give one break,
+    the steeper: every piece keeps two entries, so the per-branch source can be built."""
+    from optimization.library import find_breaks
+
+    k = np.linspace(0.0, 0.4, 17)
+    x = _family(k) + np.where(k > 0.2, 1.0, 0.0)[:, None] + np.where(k > 0.225, 2.0, 0.0)[:, None]
+    np.testing.assert_allclose(find_breaks(k, x), [0.2375])                  # the jump of 2, not the one of 1
+    make_generator("interp", n_components=5).fit(k, x, breaks_m=find_breaks(k, x))

@@ -20,7 +20,7 @@ from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_
 from optimization.ocp import GROUPS, InfeasibleStepError, StepSolution, WalkingOCP, constraint_bounds
 
 TIMING = PACKAGE_ROOT / "optimization" / "data" / "timing"
-SHIPPED_DURATIONS_S = (0.45, 0.5, 0.6, 0.7, 0.8)     # 0.4 s: no feasible step, not even k = 0
+SHIPPED_DURATIONS_S = (0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8)     # 0.4 s: no feasible step, not even k = 0
 
 
 class _StandIn:

@@ -19,12 +19,13 @@ each reversal is re-checked on the fine grid (``--solve-backward`` solves them i
 backward continuation). The k = 0 roots are a continuation in the duration: 0.6 s from the
 OCP's simple guess, then 0.5, 0.4 and 0.7, 0.8 s each from its neighbour's optimum.
 
-The defaults made the shipped ``optimization/data/timing/``: the OCP of ``configs/ocp.yaml``
-(the shipped gait's trunk-pitch band ``shaping.pitch_max_rad: 0.1745``, issue [fidelity]
-item 4; ``--ocp-set shaping.pitch_max_rad=0`` gives the paper's OCP) without its link-torque
-planning margin, which came later (``margins.link_torque_fraction=1.0``; ``--ocp-set
-margins.link_torque_fraction=0.95`` gives the 1-D default's), and IPOPT's wall-time cap at
-1800 s (a cold 0.4 s solve on shared cores ran into 300 s). Progress and
+The defaults made the shipped ``optimization/data/timing/`` (2026-12-20, 40 min on 2 cores): the
+OCP of ``configs/ocp.yaml`` (the shipped gait's trunk-pitch band ``shaping.pitch_max_rad:
+0.1745`` and link-torque planning margin ``margins.link_torque_fraction: 0.95``, issue
+[fidelity] item 4; ``--ocp-set shaping.pitch_max_rad=0`` gives the paper's OCP) with IPOPT's
+wall-time cap at 1800 s (a cold 0.4 s solve on shared cores ran into 300 s), single supports
+0.4 ... 0.8 s in 0.05 s steps (on the first library's 0.1 s steps above 0.5 s the 2-D held-out
+pairs between durations missed the learning bar by the most). Progress and
 finished solves go to ``<output-dir>/timing.sweep.json`` as they arrive; ``--resume`` (same
 arguments) goes on from there. The shipped folder is written only when named as
 ``--output-dir``.
@@ -42,12 +43,10 @@ from crunner_gym.io import atomic_write
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML
 from crunner_gym.sweep import add_arguments as add_sweep_arguments
 
-DEFAULT_DURATIONS_S = (0.4, 0.45, 0.5, 0.6, 0.7, 0.8)
-# the shipped 2-D library was made before configs/ocp.yaml's link-torque planning margin
-# (margins.link_torque_fraction 0.95 since 2026-12-20; it has the +-10 deg pitch band), and with
-# IPOPT's wall-time cap at 1800 s: with four solvers sharing two cores a feasible solve ran past
-# 300 s and was reported infeasible
-SHIPPED_GAIT = ["margins.link_torque_fraction=1.0", "ipopt.max_wall_time_s=1800"]
+DEFAULT_DURATIONS_S = (0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8)
+# the shipped 2-D library was made with IPOPT's wall-time cap at 1800 s (configs/ocp.yaml: 1200 s):
+# with four solvers sharing two cores a feasible solve ran past 300 s and was reported infeasible
+SHIPPED_GAIT = ["ipopt.max_wall_time_s=1800"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

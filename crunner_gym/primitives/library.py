@@ -98,16 +98,22 @@ def read_library(path: str | Path = DEFAULT_LIBRARY) -> tuple[dict, dict]:
 def find_breaks(k_m: np.ndarray, x: np.ndarray, factor: float = BREAK_FACTOR) -> np.ndarray:
     """Midpoints [m] of the neighbour intervals where the optima jump to another branch: the
     change of the parameters x (each standardized over the library) between neighbours, per
-    metre of k, exceeds ``factor`` times its median. Intervals at either end are never breaks
-    (a piece of the library between breaks keeps at least two entries)."""
+    metre of k, exceeds ``factor`` times its median. Intervals at either end are never breaks,
+    nor two neighbouring intervals: of two neighbouring jumps the steeper one is the break (a
+    piece of the library between breaks keeps at least two entries; the 0.75 s file of the 2-D
+    library changes fast over its last intervals, which would have left k = +-0.35 m alone)."""
     order = np.argsort(k_m)
     k, x = np.asarray(k_m, float)[order], np.asarray(x, float)[order]
     std = x.std(axis=0)
     z = (x - x.mean(axis=0)) / np.where(std > 1e-12, std, 1.0)
     rate = np.linalg.norm(np.diff(z, axis=0), axis=1) / np.diff(k)
     jumps = np.flatnonzero(rate > factor * np.median(rate))
-    jumps = jumps[(jumps >= 1) & (jumps <= len(k) - 3)]
-    return 0.5 * (k[jumps] + k[jumps + 1])
+    kept: list[int] = []
+    for j in sorted(jumps[(jumps >= 1) & (jumps <= len(k) - 3)], key=lambda j: -rate[j]):    # the steepest first
+        if all(abs(j - i) >= 2 for i in kept):
+            kept.append(int(j))
+    kept = np.sort(np.array(kept, dtype=int))
+    return 0.5 * (k[kept] + k[kept + 1])
 
 
 def write_library(path: str | Path, meta: dict, arrays: dict) -> Path:
