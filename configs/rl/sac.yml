@@ -32,10 +32,13 @@ CRunnerStep-v1: &step
   gradient_steps: 1
   ent_coef: auto
   policy_kwargs: {net_arch: [64, 64]}
-# Trained as push-eval tests: one push per 8 s episode (why: ppo.yml's block of this id)
+# Trained as push-eval tests: one push per episode (why: ppo.yml's block of this id), here 6 s
+# episodes (the push 2 s + ~0.5 s in, the trial's 4 s after it) and impulses of +-12 - 28 N s, the band
+# where mpc-timing's success falls from 1 to ~0.25 (push-eval on the 2026-12-20 2-D library: 0.75 at
+# 15, 0.25 at 25 N s), so that most episodes turn on what the policy does
 CRunnerStepPush-v1:
   <<: *step
   env_kwargs:
-    episode_s: 8.0
-    pushes: {interval_s: 0.5, start_after_s: 2.0, impulse_min_Ns: 10.0, impulse_max_Ns: 35.0,
+    episode_s: 6.0
+    pushes: {interval_s: 0.5, start_after_s: 2.0, impulse_min_Ns: 12.0, impulse_max_Ns: 28.0,
              duration_s: 0.1, max_pushes: 1}
