@@ -8,6 +8,7 @@ naming the full dotted key, e.g. ``robot.actuators.stiffness_Nm_per_rad.knee``.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import typing
@@ -157,3 +158,27 @@ def with_overrides(config: T, overrides: Any, key: str) -> T:
         return out
 
     return from_mapping(type(config), merge(dataclasses.asdict(config), overrides), key)
+
+
+def dotted_overrides(settings: list[str], base: dict, flag: str) -> dict:
+    """The top-level keys of the YAML mapping ``base`` changed by ``KEY=VALUE`` settings (the
+    command-line option ``flag``'s: dotted keys into nested blocks, values parsed as YAML), each
+    with its whole merged value; InputError naming ``flag`` on a bad one."""
+    merged, touched = copy.deepcopy(base), []
+    for item in settings:
+        key, sep, text = item.partition("=")
+        parts = key.strip().split(".")
+        if not sep or not all(parts):
+            raise InputError(f"{flag} expects KEY=VALUE (dotted key), got {item!r}")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise InputError(f"{flag} {item!r}: value is not YAML ({exc})") from exc
+        node = merged
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise InputError(f"{flag} {item!r}: {part} is not a block")
+        node[parts[-1]] = value
+        touched.append(parts[0])
+    return {k: merged[k] for k in dict.fromkeys(touched)}

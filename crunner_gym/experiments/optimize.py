@@ -16,11 +16,10 @@ trunk-pitch band of 10 degrees (issue [fidelity] items 3-4).
 from __future__ import annotations
 
 import argparse
-import copy
 
 import yaml
 
-from crunner_gym.config import load_yaml
+from crunner_gym.config import dotted_overrides, load_yaml
 from crunner_gym.errors import InputError
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML
 from crunner_gym.sweep import add_arguments as add_sweep_arguments
@@ -49,26 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def ocp_overrides(settings: list[str], base: dict) -> dict:
-    """The top-level OCP keys changed by ``KEY=VALUE`` settings (dotted keys into nested blocks
-    of ``base``, the YAML mapping), each with its whole merged value; InputError on a bad one."""
-    merged, touched = copy.deepcopy(base), []
-    for item in settings:
-        key, sep, text = item.partition("=")
-        parts = key.strip().split(".")
-        if not sep or not all(parts):
-            raise InputError(f"--ocp-set expects KEY=VALUE (dotted key), got {item!r}")
-        try:
-            value = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise InputError(f"--ocp-set {item!r}: value is not YAML ({exc})") from exc
-        node = merged
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise InputError(f"--ocp-set {item!r}: {part} is not a block")
-        node[parts[-1]] = value
-        touched.append(parts[0])
-    return {k: merged[k] for k in dict.fromkeys(touched)}
+    """``--ocp-set``'s :func:`~crunner_gym.config.dotted_overrides` of the OCP YAML mapping ``base``."""
+    return dotted_overrides(settings, base, "--ocp-set")
 
 
 def run(args: argparse.Namespace) -> dict:

@@ -63,6 +63,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float, default=0.175, help="target speed [m/s]")
     p.add_argument("--library", default=None, help="primitive library file (default: the shipped one)")
     p.add_argument("--realism", default="ideal", help="non-idealities: a profile of configs/realism.yaml")
+    p.add_argument("--controller-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="change one key of configs/controller.yaml for every controller (dotted, value parsed as "
+                        "YAML; repeatable), e.g. balancer.com_damping_ratio=0.7: the inner loop's share in recovery")
     p.add_argument("--policy", default=None, help="residual policy of the +rl controllers (default: the shipped one)")
     p.add_argument("--policy-env", default=None,
                    help="env id the policy acts on (default: the one it was trained on, its train.json's)")
@@ -150,7 +153,8 @@ def _trial(policies, job: dict) -> dict:
     # the exact start (no reset noise): the protocol varies the pushed step, not the start; the
     # protocol's push only (a policy's training env may have random pushes, a see-saw)
     env = gym.make(env_id, step_planner=planner, target_speed_mps=job["speed_mps"], reset_noise_scale=0.0,
-                   library=library, realism=job["realism"], pushes=None, terrain="flat")
+                   library=library, realism=job["realism"], pushes=None, terrain="flat",
+                   controller=job["controller_overrides"] or None)
     model = None
     if controller.endswith(RL):
         import torch
@@ -204,13 +208,20 @@ def run(args: argparse.Namespace) -> dict:
     from crunner_gym.robot.realism import load_realism
 
     load_realism(args.realism)              # an unknown profile: its named error before any trial
+    from crunner_gym.config import dotted_overrides, load_yaml, with_overrides
+    from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML, load_controller
+
+    controller_overrides = dotted_overrides(args.controller_set, load_yaml(DEFAULT_CONTROLLER_YAML),
+                                            "--controller-set")
+    with_overrides(load_controller(), controller_overrides, "controller")   # a bad key or value: named now
     timing_library = _timing_library(args)
     mags = np.arange(0.0, args.impulse_max + 1e-9, args.impulse_step)
     impulses = sorted({float(s * m) + 0.0 for m in mags for s in (1.0, -1.0)})
     jobs = [Job(job_id(controller=c, impulse_Ns=imp, phase=float(ph), trial=i), _trial,
                 {"controller": c, "impulse_Ns": imp, "phase": float(ph), "trial": i,
                  "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
-                 "realism": args.realism, "timing_library": timing_library, "policy_env": env_of_policy})
+                 "realism": args.realism, "timing_library": timing_library, "policy_env": env_of_policy,
+                 "controller_overrides": controller_overrides})
             for c in controllers for imp in impulses for ph in args.phases for i in range(args.trials)]
     out = Path(args.out)
     import functools
@@ -219,7 +230,7 @@ def run(args: argparse.Namespace) -> dict:
     files = policy_files(policy) if env_of_policy is not None else None
     context = {"command": "push-eval", "duration_s": args.duration, "speed_mps": args.speed, "policy": policy,
                "policy_env": env_of_policy,
-               "library": args.library, "realism": args.realism,
+               "library": args.library, "realism": args.realism, "controller_set": args.controller_set,
                "policy_sha256": None if files is None else hashlib.sha256(files["policy.zip"]).hexdigest()[:16]}
     with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, files),
                 results=out / "trials.json", context=context, desc="push trials", unit="trial") as runner:
@@ -254,7 +265,8 @@ def run(args: argparse.Namespace) -> dict:
     plot = _plot(table, impulses, out, bounds)
     return {"protocol": {"impulses_Ns": impulses, "phases": args.phases, "trials": args.trials,
                          "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
-                         "realism": args.realism, "timing_library": timing_library},
+                         "realism": args.realism, "timing_library": timing_library,
+                         "controller_set": args.controller_set},
             "controllers": table, "capturability": {str(lib): b for lib, b in bounds.items()}, "skipped": skipped,
             "policy_env": env_of_policy, "plot": plot, "results": str(out / "trials.json"),
             **report(outcome)}
