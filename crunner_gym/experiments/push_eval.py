@@ -34,6 +34,10 @@ controller walks, as impulses forward and backward, and achieved / bound (N = in
 tighter bound over the library's region, each duration with its own longest step
 (``region_impulse_Ns``, ``achieved_over_region_bound``; dotted in the plot).
 
+``--controller-set KEY=VALUE`` changes the inner loop (``configs/controller.yaml``) of every
+controller alike, e.g. ``balancer.com_damping_ratio=0.7``: how much of the recovery is the
+balancer's and how much the step planner's.
+
 The trials are a sweep (:mod:`crunner_gym.sweep`), one job per (controller, impulse, phase,
 trial): ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray
 cluster; every trial goes into ``--out``/trials.json as it finishes, ``--resume`` goes on
