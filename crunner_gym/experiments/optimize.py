@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import argparse
 
-import yaml
-
 from crunner_gym.config import dotted_overrides, load_yaml
 from crunner_gym.errors import InputError
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML

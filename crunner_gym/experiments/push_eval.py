@@ -133,10 +133,12 @@ def capturability(library: str | None, speed_mps: float) -> dict:
                for n in (1, 2, 3, math.inf)}
     return {"com_height_m": z, "step_forward_max_m": k_fwd, "step_backward_max_m": k_bwd, "step_time_min_s": T_min,
             "cop_range_m": list(foot.cop_range_m), "speed_mps": speed_mps,
-            "impulse_Ns": {n: {"forward": b.impulse_forward_Ns, "backward": b.impulse_backward_Ns}
-                           for n, b in bounds.items()},
-            "region_impulse_Ns": {n: {"forward": b.impulse_forward_Ns, "backward": b.impulse_backward_Ns}
-                                  for n, b in coupled.items()}}
+            "impulse_Ns": _impulses(bounds), "region_impulse_Ns": _impulses(coupled)}
+
+
+def _impulses(bounds: dict) -> dict:
+    """{N: {"forward", "backward"} [N s]} of capture bounds by N."""
+    return {n: {"forward": b.impulse_forward_Ns, "backward": b.impulse_backward_Ns} for n, b in bounds.items()}
 
 
 def _key(impulse: float) -> str:
@@ -259,13 +261,11 @@ def run(args: argparse.Namespace) -> dict:
     bounds = {lib: capturability(lib, args.speed) for lib in set(walked.values())}
     for c in controllers:
         lib = walked[c]
-        limit = bounds[lib]["impulse_Ns"]["inf"]
         table[c]["capturability_library"] = lib
-        table[c]["achieved_over_bound"] = {d: table[c]["largest_90pct_Ns"][d] / limit[d] if limit[d] > 0 else None
-                                           for d in ("forward", "backward")}
-        region = bounds[lib]["region_impulse_Ns"]["inf"]
-        table[c]["achieved_over_region_bound"] = {d: table[c]["largest_90pct_Ns"][d] / region[d] if region[d] > 0
-                                                  else None for d in ("forward", "backward")}
+        for name, key in (("achieved_over_bound", "impulse_Ns"), ("achieved_over_region_bound", "region_impulse_Ns")):
+            limit = bounds[lib][key]["inf"]
+            table[c][name] = {d: table[c]["largest_90pct_Ns"][d] / limit[d] if limit[d] > 0 else None
+                              for d in ("forward", "backward")}
     plot = _plot(table, impulses, out, bounds)
     return {"protocol": {"impulses_Ns": impulses, "phases": args.phases, "trials": args.trials,
                          "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,

@@ -50,11 +50,15 @@ class CaptureBound:
     impulse_backward_Ns: float
 
 
-def capture_offset_m(n_steps: int, omega_1ps: float, step_max_m: float, step_time_s: float, cop_m: float) -> float:
-    """d_N of the module docstring [m] (``n_steps`` an integer >= 0, or math.inf: the limit)."""
+def _check(n_steps, omega_1ps: float, step_max_m: float, step_time_s: float, cop_m: float) -> None:
     if not (n_steps >= 0 and omega_1ps > 0 and step_max_m >= 0 and step_time_s > 0 and cop_m >= 0):
         raise ValueError(f"capturability needs n_steps >= 0, omega > 0, step_max_m >= 0, step_time_s > 0, "
                          f"cop_m >= 0; got {n_steps}, {omega_1ps}, {step_max_m}, {step_time_s}, {cop_m}")
+
+
+def capture_offset_m(n_steps: int, omega_1ps: float, step_max_m: float, step_time_s: float, cop_m: float) -> float:
+    """d_N of the module docstring [m] (``n_steps`` an integer >= 0, or math.inf: the limit)."""
+    _check(n_steps, omega_1ps, step_max_m, step_time_s, cop_m)
     decay = math.exp(-omega_1ps * step_time_s)
     if math.isinf(n_steps):
         return cop_m + step_max_m * decay / (1.0 - decay)      # the recursion's fixed point
@@ -83,7 +87,7 @@ def region_capture_offset_m(n_steps, omega_1ps: float, steps: list[tuple[float, 
     if math.isinf(n_steps):
         return max(capture_offset_m(math.inf, omega_1ps, l, T, cop_m) for l, T in steps)
     for l, T in steps:
-        capture_offset_m(0, omega_1ps, l, T, cop_m)            # validates every pair
+        _check(n_steps, omega_1ps, l, T, cop_m)
     e = 0.0
     for _ in range(int(n_steps)):
         e = max(math.exp(-omega_1ps * T) * (e + l) for l, T in steps)

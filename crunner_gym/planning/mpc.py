@@ -139,7 +139,8 @@ def load_planner_config(path: str | Path = DEFAULT_PLANNER_YAML) -> PlannerConfi
 class StepTiming:
     """The contact timing of one plan [s]: the double support in progress at the touchdown
     ``first_dsp_s``, then the next step of single support ``ssp_s`` and double support ``dsp_s``,
-    then the later steps of ``later_ssp_s`` / ``later_dsp_s`` (None: the same as the next)."""
+    then the later steps of ``later_ssp_s`` / ``later_dsp_s`` (not given: the same as the next;
+    filled in at construction)."""
 
     first_dsp_s: float
     ssp_s: float
@@ -150,8 +151,10 @@ class StepTiming:
     def __post_init__(self) -> None:
         if (self.later_ssp_s is None) != (self.later_dsp_s is None):
             raise ValueError(f"later_ssp_s and later_dsp_s go together, got {self}")
-        values = (self.first_dsp_s, self.ssp_s, self.dsp_s) + (() if self.later_ssp_s is None else
-                                                             (self.later_ssp_s, self.later_dsp_s))
+        if self.later_ssp_s is None:
+            object.__setattr__(self, "later_ssp_s", self.ssp_s)
+            object.__setattr__(self, "later_dsp_s", self.dsp_s)
+        values = (self.first_dsp_s, self.ssp_s, self.dsp_s, self.later_ssp_s, self.later_dsp_s)
         if not all(np.isfinite(v) and v > 0.0 for v in values):
             raise ValueError(f"step timing must be positive durations, got {self}")
 
@@ -163,15 +166,14 @@ class StepTiming:
     @property
     def later_step_time_s(self) -> float:
         """A later step's duration [s]."""
-        return self.step_time_s if self.later_ssp_s is None else self.later_ssp_s + self.later_dsp_s
+        return self.later_ssp_s + self.later_dsp_s
 
     def touchdowns_s(self, horizon_s: float) -> np.ndarray:
         """The touchdown times [s] from this touchdown of the contacts j = 2, 3, ... up to the
         first at or beyond ``horizon_s`` (included): t_2 = first_dsp + ssp, t_3 = t_2 + dsp +
         later_ssp, then later steps apart."""
-        later_ssp = self.ssp_s if self.later_ssp_s is None else self.later_ssp_s
         out = [self.first_dsp_s + self.ssp_s]
-        step = self.dsp_s + later_ssp
+        step = self.dsp_s + self.later_ssp_s
         while out[-1] < horizon_s - 1e-9:
             out.append(out[-1] + step)
             step = self.later_step_time_s
@@ -237,8 +239,7 @@ class FootstepMpc:
         self.n_future = self.n_contacts - 2
         self._touchdown_s = np.concatenate([[-tm.later_step_time_s, 0.0], later[:-1]])
         self._interval_s = np.diff(np.concatenate([self._touchdown_s, later[-1:]]))   # contact 0 unloads from 0
-        later_dsp = tm.dsp_s if tm.later_dsp_s is None else tm.later_dsp_s
-        self._loading_s = np.array([tm.dsp_s, tm.first_dsp_s, tm.dsp_s] + [later_dsp] * (self.n_contacts - 3))[
+        self._loading_s = np.array([tm.dsp_s, tm.first_dsp_s, tm.dsp_s] + [tm.later_dsp_s] * (self.n_contacts - 3))[
             :self.n_contacts]                                  # the ramp onto each contact: its DSP
         # the nominal length of each future step (the step regularization's target): speed times its duration
         self._step_times_s = np.array([tm.step_time_s] + [tm.later_step_time_s] * (self.n_future - 1))[:self.n_future]

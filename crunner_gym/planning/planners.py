@@ -220,10 +220,14 @@ class TimingMpcPlanner(StepPlanner):
         self.chosen_ssp_s.append(task.ssp_s)
         return task
 
+    def _first_dsp_s(self, td: Touchdown) -> float:
+        """The double support ahead at this decision [s] (not told: the nominal step's)."""
+        return td.dsp_s if td.dsp_s is not None else self.region.nominal_ssp_s * self.region.dsp_ratio
+
     def _cheapest(self, td: Touchdown, recovery: bool) -> tuple[tuple | None, float]:
         """The candidate of least J_c (score, task, plan), or None; and the solve time [s]."""
         region, w = self.region, self.config.timing.timing_weight
-        first_dsp = td.dsp_s if td.dsp_s is not None else region.nominal_ssp_s * region.dsp_ratio
+        first_dsp = self._first_dsp_s(td)
         T_nom = region.duration_s(region.nominal_ssp_s)
         later_lo, later_hi = region.k_range(region.nominal_ssp_s)
         elapsed, best = 0.0, None
@@ -262,7 +266,7 @@ class TimingMpcPlanner(StepPlanner):
         omega = float(np.sqrt(GRAVITY_M_S2 / td.com_height_m))
         xi = td.com_x_m + td.com_vx_mps / omega - td.landed_x_m
         r = float(np.clip(xi, *self.foot.cop_range_m))
-        first_dsp = td.dsp_s if td.dsp_s is not None else region.nominal_ssp_s * region.dsp_ratio
+        first_dsp = self._first_dsp_s(td)
         best = None
         for ssp in self.candidates_ssp_s:
             want = r + (xi - r) * np.exp(omega * (first_dsp + ssp))
