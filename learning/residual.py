@@ -261,7 +261,9 @@ def episode(env_id: str, policy: Callable[[np.ndarray], np.ndarray] | None, seed
             env_kwargs: dict | None = None) -> dict:
     """Roll ``policy`` (observation -> action; None: the zero action, the env's planner alone) for
     one episode of a fresh env reset with ``seed`` (the env ends it: a fall, or ``episode_s``
-    seconds): {"return", "fell", "distance_m" (CoM)}. A fresh env per episode: the figures of a
+    seconds): {"return", "fell", "distance_m" (CoM), "speed_mps" (the distance over the simulated
+    time), "limit_ticks" (ticks at an actuator limit, the env's ``limit_counts`` summed)}. A fresh
+    env per episode: the figures of a
     seed do not depend on the episodes run before it (nor, in a sweep, on which worker ran it)."""
     import gymnasium as gym
 
@@ -280,18 +282,29 @@ def episode(env_id: str, policy: Callable[[np.ndarray], np.ndarray] | None, seed
             total += reward
     finally:
         env.close()
-    return {"return": float(total), "fell": bool(terminated), "distance_m": float(info["com_x_m"] - x0_m)}
+    distance_m = float(info["com_x_m"] - x0_m)
+    return {"return": float(total), "fell": bool(terminated), "distance_m": distance_m,
+            "speed_mps": distance_m / info["time_s"] if info["time_s"] > 0 else 0.0,
+            "limit_ticks": int(sum(info["limit_counts"].values()))}
 
 
 def summarize(episodes: list[dict]) -> dict:
-    """Mean return, falls, success rate (no fall) and mean CoM distance walked [m] of
-    :func:`episode` results."""
+    """Mean return, falls, success rate (no fall), mean CoM distance walked [m], mean speed [m/s]
+    and the limit ticks summed over the episodes, of :func:`episode` results (the last two where
+    the results have them: an episodes.json of an older run has not)."""
     if not episodes:
         raise ValueError("no episodes to summarize")
     falls = sum(int(e["fell"]) for e in episodes)
     return {"mean_return": float(np.mean([e["return"] for e in episodes])), "falls": falls,
             "success_rate": 1.0 - falls / len(episodes),
-            "mean_distance_m": float(np.mean([e["distance_m"] for e in episodes]))}
+            "mean_distance_m": float(np.mean([e["distance_m"] for e in episodes])),
+            "mean_speed_mps": _mean_or_none(episodes, "speed_mps"),
+            "limit_ticks": int(sum(e["limit_ticks"] for e in episodes)) if all("limit_ticks" in e for e in episodes)
+            else None}
+
+
+def _mean_or_none(episodes: list[dict], key: str) -> float | None:
+    return float(np.mean([e[key] for e in episodes])) if all(key in e for e in episodes) else None
 
 
 def evaluate(env_id: str, policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int,

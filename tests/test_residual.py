@@ -188,7 +188,8 @@ def test_evaluate_command_compares_with_the_zero_action(capsys, tmp_path):
         "controller=policy,seed=7", "controller=zero,seed=7"]
     for who in ("policy", "zero"):
         assert np.isfinite(res[f"{who}_mean_return"]) and res[f"{who}_falls"] in (0, 1)
-        assert np.isfinite(res[f"{who}_mean_distance_m"])
+        assert np.isfinite(res[f"{who}_mean_distance_m"]) and res[f"{who}_limit_ticks"] >= 0
+        assert 0.0 < res[f"{who}_mean_speed_mps"] < 0.5      # walked (0.175 m/s target), not fallen at once
 
 
 def test_bad_input_is_named(tmp_path):

@@ -20,7 +20,7 @@ from gymnasium.utils.env_checker import check_env, data_equivalence
 import crunner_gym  # noqa: F401  (registers the ids)
 from crunner_gym.cli import main
 from crunner_gym.config import CONFIG_DIR
-from crunner_gym.envs import STEP_ENV_IDS, walk_step
+from crunner_gym.envs import STEP_ENV_IDS, walk_step, walk_step_v2
 from crunner_gym.envs.randomize import Randomization
 from crunner_gym.envs.walk_v1 import OBS_SIZE as OBS_SIZE_V1
 from crunner_gym.pushes import Push, RandomPushes
@@ -57,7 +57,8 @@ def test_gymnasium_and_sb3_env_checkers(env_id):
     assert not [str(w.message) for w in caught if "infinity" not in str(w.message)]
     sb3_check_env(env.unwrapped, warn=True)
     obs, info = env.reset(seed=1)
-    assert obs.shape == (walk_step.OBS_SIZE,) and env.action_space.shape == (2,)
+    module = walk_step if env_id.endswith("-v1") else walk_step_v2
+    assert obs.shape == (module.OBS_SIZE,) and env.action_space.shape == ((2,) if module is walk_step else (3,))
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     assert env.observation_space.contains(obs) and isinstance(reward, float) and not (terminated or truncated)
     assert info["decision"] == "lift-off" and 0.55 < info["duration_s"] < 1.1
@@ -245,6 +246,8 @@ def test_which_env_a_controller_walks_and_a_policy_on_a_foreign_env():
     assert controller_env("mpc+rl", "CRunnerPush-v0", "1d.npz", "2d") == ("CRunnerPush-v0", "mpc", "1d.npz")
     assert controller_env("heuristic+rl", "CRunnerStepPush-v1", "1d.npz", "2d") == (
         "CRunnerStepPush-v1", "heuristic", "2d")
+    assert controller_env("mpc-timing+rl", "CRunnerStepPush-v2", "1d.npz", "2d") == (
+        "CRunnerStepPush-v2", "mpc-timing", "2d")
     assert policy_env(SHIPPED_POLICY) == "CRunnerPush-v0"
     with pytest.raises(InputError, match=r"observation shape \(41,\) is not CRunnerStep-v1's \(47,\)"):
         check_policy_env(load_policy(SHIPPED_POLICY), "CRunnerStep-v1")
@@ -261,4 +264,56 @@ def test_a_touchdown_with_the_com_below_the_landed_sole_keeps_the_nominal_step()
     walker._plan(walker.pattern.sample(t), walker.pattern.gait(t), 0.2)
     assert walker.planner.failures == 1 and walker.pattern.next_k == walker._nominal_next(walker.pattern.current_k)
     assert walker.pattern.next_ssp_s is None
+    env.close()
+
+
+# ---- the v2 envs: the CoM damping in the decision -------------------------------------------
+def test_v2_zero_action_is_the_v1_system_and_its_damping_action_reaches_the_gains():
+    """The zero damping part gives CRunnerStep-v1's states bit for bit; a decision's damping
+    ratio (piecewise linear over damping_range) is in the observation, in the walker and in the
+    balancer's D_CoM, K_CoM unchanged, and a later zero gives back the configured gains."""
+    kwargs = dict(episode_s=3.0, pushes=RandomPushes(interval_s=1.0, impulse_min_Ns=2.0, impulse_max_Ns=6.0,
+                                                     start_after_s=0.5))
+    env1, env2 = gym.make("CRunnerStepPush-v1", **kwargs), gym.make("CRunnerStepPush-v2", **kwargs)
+    r1, r2 = env1.reset(seed=5), env2.reset(seed=5)
+    assert np.array_equal(r1[0], r2[0][:walk_step.OBS_SIZE]) and r2[0][walk_step.OBS_SIZE] == 0.3
+    a1 = _actions(20)
+    s1, s2 = run(env1, a1), run(env2, [np.append(a, 0.0).astype(np.float32) for a in a1])
+    assert len(s1) == len(s2) and s1[-1][3]
+    for x, y in zip(s1, s2):
+        assert np.array_equal(x[0], y[0][:walk_step.OBS_SIZE]) and x[1] == y[1] and x[4]["time_s"] == y[4]["time_s"]
+    u = env2.unwrapped
+    assert [u.damping_ratio(a) for a in (-1.0, -0.5, 0.0, 0.5, 1.0)] == pytest.approx([0.1, 0.2, 0.3, 0.65, 1.0])
+    env2.reset(seed=5)
+    walker = u.walker
+    obs, *_ = env2.step(np.array([0.0, 0.0, 0.0], dtype=np.float32))
+    K0, D0 = walker._gains.K_com.copy(), walker._gains.D_com.copy()
+    obs, *_ = env2.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
+    assert obs[walk_step.OBS_SIZE] == 1.0 and walker.damping_ratio == 1.0
+    obs, *_ = env2.step(np.array([0.0, 0.0, 0.0], dtype=np.float32))
+    gains_03 = walker._gains
+    walker.set_damping_ratio(0.9)
+    assert np.array_equal(walker._gains.K_com, gains_03.K_com)          # the same posture's stiffness
+    assert np.allclose(walker._gains.D_com, 3.0 * gains_03.D_com)       # D linear in xi (eq. (29))
+    assert K0.shape == (3, 3) and not np.allclose(D0, 0.0)
+    for env in (env1, env2):
+        env.close()
+
+
+def test_v2_wrong_damping_inputs_are_named():
+    with pytest.raises(ValueError, match=r"damping_range must satisfy 0 < xi_lo <= 0.3"):
+        gym.make("CRunnerStep-v2", damping_range=(0.4, 1.0))
+    with pytest.raises(ValueError, match="damping_range must satisfy"):
+        gym.make("CRunnerStep-v2", damping_range=(0.0, 1.0))
+    with pytest.raises(TypeError, match="damping_range must be two numbers"):
+        gym.make("CRunnerStep-v2", damping_range=0.5)
+    env = gym.make("CRunnerStep-v2")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must have shape \(3,\)"):
+        env.step(ZERO)
+    env.unwrapped.step(np.array([0.0, 0.0, 7.0]))                       # clipped: xi_hi
+    assert env.unwrapped.walker.damping_ratio == 1.0
+    for bad in (0.0, -0.1, np.nan):
+        with pytest.raises(ValueError, match="damping ratio must be finite and > 0"):
+            env.unwrapped.walker.set_damping_ratio(bad)
     env.close()

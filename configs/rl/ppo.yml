@@ -44,9 +44,12 @@ CRunnerStep-v1: &step
 # 3.9 s), +-10 - 35 N s, straddling what the planners recover alone (~10-15 N s forward, ~15-20
 # N s backward). The env id's own 20 s with a push every ~3 s (5 - 30 N s) felled the planner in
 # 8 of 10 episodes and its fall penalty swamped the return: no learning in 20k steps (issue [rl]).
-CRunnerStepPush-v1:
+CRunnerStepPush-v1: &step_push
   <<: *step
   env_kwargs:
     episode_s: 8.0
     pushes: {interval_s: 0.5, start_after_s: 2.0, impulse_min_Ns: 10.0, impulse_max_Ns: 35.0,
              duration_s: 0.1, max_pushes: 1}
+# The same with the balancer's CoM damping in the decision (crunner_gym/envs/walk_step_v2.py)
+CRunnerStep-v2: *step
+CRunnerStepPush-v2: *step_push

@@ -36,9 +36,12 @@ CRunnerStep-v1: &step
 # episodes (the push 2 s + ~0.5 s in, the trial's 4 s after it) and impulses of +-12 - 28 N s, the band
 # where mpc-timing's success falls from 1 to ~0.25 (push-eval on the 2026-12-20 2-D library: 0.75 at
 # 15, 0.25 at 25 N s), so that most episodes turn on what the policy does
-CRunnerStepPush-v1:
+CRunnerStepPush-v1: &step_push
   <<: *step
   env_kwargs:
     episode_s: 6.0
     pushes: {interval_s: 0.5, start_after_s: 2.0, impulse_min_Ns: 12.0, impulse_max_Ns: 28.0,
              duration_s: 0.1, max_pushes: 1}
+# The same with the balancer's CoM damping in the decision (crunner_gym/envs/walk_step_v2.py)
+CRunnerStep-v2: *step
+CRunnerStepPush-v2: *step_push

@@ -152,13 +152,15 @@ _NO_LANDING = np.full(planar.L_SIZE, -1.0)
 
 
 def compliance_gains(config: BalancerConfig, model: pin.Model, y: np.ndarray,
-                     balancing: tuple[bool, bool], springs: np.ndarray) -> ComplianceGains:
+                     balancing: tuple[bool, bool], springs: np.ndarray,
+                     damping_ratio: float | None = None) -> ComplianceGains:
     """Gains of eq. (18) for the posture ``y`` and the contact state ``balancing``.
 
     K_CoM: the intrinsic stiffness of eq. (25) (one foot balancing) or (26) (both),
     as the paper proposes, when ``config.com_stiffness == "intrinsic"``; else the
     configured diagonal. D_CoM: the generalized-eigenvalue design on the Cartesian
-    mass of eq. (29) with ratio ``config.com_damping_ratio``. Swing foot: diagonal.
+    mass of eq. (29) with ratio ``damping_ratio`` (None: ``config.com_damping_ratio``).
+    Swing foot: diagonal.
     """
     data = model.createData()
     if all(balancing):
@@ -167,7 +169,7 @@ def compliance_gains(config: BalancerConfig, model: pin.Model, y: np.ndarray,
         stance = "r" if balancing[0] else "l"
     else:
         raise ValueError("at least one foot must balance")
-    xi = config.com_damping_ratio
+    xi = config.com_damping_ratio if damping_ratio is None else damping_ratio
     if config.com_stiffness == "intrinsic":
         K, D = stiffness.intrinsic_com_impedance(model, data, y, springs, stance, xi)
     else:

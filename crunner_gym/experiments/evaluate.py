@@ -1,5 +1,6 @@
 """``crunner evaluate``: a residual policy (:mod:`learning.residual`) versus the zero action (the
-env's planner alone) on the same episode seeds: mean return, falls, mean CoM distance walked;
+env's planner alone) on the same episode seeds: mean return, falls, mean CoM distance walked and
+speed, actuator-limit ticks;
 on the env the policy was trained on, with the keywords it was trained with (its run's
 ``train.json``: ``env``, ``hyperparams.env_kwargs``), unless ``--env`` names another with the
 same observation and action shapes (then with that env's defaults).
@@ -74,7 +75,8 @@ def run(args: argparse.Namespace) -> dict:
     figures = {}
     for who, js in jobs.items():
         done = [outcome.results[j.id] for j in js if j.id in outcome.results]
-        summary = summarize(done) if done else {"mean_return": None, "falls": None, "mean_distance_m": None}
+        summary = summarize(done) if done else {"mean_return": None, "falls": None, "success_rate": None,
+                                                "mean_distance_m": None, "mean_speed_mps": None, "limit_ticks": None}
         figures.update({f"{who}_{k}": v for k, v in summary.items()})
     return {"env": env_id, "env_kwargs": kwargs, "episodes": args.episodes, "seed": args.seed, "policy": path, **figures,
             "results": str(out / "episodes.json"), **report(outcome)}

@@ -12,7 +12,8 @@ Protocol (fixed, all arguments have these defaults):
   shipped one; skipped when it does not exist) acting on the env it was trained on
   (``--policy-env``, default its run's ``train.json``), with that env's random pushes and
   terrain off: the shipped policy walks ``CRunnerPush-v0`` (the 1-D library), a policy of
-  ``CRunnerStepPush-v1`` decides once per gait step on the 2-D library;
+  ``CRunnerStepPush-v1`` decides once per gait step on the 2-D library (``-v2``: the
+  balancer's CoM damping too);
 - ``CRunner-v0`` at 0.175 m/s, pushes of 0.1 s on the trunk, impulses 0, 5,
   ..., 60 N s, forward (+) and backward (-) (issue [recovery]: the finer grid; the
   first protocol was 10 N s steps at phases 0.1, 0.4, 0.7: ``--impulse-step 10 --phases
@@ -98,14 +99,14 @@ def _timing_library(args) -> str | None:
 def controller_env(controller: str, policy_env: str | None, library: str | None,
                    timing_library: str | None) -> tuple[str, str, str | None]:
     """(env id, step planner, library) of a controller: ``P+rl`` the policy's env with planner P,
-    ``mpc-timing`` CRunner-v1, the others CRunner-v0; an env of the v1 action walks
+    ``mpc-timing`` CRunner-v1, the others CRunner-v0; an env of the v1 action or later walks
     ``timing_library``, a v0 one ``library``."""
     planner = controller.removesuffix(RL)
     if controller.endswith(RL):
         env_id = policy_env
     else:
         env_id = "CRunner-v1" if planner == "mpc-timing" else "CRunner-v0"
-    return env_id, planner, timing_library if env_id.endswith("-v1") else library
+    return env_id, planner, library if env_id.endswith("-v0") else timing_library
 
 
 def capturability(library: str | None, speed_mps: float) -> dict:

@@ -117,6 +117,8 @@ class Walker:
         self.region = feasible_region(primitive_for)     # None: a fixed-timing source
         self.residual_m = 0.0
         self.timing_residual_s = 0.0
+        self.damping_ratio = controller.balancer.com_damping_ratio
+        self._gains = None
         a = config.adjustment      # eq. (17) parameters of the balancer's landing-shift pass
         self._landing = np.zeros(L_SIZE)
         self._landing[[L_B0, L_B1, L_MAX, L_ADJUST]] = a.b0, a.b1, a.max_m, float(planner.adjusts_landing)
@@ -141,13 +143,14 @@ class Walker:
         self._bound_landing()
         self.residual_m = 0.0
         self.timing_residual_s = 0.0
+        self.damping_ratio = self.controller.balancer.com_damping_ratio
         self._landed = None        # measured sole (x, z) of the foot that touched down last
         self._in_dsp = False
         self._felt = True          # the foot planned down has felt the floor
         self._t_touchdown = 0.0
         self._shift = 0.0          # landing shift of the current swing foot [m]
         self._balancing = None
-        self._gains = None
+        self._gains = self._gains_y = None     # the compliance gains and the posture they were made for
 
     def set_residual(self, dx_m: float) -> None:
         """An external shift [m] of the current swing foot's landing (added to eq. (17))."""
@@ -161,6 +164,16 @@ class Walker:
         if not np.isfinite(dssp_s):
             raise ValueError(f"timing residual must be finite, got {dssp_s}")
         self.timing_residual_s = float(dssp_s)
+
+    def set_damping_ratio(self, xi: float) -> None:
+        """The damping ratio of the CoM compliance (eq. (29)'s design, configured
+        ``balancer.com_damping_ratio``) from the next tick on; > 0."""
+        if not (np.isfinite(xi) and xi > 0.0):
+            raise ValueError(f"damping ratio must be finite and > 0, got {xi}")
+        if float(xi) != self.damping_ratio:
+            self.damping_ratio = float(xi)
+            if self._gains is not None:    # the contact state's gains again, at the posture they were made for
+                self._gains = self._compliance_gains(self._gains_y, self._balancing)
 
     @property
     def adapts_timing(self) -> bool:
@@ -208,9 +221,8 @@ class Walker:
                 balancing = (True, False) if swing == 1 else (False, True)
                 offset[swing] = [self._shift, -min(r.speed_mps * (t - self._t_touchdown), r.max_m), 0.0]
         if balancing != self._balancing:       # contact state changed: gains of eq. (25)-(29)
-            self._balancing = balancing
-            self._gains = compliance_gains(self.controller.balancer, self.inner.model, ref.y,
-                                           balancing, sim.stiffness)
+            self._balancing, self._gains_y = balancing, ref.y
+            self._gains = self._compliance_gains(ref.y, balancing)
         landing = None
         if not in_dsp:      # eq. (17) + residual, from the balancer's kinematics pass (planar.balance)
             s = min(1.0, gait.phase * pattern.current.duration_s / pattern.current.t_ssp_s)
@@ -224,6 +236,10 @@ class Walker:
         if landing is not None:
             self._shift = self.inner.balancer.landing_shift()
         return TickInfo(ref, gait, tau_m, out.tau, out.W_bal, out.feasible, self._shift, touchdown)
+
+    def _compliance_gains(self, y: np.ndarray, balancing: tuple[bool, bool]):
+        return compliance_gains(self.controller.balancer, self.inner.model, y, balancing, self.sim.stiffness,
+                                self.damping_ratio)
 
     def reference_com(self, ref: Reference) -> tuple[np.ndarray, float]:
         """The reference's CoM [x, z] [m] and horizontal CoM velocity [m/s] (link model)."""
