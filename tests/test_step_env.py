@@ -210,9 +210,10 @@ def test_async_vector_env_and_sb3_subprocess_env():
 
 # ---- training and the commands ----------------------------------------------------------------
 @pytest.mark.slow
-def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_path):
+def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_path, monkeypatch):
     hp = tmp_path / "ppo.yml"
     block = yaml.safe_load((CONFIG_DIR / "rl" / "ppo.yml").read_text())["CRunnerStepPush-v1"]
+    block["env_kwargs"]["max_residual_m"] = 0.05         # an action scale: push-eval must act with it too
     hp.write_text(yaml.safe_dump({"CRunnerStepPush-v1": {**block, "n_steps": 32, "batch_size": 32}}))
     out = tmp_path / "run"
     assert main(["train", "--json", "--env", "CRunnerStepPush-v1", "--steps", "64", "--n-envs", "1", "--hyperparams",
@@ -220,12 +221,20 @@ def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_p
                  "--out", str(out)]) == 0
     figures = json.loads(capsys.readouterr().out)
     assert figures["steps"] == 64 and (out / "policy.zip").is_file() and (out / "train.json").is_file()
+    made, make = [], gym.make
+    monkeypatch.setattr(gym, "make", lambda env_id, **kw: made.append((env_id, kw)) or make(env_id, **kw))
     assert main(["push-eval", "--json", "--no-progress", "--controllers", "mpc-timing+rl", "heuristic+rl",
                  "--policy", str(out / "policy.zip"), "--impulse-max", "0", "--phases", "0.5", "--trials", "1",
                  "--workers", "1", "--out", str(tmp_path / "pe")]) == 0
     res = json.loads(capsys.readouterr().out)
     assert set(res["controllers"]) == {"mpc-timing+rl", "heuristic+rl"} and not res["skipped"]
     assert res["policy_env"] == "CRunnerStepPush-v1"
+    # the training keywords less the protocol's own (its push, the env's 20 s)
+    assert res["policy_env_kwargs"] == {"max_residual_m": 0.05}
+    trials = [kw for env_id, kw in made if env_id == "CRunnerStepPush-v1" and "step_planner" in kw]
+    assert len(trials) == 2 and all(kw["max_residual_m"] == 0.05 and kw["pushes"] is None and "episode_s" not in kw
+                                    for kw in trials)
+    monkeypatch.undo()
     assert all(row["success_rate"]["+0.0"] is not None for row in res["controllers"].values())
     assert main(["evaluate", "--json", "--no-progress", "--policy", str(out / "best" / "policy.zip"),
                  "--episodes", "1", "--workers", "1", "--out", str(tmp_path / "ev")]) == 0

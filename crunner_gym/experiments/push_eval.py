@@ -10,8 +10,10 @@ Protocol (fixed, all arguments have these defaults):
   extended eq. (17) differs from ``mpc``); and each of them ``+rl`` (``mpc+rl``,
   ``heuristic+rl``, ...): that planner with the residual policy ``--policy`` (default the
   shipped one; skipped when it does not exist) acting on the env it was trained on
-  (``--policy-env``, default its run's ``train.json``), with that env's random pushes and
-  terrain off: the shipped policy walks ``CRunnerPush-v0`` (the 1-D library), a policy of
+  (``--policy-env``, default its run's ``train.json``) with the keywords it was trained with
+  (``hyperparams.env_kwargs``: the action's scales, e.g.; not with ``--policy-env``), less
+  those the protocol sets (:data:`PROTOCOL_KEYWORDS`: its push only, the flat floor, the
+  env's 20 s, no randomization): the shipped policy walks ``CRunnerPush-v0`` (the 1-D library), a policy of
   ``CRunnerStepPush-v1`` decides once per gait step on the 2-D library (``-v2``: the
   balancer's CoM damping too);
 - ``CRunner-v0`` at 0.175 m/s, pushes of 0.1 s on the trunk, impulses 0, 5,
@@ -85,6 +87,10 @@ PLANNER_CONTROLLERS = ("none", "heuristic", "mpc", "mpc-timing")
 RL = "+rl"                  # a planner with the residual policy
 CONTROLLERS = PLANNER_CONTROLLERS + tuple(c + RL for c in PLANNER_CONTROLLERS)
 DEFAULT_TIMING_LIBRARY = Path(__file__).resolve().parents[2] / "optimization" / "data" / "timing"
+# a policy's training keywords the protocol replaces (those of the trial's gym.make, and the
+# episode's length and randomization: the trial runs 4 s past its push on the nominal robot)
+PROTOCOL_KEYWORDS = ("step_planner", "target_speed_mps", "reset_noise_scale", "library", "realism", "pushes",
+                     "terrain", "controller", "episode_s", "randomization")
 
 
 def _timing_library(args) -> str | None:
@@ -159,7 +165,11 @@ def _trial(policies, job: dict) -> dict:
     env_id, planner, library = controller_env(controller, job["policy_env"], job["library"], job["timing_library"])
     # the exact start (no reset noise): the protocol varies the pushed step, not the start; the
     # protocol's push only (a policy's training env may have random pushes, a see-saw)
-    env = gym.make(env_id, step_planner=planner, target_speed_mps=job["speed_mps"], reset_noise_scale=0.0,
+    kwargs = {}
+    if controller.endswith(RL):
+        from learning.residual import env_kwargs_from_mapping
+        kwargs = env_kwargs_from_mapping("train.json: hyperparams.env_kwargs", job["policy_env_kwargs"])
+    env = gym.make(env_id, **kwargs, step_planner=planner, target_speed_mps=job["speed_mps"], reset_noise_scale=0.0,
                    library=library, realism=job["realism"], pushes=None, terrain="flat",
                    controller=job["controller_overrides"] or None)
     model = None
@@ -192,10 +202,11 @@ def run(args: argparse.Namespace) -> dict:
     unknown = set(controllers) - set(CONTROLLERS)
     if unknown:
         raise SystemExit(f"unknown controllers {sorted(unknown)}")
-    from learning.residual import SHIPPED_POLICY, PolicyFromBytes, check_policy_env, load_policy, policy_env, policy_files
+    from learning.residual import (SHIPPED_POLICY, PolicyFromBytes, check_policy_env, jsonable_env_kwargs, load_policy,
+                                   policy_env, policy_env_kwargs, policy_files)
 
     policy = str(args.policy or SHIPPED_POLICY)
-    skipped, env_of_policy = {}, None
+    skipped, env_of_policy, kwargs_of_policy = {}, None, {}
     rl = [c for c in controllers if c.endswith(RL)]
     if rl and not Path(policy).exists():
         for c in rl:
@@ -204,6 +215,9 @@ def run(args: argparse.Namespace) -> dict:
     elif rl:
         env_of_policy = args.policy_env if args.policy_env is not None else policy_env(policy)
         check_policy_env(load_policy(policy), env_of_policy)    # a foreign policy: named before any trial
+        if args.policy_env is None:
+            kwargs_of_policy = {k: v for k, v in jsonable_env_kwargs(policy_env_kwargs(policy)).items()
+                                if k not in PROTOCOL_KEYWORDS}
     if not (args.impulse_max >= 0 and args.impulse_step > 0 and args.trials > 0):
         raise SystemExit("--impulse-max >= 0, --impulse-step > 0, --trials > 0 required")
     if not all(0.0 <= ph < 1.0 for ph in args.phases):
@@ -228,7 +242,7 @@ def run(args: argparse.Namespace) -> dict:
                 {"controller": c, "impulse_Ns": imp, "phase": float(ph), "trial": i,
                  "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
                  "realism": args.realism, "timing_library": timing_library, "policy_env": env_of_policy,
-                 "controller_overrides": controller_overrides})
+                 "policy_env_kwargs": kwargs_of_policy, "controller_overrides": controller_overrides})
             for c in controllers for imp in impulses for ph in args.phases for i in range(args.trials)]
     out = Path(args.out)
     import functools
@@ -236,7 +250,7 @@ def run(args: argparse.Namespace) -> dict:
 
     files = policy_files(policy) if env_of_policy is not None else None
     context = {"command": "push-eval", "duration_s": args.duration, "speed_mps": args.speed, "policy": policy,
-               "policy_env": env_of_policy,
+               "policy_env": env_of_policy, "policy_env_kwargs": kwargs_of_policy,
                "library": args.library, "realism": args.realism, "controller_set": args.controller_set,
                "policy_sha256": None if files is None else hashlib.sha256(files["policy.zip"]).hexdigest()[:16]}
     with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, files),
@@ -273,7 +287,7 @@ def run(args: argparse.Namespace) -> dict:
                          "realism": args.realism, "timing_library": timing_library,
                          "controller_set": args.controller_set},
             "controllers": table, "capturability": {str(lib): b for lib, b in bounds.items()}, "skipped": skipped,
-            "policy_env": env_of_policy, "plot": plot, "results": str(out / "trials.json"),
+            "policy_env": env_of_policy, "policy_env_kwargs": kwargs_of_policy, "plot": plot, "results": str(out / "trials.json"),
             **report(outcome)}
 
 
