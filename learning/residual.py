@@ -263,8 +263,8 @@ def episode(env_id: str, policy: Callable[[np.ndarray], np.ndarray] | None, seed
     one episode of a fresh env reset with ``seed`` (the env ends it: a fall, or ``episode_s``
     seconds): {"return", "fell", "distance_m" (CoM), "speed_mps" (the distance over the simulated
     time), "limit_ticks" (ticks at an actuator limit, the env's ``limit_counts`` summed)}. A fresh
-    env per episode: the figures of a
-    seed do not depend on the episodes run before it (nor, in a sweep, on which worker ran it)."""
+    env per episode: the figures of a seed do not depend on the episodes run before it (nor, in a
+    sweep, on which worker ran it)."""
     import gymnasium as gym
 
     import crunner_gym  # noqa: F401
@@ -295,16 +295,12 @@ def summarize(episodes: list[dict]) -> dict:
     if not episodes:
         raise ValueError("no episodes to summarize")
     falls = sum(int(e["fell"]) for e in episodes)
+    measured = all("speed_mps" in e and "limit_ticks" in e for e in episodes)
     return {"mean_return": float(np.mean([e["return"] for e in episodes])), "falls": falls,
             "success_rate": 1.0 - falls / len(episodes),
             "mean_distance_m": float(np.mean([e["distance_m"] for e in episodes])),
-            "mean_speed_mps": _mean_or_none(episodes, "speed_mps"),
-            "limit_ticks": int(sum(e["limit_ticks"] for e in episodes)) if all("limit_ticks" in e for e in episodes)
-            else None}
-
-
-def _mean_or_none(episodes: list[dict], key: str) -> float | None:
-    return float(np.mean([e[key] for e in episodes])) if all(key in e for e in episodes) else None
+            "mean_speed_mps": float(np.mean([e["speed_mps"] for e in episodes])) if measured else None,
+            "limit_ticks": int(sum(e["limit_ticks"] for e in episodes)) if measured else None}
 
 
 def evaluate(env_id: str, policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int,

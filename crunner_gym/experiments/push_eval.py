@@ -13,9 +13,9 @@ Protocol (fixed, all arguments have these defaults):
   (``--policy-env``, default its run's ``train.json``) with the keywords it was trained with
   (``hyperparams.env_kwargs``: the action's scales, e.g.; not with ``--policy-env``), less
   those the protocol sets (:data:`PROTOCOL_KEYWORDS`: its push only, the flat floor, the
-  env's 20 s, no randomization): the shipped policy walks ``CRunnerPush-v0`` (the 1-D library), a policy of
-  ``CRunnerStepPush-v1`` decides once per gait step on the 2-D library (``-v2``: the
-  balancer's CoM damping too);
+  env's 20 s, no randomization): the shipped policy walks ``CRunnerPush-v0`` (the 1-D
+  library), a policy of ``CRunnerStepPush-v1`` decides once per gait step on the 2-D library
+  (``-v2``: the balancer's CoM damping too);
 - ``CRunner-v0`` at 0.175 m/s, pushes of 0.1 s on the trunk, impulses 0, 5,
   ..., 60 N s, forward (+) and backward (-) (issue [recovery]: the finer grid; the
   first protocol was 10 N s steps at phases 0.1, 0.4, 0.7: ``--impulse-step 10 --phases
@@ -165,20 +165,17 @@ def _trial(policies, job: dict) -> dict:
     env_id, planner, library = controller_env(controller, job["policy_env"], job["library"], job["timing_library"])
     # the exact start (no reset noise): the protocol varies the pushed step, not the start; the
     # protocol's push only (a policy's training env may have random pushes, a see-saw)
-    kwargs = {}
-    if controller.endswith(RL):
-        from learning.residual import env_kwargs_from_mapping
+    kwargs, model = {}, None
+    if controller.endswith(RL):     # the policy's training keywords (the action's scales), less the protocol's
+        import torch
+
+        from learning.residual import act, env_kwargs_from_mapping
+        torch.set_num_threads(1)
         kwargs = env_kwargs_from_mapping("train.json: hyperparams.env_kwargs", job["policy_env_kwargs"])
+        model = policies.get()
     env = gym.make(env_id, **kwargs, step_planner=planner, target_speed_mps=job["speed_mps"], reset_noise_scale=0.0,
                    library=library, realism=job["realism"], pushes=None, terrain="flat",
                    controller=job["controller_overrides"] or None)
-    model = None
-    if controller.endswith(RL):
-        import torch
-
-        from learning.residual import act
-        torch.set_num_threads(1)
-        model = policies.get()
     step_s = env.unwrapped.walker.primitive_for(0.0).duration_s
     t_push = (5 + i + phase) * step_s
     pushes = [Push.from_impulse(impulse, job["duration_s"], t_push)] if impulse != 0.0 else []
@@ -287,7 +284,8 @@ def run(args: argparse.Namespace) -> dict:
                          "realism": args.realism, "timing_library": timing_library,
                          "controller_set": args.controller_set},
             "controllers": table, "capturability": {str(lib): b for lib, b in bounds.items()}, "skipped": skipped,
-            "policy_env": env_of_policy, "policy_env_kwargs": kwargs_of_policy, "plot": plot, "results": str(out / "trials.json"),
+            "policy_env": env_of_policy, "policy_env_kwargs": kwargs_of_policy, "plot": plot,
+            "results": str(out / "trials.json"),
             **report(outcome)}
 
 
