@@ -295,8 +295,6 @@ def test_v2_zero_action_is_the_v1_system_and_its_damping_action_reaches_the_gain
     assert [u.damping_ratio(a) for a in (-1.0, -0.5, 0.0, 0.5, 1.0)] == pytest.approx([0.1, 0.2, 0.3, 0.65, 1.0])
     env2.reset(seed=5)
     walker = u.walker
-    obs, *_ = env2.step(np.array([0.0, 0.0, 0.0], dtype=np.float32))
-    K0, D0 = walker._gains.K_com.copy(), walker._gains.D_com.copy()
     obs, *_ = env2.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
     assert obs[walk_step.OBS_SIZE] == 1.0 and walker.damping_ratio == 1.0
     obs, *_ = env2.step(np.array([0.0, 0.0, 0.0], dtype=np.float32))
@@ -304,7 +302,8 @@ def test_v2_zero_action_is_the_v1_system_and_its_damping_action_reaches_the_gain
     walker.set_damping_ratio(0.9)
     assert np.array_equal(walker._gains.K_com, gains_03.K_com)          # the same posture's stiffness
     assert np.allclose(walker._gains.D_com, 3.0 * gains_03.D_com)       # D linear in xi (eq. (29))
-    assert K0.shape == (3, 3) and not np.allclose(D0, 0.0)
+    walker.set_damping_ratio(0.3)                                       # back: the contact state's own gains
+    assert np.array_equal(walker._gains.D_com, gains_03.D_com) and np.array_equal(walker._gains.K_com, gains_03.K_com)
     for env in (env1, env2):
         env.close()
 
