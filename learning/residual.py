@@ -288,9 +288,12 @@ def episode(env_id: str, policy: Callable[[np.ndarray], np.ndarray] | None, seed
             "limit_ticks": int(sum(info["limit_counts"].values()))}
 
 
+SUMMARY_KEYS = ("mean_return", "falls", "success_rate", "mean_distance_m", "mean_speed_mps", "limit_ticks")
+
+
 def summarize(episodes: list[dict]) -> dict:
-    """Mean return, falls, success rate (no fall), mean CoM distance walked [m], mean speed [m/s]
-    and the limit ticks summed over the episodes, of :func:`episode` results (the last two where
+    """:data:`SUMMARY_KEYS`: mean return, falls, success rate (no fall), mean CoM distance walked [m],
+    mean speed [m/s] and the limit ticks summed over the episodes, of :func:`episode` results (the last two where
     the results have them: an episodes.json of an older run has not)."""
     if not episodes:
         raise ValueError("no episodes to summarize")

@@ -15,8 +15,8 @@ import crunner_gym  # noqa: F401  (registers the ids)
 from crunner_gym.cli import main
 from crunner_gym.errors import InputError
 from crunner_gym.pushes import RandomPushes
-from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, PolicyFromBytes, act, jsonable_env_kwargs,
-                               learning_curves, load_hyperparams, load_policy, policy_files, train)
+from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, SUMMARY_KEYS, PolicyFromBytes, act, jsonable_env_kwargs,
+                               learning_curves, load_hyperparams, load_policy, policy_files, summarize, train)
 
 ENV = "CRunnerPush-v0"
 SHORT = {"max_episode_steps": 16}                        # 1.6 s episodes: a short run completes some
@@ -190,6 +190,7 @@ def test_evaluate_command_compares_with_the_zero_action(capsys, tmp_path):
         assert np.isfinite(res[f"{who}_mean_return"]) and res[f"{who}_falls"] in (0, 1)
         assert np.isfinite(res[f"{who}_mean_distance_m"]) and res[f"{who}_limit_ticks"] >= 0
         assert 0.0 < res[f"{who}_mean_speed_mps"] < 0.5      # walked (0.175 m/s target), not fallen at once
+        assert {f"{who}_{k}" for k in SUMMARY_KEYS} <= set(res)
 
 
 def test_bad_input_is_named(tmp_path):
@@ -205,3 +206,12 @@ def test_bad_input_is_named(tmp_path):
     assert main(["train", "--steps", "0", "--out", str(tmp_path)]) == 2
     assert main(["train", "--env", "CRunnerPus-v0", "--out", str(tmp_path)]) == 2
     assert EVAL_SEED0 >= 10**6          # held-out seeds far from the training and push-eval seeds
+
+
+def test_summarize_gives_its_keys_and_none_for_results_without_the_new_figures():
+    new = {"return": 1.0, "fell": False, "distance_m": 2.0, "speed_mps": 0.1, "limit_ticks": 3}
+    old = {"return": 1.0, "fell": True, "distance_m": 1.0}                # an episodes.json of an older run
+    assert tuple(summarize([new, new])) == SUMMARY_KEYS
+    assert summarize([new, new])["limit_ticks"] == 6 and summarize([new, new])["mean_speed_mps"] == 0.1
+    both = summarize([new, old])
+    assert both["falls"] == 1 and both["mean_speed_mps"] is None and both["limit_ticks"] is None

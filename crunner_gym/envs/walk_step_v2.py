@@ -10,7 +10,9 @@ Description
     A push showed the inner loop's share in recovery: the same ratio of 0.7 for every tick
     lets every planner hold 5 - 10 N s more forward (``crunner push-eval --controller-set``,
     issue [recovery]), and no planner's step-placement residual had gained anything; here the
-    policy can damp the CoM when a push has left it moving, and walk as configured otherwise.
+    policy chooses the damping per step, while walking and after a push (in a probe on push-eval's
+    protocol the gain came from the damping while walking, the state a push meets, not from
+    damping only after it: README, [rl]).
 
 Action Space
     ``Box(-1, 1, (3,), float32)``: ``action[0]`` and ``action[1]`` as in ``CRunnerStep-v1``

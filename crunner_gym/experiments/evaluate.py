@@ -48,8 +48,9 @@ def run(args: argparse.Namespace) -> dict:
     from pathlib import Path
 
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
-    from learning.residual import (SHIPPED_POLICY, PolicyFromBytes, check_policy_env, jsonable_env_kwargs,
-                                   load_policy, policy_env, policy_env_kwargs, policy_files, summarize)
+    from learning.residual import (SHIPPED_POLICY, SUMMARY_KEYS, PolicyFromBytes, check_policy_env,
+                                   jsonable_env_kwargs, load_policy, policy_env, policy_env_kwargs, policy_files,
+                                   summarize)
 
     path = str(SHIPPED_POLICY if args.policy is None else args.policy)
     if args.episodes <= 0:
@@ -75,8 +76,7 @@ def run(args: argparse.Namespace) -> dict:
     figures = {}
     for who, js in jobs.items():
         done = [outcome.results[j.id] for j in js if j.id in outcome.results]
-        summary = summarize(done) if done else {"mean_return": None, "falls": None, "success_rate": None,
-                                                "mean_distance_m": None, "mean_speed_mps": None, "limit_ticks": None}
+        summary = summarize(done) if done else dict.fromkeys(SUMMARY_KEYS)
         figures.update({f"{who}_{k}": v for k, v in summary.items()})
     return {"env": env_id, "env_kwargs": kwargs, "episodes": args.episodes, "seed": args.seed, "policy": path, **figures,
             "results": str(out / "episodes.json"), **report(outcome)}
