@@ -163,7 +163,8 @@ def with_overrides(config: T, overrides: Any, key: str) -> T:
 def dotted_overrides(settings: list[str], base: dict, flag: str) -> dict:
     """The top-level keys of the YAML mapping ``base`` changed by ``KEY=VALUE`` settings (the
     command-line option ``flag``'s: dotted keys into nested blocks, values parsed as YAML), each
-    with its whole merged value; InputError naming ``flag`` on a bad one."""
+    with its whole merged value; InputError naming ``flag`` on a bad one. A value that is a number to
+    Python but a string to YAML 1.1 (``1e-6``) is the number."""
     merged, touched = copy.deepcopy(base), []
     for item in settings:
         key, sep, text = item.partition("=")
@@ -174,6 +175,11 @@ def dotted_overrides(settings: list[str], base: dict, flag: str) -> dict:
             value = yaml.safe_load(text)
         except yaml.YAMLError as exc:
             raise InputError(f"{flag} {item!r}: value is not YAML ({exc})") from exc
+        if isinstance(value, str):      # YAML 1.1 reads 1e-6 (no dot) as a string
+            try:
+                value = float(value)
+            except ValueError:
+                pass
         node = merged
         for part in parts[:-1]:
             node = node.setdefault(part, {})

@@ -206,13 +206,19 @@ def policy_env_kwargs(path: str | Path) -> dict:
     return env_kwargs_from_mapping(f"{meta}: hyperparams.env_kwargs", (run.get("hyperparams") or {}).get("env_kwargs"))
 
 
-def check_policy_env(policy: ResidualPolicy, env_id: str) -> None:
-    """InputError naming both when the policy's observation or action shape is not ``env_id``'s."""
+def check_policy_env(policy: ResidualPolicy, env_id: str, env_kwargs: dict | None = None) -> None:
+    """InputError naming both when the policy's observation or action shape is not ``env_id``'s
+    (made with ``env_kwargs``, JSON as train.json keeps them; a keyword the env refuses: an
+    InputError naming it)."""
     import gymnasium as gym
 
     import crunner_gym  # noqa: F401
 
-    env = gym.make(env_id)
+    kwargs = env_kwargs_from_mapping("env_kwargs", env_kwargs)
+    try:
+        env = gym.make(env_id, **kwargs)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"{env_id} cannot be made with these keywords: {e}") from e
     try:
         for what, ours, theirs in (("observation", policy.observation_space, env.observation_space),
                                    ("action", policy.action_space, env.action_space)):

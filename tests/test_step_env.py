@@ -242,6 +242,26 @@ def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_p
     assert ev["env"] == "CRunnerStepPush-v1" and ev["policy_falls"] is not None and ev["zero_falls"] is not None
     # on the block's env_kwargs, as trained (8 s episodes, one push), not the id's 20 s defaults
     assert ev["env_kwargs"]["episode_s"] == 8.0 and ev["env_kwargs"]["pushes"]["max_pushes"] == 1
+    # --env-set: undisturbed on the trained action scale (1e-6: a number, though YAML 1.1 reads a string)
+    assert main(["evaluate", "--json", "--no-progress", "--policy", str(out / "policy.zip"), "--episodes", "1",
+                 "--workers", "1", "--env-set", "pushes=null", "--env-set", "episode_s=1e0",
+                 "--out", str(tmp_path / "ev2")]) == 0
+    ev = json.loads(capsys.readouterr().out)
+    assert ev["env_kwargs"] == {"episode_s": 1.0, "pushes": None, "max_residual_m": 0.05}
+    assert ev["policy_mean_distance_m"] < 0.5          # 1 s of walking, not 8
+    for bad, named in (("nope=1", "unexpected keyword argument 'nope'"), ("episode_s", "expects KEY=VALUE"),
+                       ("pushes.impulse_min_Ns=x", "must be a number")):
+        assert main(["evaluate", "--policy", str(out / "policy.zip"), "--env-set", bad, "--out", str(tmp_path)]) == 2
+        assert named in capsys.readouterr().err
+    # a policy trained on a changed inner loop: push-eval tries it on that loop or says why not
+    run = json.loads((out / "train.json").read_text())
+    run["hyperparams"]["env_kwargs"]["controller"] = {"balancer": {"com_damping_ratio": 0.7}}
+    (out / "train.json").write_text(json.dumps(run))
+    args = ["push-eval", "--json", "--no-progress", "--controllers", "mpc-timing+rl", "--policy", str(out / "policy.zip"),
+            "--impulse-max", "0", "--phases", "0.5", "--trials", "1", "--workers", "1", "--out", str(tmp_path / "pe2")]
+    assert main(args) == 2 and "trained on another inner loop" in capsys.readouterr().err
+    assert main(args + ["--controller-set", "balancer.com_damping_ratio=0.7"]) == 0
+    assert json.loads(capsys.readouterr().out)["controllers"]["mpc-timing+rl"]["success_rate"]["+0.0"] == 1.0
 
 
 def test_which_env_a_controller_walks_and_a_policy_on_a_foreign_env():

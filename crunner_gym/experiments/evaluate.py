@@ -3,7 +3,10 @@ env's planner alone) on the same episode seeds: mean return, falls, mean CoM dis
 speed, actuator-limit ticks;
 on the env the policy was trained on, with the keywords it was trained with (its run's
 ``train.json``: ``env``, ``hyperparams.env_kwargs``), unless ``--env`` names another with the
-same observation and action shapes (then with that env's defaults).
+same observation and action shapes (then with that env's defaults). ``--env-set KEY=VALUE``
+changes one of those keywords (dotted into a mapping, the value parsed as YAML), e.g. a
+push-trained policy walking undisturbed on its own action scales: ``--env-set pushes=null
+--env-set episode_s=20``.
 
 The episodes are a sweep (:mod:`crunner_gym.sweep`), one job per (controller, seed), each on a
 fresh env: ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray
@@ -20,6 +23,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", default=None, help="SB3 zip of the policy (default the shipped one)")
     p.add_argument("--env", default=None, help="env id (default: the one the policy was trained on, its "
                                                 "train.json's)")
+    p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="change one gym.make keyword of the episodes (dotted into a mapping, value parsed as YAML), "
+                        "e.g. pushes=null; repeatable")
     p.add_argument("--episodes", type=int, default=10, help="episodes per controller (default %(default)s)")
     p.add_argument("--seed", type=int, default=100, help="seed of the first episode; episode k uses seed + k")
     p.add_argument("--out", default="out/evaluate", help="folder for episodes.json (the results)")
@@ -47,6 +53,7 @@ def run(args: argparse.Namespace) -> dict:
     import hashlib
     from pathlib import Path
 
+    from crunner_gym.config import dotted_overrides
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
     from learning.residual import (SHIPPED_POLICY, SUMMARY_KEYS, PolicyFromBytes, check_policy_env,
                                    jsonable_env_kwargs, load_policy, policy_env, policy_env_kwargs, policy_files,
@@ -62,7 +69,8 @@ def run(args: argparse.Namespace) -> dict:
     env_id = args.env if args.env is not None else policy_env(path)
     # the training keywords, as train.json has them (JSON: a sweep job's parameters travel as JSON)
     kwargs = jsonable_env_kwargs(policy_env_kwargs(path)) if args.env is None else {}
-    check_policy_env(policy, env_id)
+    kwargs = {**kwargs, **dotted_overrides(args.env_set, kwargs, "--env-set")}
+    check_policy_env(policy, env_id, kwargs)    # a bad keyword or value: named before any episode
     files = policy_files(path)
     jobs = {who: [Job(job_id(controller=who, seed=args.seed + k), _episode,
                       {"controller": who, "seed": args.seed + k, "env": env_id, "env_kwargs": kwargs})

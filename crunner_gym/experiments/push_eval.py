@@ -13,7 +13,8 @@ Protocol (fixed, all arguments have these defaults):
   (``--policy-env``, default its run's ``train.json``) with the keywords it was trained with
   (``hyperparams.env_kwargs``: the action's scales, e.g.; not with ``--policy-env``), less
   those the protocol sets (:data:`PROTOCOL_KEYWORDS`: its push only, the flat floor, the
-  env's 20 s, no randomization): the shipped policy walks ``CRunnerPush-v0`` (the 1-D
+  env's 20 s, no randomization; a policy trained on a changed inner loop, ``controller``, is an
+  error unless ``--controller-set`` makes the same change): the shipped policy walks ``CRunnerPush-v0`` (the 1-D
   library), a policy of ``CRunnerStepPush-v1`` decides once per gait step on the 2-D library
   (``-v2``: the balancer's CoM damping too);
 - ``CRunner-v0`` at 0.175 m/s, pushes of 0.1 s on the trunk, impulses 0, 5,
@@ -228,10 +229,17 @@ def run(args: argparse.Namespace) -> dict:
     load_realism(args.realism)              # an unknown profile: its named error before any trial
     from crunner_gym.config import dotted_overrides, load_yaml, with_overrides
     from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML, load_controller
+    from crunner_gym.errors import InputError
 
     controller_overrides = dotted_overrides(args.controller_set, load_yaml(DEFAULT_CONTROLLER_YAML),
                                             "--controller-set")
-    with_overrides(load_controller(), controller_overrides, "controller")   # a bad key or value: named now
+    inner_loop = with_overrides(load_controller(), controller_overrides, "controller")   # a bad key: named now
+    trained = (policy_env_kwargs(policy).get("controller") if env_of_policy is not None and args.policy_env is None
+               else None)
+    if trained is not None and with_overrides(load_controller(), trained, "the policy's controller") != inner_loop:
+        raise InputError(f"the policy was trained on another inner loop (its train.json's controller: {trained!r}); "
+                         "push-eval runs every controller on one, configs/controller.yaml changed by "
+                         "--controller-set: repeat the policy's changes there")
     timing_library = _timing_library(args)
     mags = np.arange(0.0, args.impulse_max + 1e-9, args.impulse_step)
     impulses = sorted({float(s * m) + 0.0 for m in mags for s in (1.0, -1.0)})
