@@ -312,9 +312,9 @@ def summarize(episodes: list[dict]) -> dict:
             "limit_ticks": int(sum(e["limit_ticks"] for e in episodes)) if measured else None}
 
 
-def evaluate(env_id: str, policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int,
+def evaluate(env_id: str, policy: Callable[[np.ndarray], np.ndarray] | None, episodes: int, seed: int,
              env_kwargs: dict | None = None) -> dict:
-    """Roll ``policy`` (observation -> action) for one episode on each seed ``seed .. seed+episodes-1``
+    """Roll ``policy`` (observation -> action; None: the zero action) for one episode on each seed ``seed .. seed+episodes-1``
     (:func:`episode`) and :func:`summarize` them."""
     if episodes <= 0:
         raise ValueError(f"episodes must be > 0, got {episodes}")

@@ -178,6 +178,7 @@ def test_train_command_writes_the_run_and_its_curves(capsys, tmp_path):
     res = json.loads(capsys.readouterr().out)
     assert res["steps"] == 64 and res["n_envs"] == 1 and res["final_eval"]["steps"] == 64
     assert (tmp_path / "run" / "curves.png").is_file() and res["curves"].endswith("curves.png")
+    assert tuple(res["zero_eval"]) == SUMMARY_KEYS          # the zero action's level in the curves
 
 
 @pytest.mark.slow

@@ -310,6 +310,7 @@ def test_generate_chains_warm_start_step_by_step_and_resume(tmp_path, monkeypatc
 def test_train_seeds_one_run_per_seed_each_in_its_folder_and_resumes(tmp_path, capsys):
     """Two PPO runs of one rollout (512 env steps) as two jobs; resumed, neither runs again."""
     from crunner_gym.cli import main
+    from learning.residual import EVAL_SEED0, episode, summarize
 
     argv = ["train", "--json", "--no-progress", "--seeds", "3", "4", "--steps", "1", "--n-envs", "1",
             "--checkpoint-steps", "512", "--eval-episodes", "1", "--workers", "2", "--out", str(tmp_path)]
@@ -323,6 +324,8 @@ def test_train_seeds_one_run_per_seed_each_in_its_folder_and_resumes(tmp_path, c
                                    f"--out {tmp_path / f'seed_{s}'} --steps 1 --n-envs 1")
         assert meta["final_eval"]["steps"] == 512
     assert res["best_seed"] in (3, 4) and (tmp_path / "curves.png").is_file()
+    # the zero action on the same held-out seed, a job beside the runs (the curves' dashed level)
+    assert res["zero_eval"] == summarize([episode("CRunnerPush-v0", None, EVAL_SEED0)])
     t0 = time.perf_counter()
     assert main([*argv, "--resume"]) == 0
     assert time.perf_counter() - t0 < 5.0 and json.loads(capsys.readouterr().out)["runs"] == res["runs"]

@@ -6,7 +6,8 @@ run's folder has the policy with its VecNormalize statistics, ``train.json``, th
 evaluations (``evaluations.json``, every ``--eval-freq`` env steps on ``--eval-episodes``
 seeds training never sees), ``best/``, ``checkpoints/`` and TensorBoard logs in ``tb/``
 (``tensorboard --logdir OUT``). ``curves.png`` in ``--out``: held-out return and push-recovery
-success versus env steps. Default ``--out`` is ``out/train``: the shipped policy in
+success versus env steps, with the zero action's (the planner alone) on the same seeds dashed
+(``zero_eval`` in the JSON). Default ``--out`` is ``out/train``: the shipped policy in
 ``learning/data/residual`` is replaced only when ``--out`` names that folder.
 
 ``--resume``: continue an interrupted run from its last checkpoint. ``--seeds N [N ...]``: one
@@ -63,6 +64,19 @@ def _train_one(job: dict) -> dict:
     return figures
 
 
+def _zero_action_eval(job: dict) -> dict:
+    """The zero action (the env's planner alone) on the held-out seeds the runs are evaluated on
+    (in this process, or a sweep job beside the runs)."""
+    from learning.residual import EVAL_SEED0, evaluate, load_hyperparams
+
+    env_kwargs = load_hyperparams(job["algo"], job["env"], job["hyperparams"])["env_kwargs"]
+    return evaluate(job["env"], None, job["eval_episodes"], EVAL_SEED0, env_kwargs)
+
+
+def _zero_job(args) -> dict:
+    return {"algo": args.algo, "env": args.env, "hyperparams": args.hyperparams, "eval_episodes": args.eval_episodes}
+
+
 def _job(args, seed: int, out: Path, progress: bool) -> dict:
     command = (f"crunner train --algo {args.algo} --env {args.env} --seed {seed} --out {shlex.quote(str(out))}"
                + "".join(f" --{name.replace('_', '-')} {v}" for name, v in
@@ -97,8 +111,9 @@ def run(args: argparse.Namespace) -> dict:
             raise InputError("--workers and --ray place the runs of --seeds; one --seed runs here")
         seed = 0 if args.seed is None else args.seed
         figures = _train_one(_job(args, seed, out, progress=not args.no_progress))
+        figures["zero_eval"] = _zero_action_eval(_zero_job(args))
         figures["curves"] = learning_curves({f"seed {seed}": out}, out / "curves.png",
-                                            f"{args.algo.upper()} on {args.env}")
+                                            f"{args.algo.upper()} on {args.env}", figures["zero_eval"])
         return figures
     if args.seed is not None:
         raise InputError("--seed and --seeds: give one of them")
@@ -107,18 +122,20 @@ def run(args: argparse.Namespace) -> dict:
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
 
     jobs = [Job(job_id(seed=s), _train_one, _job(args, s, out / f"seed_{s}", progress=False)) for s in args.seeds]
+    zero = Job(job_id(run="zero-action"), _zero_action_eval, _zero_job(args), weight=0.1)
     context = {"command": "train", "algo": args.algo, "env": args.env, "steps": args.steps, "n_envs": args.n_envs,
                "hyperparams": args.hyperparams, "eval_freq": args.eval_freq, "eval_episodes": args.eval_episodes}
     with Runner(options_from_args(args, progress=not args.no_progress), results=out / "seeds.json",
                 context=context, desc="training runs", unit="run") as runner:
-        outcome = runner.run(jobs)
+        outcome = runner.run(jobs + [zero])
     runs = {j.params["seed"]: outcome.results[j.id] for j in jobs if j.id in outcome.results}
     result = {"algo": args.algo, "env": args.env, "seeds": args.seeds, "out": str(out),
               "runs": list(runs.values()), "results": str(out / "seeds.json"), **report(outcome)}
     if runs:
         rank = lambda s: (runs[s]["final_eval"]["success_rate"], runs[s]["final_eval"]["mean_return"])  # noqa: E731
         best = max(runs, key=rank)
-        result.update(best_seed=best, best_policy=runs[best]["policy"],
+        zero_eval = outcome.results.get(zero.id)
+        result.update(best_seed=best, best_policy=runs[best]["policy"], zero_eval=zero_eval,
                       curves=learning_curves({f"seed {s}": out / f"seed_{s}" for s in runs}, out / "curves.png",
-                                             f"{args.algo.upper()} on {args.env}, {len(runs)} seeds"))
+                                             f"{args.algo.upper()} on {args.env}, {len(runs)} seeds", zero_eval))
     return result
