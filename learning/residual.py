@@ -322,11 +322,13 @@ def evaluate(env_id: str, policy: Callable[[np.ndarray], np.ndarray] | None, epi
 
 
 def _held_out_evaluation(out: Path, env_id: str, env_kwargs: dict | None, eval_freq: int, eval_episodes: int,
-                         history: list):
-    """An SB3 callback: every ``eval_freq`` env steps :func:`evaluate` on the held-out seeds with
-    the current deterministic policy (the observation statistics frozen as they are), a row
-    appended to ``history`` and ``evaluations.json``, the best policy so far saved into ``best/``;
-    its ``evaluate()`` also runs on demand."""
+                         history: list, until: int):
+    """An SB3 callback: every ``eval_freq`` env steps before ``until`` :func:`evaluate` on the
+    held-out seeds with the current deterministic policy (the observation statistics frozen as
+    they are), a row appended to ``history`` and ``evaluations.json``, the best policy so far
+    saved into ``best/``; its ``evaluate()`` also runs on demand. Not at ``until`` itself: SB3
+    calls back after the env step and before that step's update (SAC's gradient step, PPO's
+    whole rollout), so the final policy is evaluated after ``learn``."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class HeldOutEvaluation(BaseCallback):
@@ -336,7 +338,7 @@ def _held_out_evaluation(out: Path, env_id: str, env_kwargs: dict | None, eval_f
             self.t0 = time.perf_counter()
 
         def _on_step(self) -> bool:
-            if self.num_timesteps >= self.next_at:
+            if until > self.num_timesteps >= self.next_at:
                 self.next_at += eval_freq
                 self.evaluate()
             return True
@@ -478,7 +480,7 @@ def train(algo: str, env_id: str, seed: int, out: str | Path, total_steps: int |
             envs = VecNormalize(envs, **{"gamma": kwargs.get("gamma", 0.99), **hp["normalize"]})
         model = cls(hp["policy"], envs, seed=seed, device="cpu", verbose=0,
                     tensorboard_log=str(out / "tb") if tensorboard else None, **kwargs)
-    evaluation = _held_out_evaluation(out, env_id, env_kwargs, eval_freq, eval_episodes, history)
+    evaluation = _held_out_evaluation(out, env_id, env_kwargs, eval_freq, eval_episodes, history, total_steps)
     callbacks = [CheckpointCallback(max(checkpoint_steps // n_envs, 1), str(out / "checkpoints"), "residual",
                                     save_vecnormalize=True), evaluation]
     if progress_bar:
@@ -491,7 +493,7 @@ def train(algo: str, env_id: str, seed: int, out: str | Path, total_steps: int |
         envs.close()
     wall_s = time.perf_counter() - t0
     if not history or history[-1]["steps"] < model.num_timesteps:
-        evaluation.evaluate()                  # the final policy evaluated too
+        evaluation.evaluate()                  # the final policy, after its last update
     _save(model, out)
     last = [ep["r"] for ep in list(model.ep_info_buffer)[-10:]]
     best = max(history, key=_rank)

@@ -16,7 +16,8 @@ from crunner_gym.cli import main
 from crunner_gym.errors import InputError
 from crunner_gym.pushes import RandomPushes
 from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, SUMMARY_KEYS, PolicyFromBytes, act, jsonable_env_kwargs,
-                               learning_curves, load_hyperparams, load_policy, policy_files, summarize, train)
+                               evaluate, learning_curves, load_hyperparams, load_policy, policy_files, summarize,
+                               train)
 
 ENV = "CRunnerPush-v0"
 SHORT = {"max_episode_steps": 16}                        # 1.6 s episodes: a short run completes some
@@ -101,6 +102,9 @@ def test_short_ppo_run_saves_evaluates_and_loads(tmp_path):
     assert (tmp_path / "best" / "policy.zip").is_file() and (tmp_path / "vecnormalize.pkl").is_file()
     loaded = load_policy(tmp_path / "policy.zip")
     assert loaded.normalization is not None and not loaded.normalization.training
+    # the last row is the saved policy's (evaluated after the final update, not before it)
+    assert evaluate(ENV, lambda o: act(loaded, o), 1, EVAL_SEED0, SHORT) == {
+        k: v for k, v in rows[-1].items() if k not in ("steps", "wall_s")}
     np.testing.assert_array_equal(_parameters(loaded), _parameters(policy))
     obs = _observations()
     trained = np.array([act(policy, o) for o in obs])
