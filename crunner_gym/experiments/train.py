@@ -74,6 +74,7 @@ def _zero_action_eval(job: dict) -> dict:
 
 
 def _zero_job(args) -> dict:
+    """The parameters of :func:`_zero_action_eval` for the command's run(s)."""
     return {"algo": args.algo, "env": args.env, "hyperparams": args.hyperparams, "eval_episodes": args.eval_episodes}
 
 
