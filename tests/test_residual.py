@@ -16,8 +16,8 @@ from crunner_gym.cli import main
 from crunner_gym.errors import InputError
 from crunner_gym.pushes import RandomPushes
 from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, SUMMARY_KEYS, PolicyFromBytes, act, jsonable_env_kwargs,
-                               evaluate, learning_curves, load_hyperparams, load_policy, policy_files, summarize,
-                               train)
+                               evaluate, learning_curves, load_hyperparams, load_policy, policy_env_kwargs,
+                               policy_files, summarize, train)
 
 ENV = "CRunnerPush-v0"
 SHORT = {"max_episode_steps": 16}                        # 1.6 s episodes: a short run completes some
@@ -144,15 +144,18 @@ def test_short_sac_run_in_two_processes(tmp_path):
 
 @pytest.mark.slow
 def test_shipped_policy_loads_and_acts():
+    """The shipped policy (the best seed of [rl]'s damping runs) acts on the env and keywords of its
+    train.json; its run's last held-out evaluation is of the saved policy's step count."""
     policy = load_policy()
     meta = json.loads((SHIPPED_POLICY.parent / "train.json").read_text())
-    assert meta["env"] == ENV and meta["command"].startswith("crunner train") and meta["wall_s"] > 0
-    env = gym.make(ENV)
+    assert meta["command"].startswith("crunner train") and meta["final_eval"]["steps"] == meta["steps"] > 0
+    env = gym.make(meta["env"], **policy_env_kwargs(SHIPPED_POLICY))
     assert policy.observation_space.shape == env.observation_space.shape
     obs, _ = env.reset(seed=0)
     for _ in range(5):
         action = act(policy, obs)
-        assert action.shape == (1,) and np.all(np.isfinite(action)) and env.action_space.contains(action)
+        assert action.shape == env.action_space.shape and np.all(np.isfinite(action))
+        assert env.action_space.contains(action)
         obs, *_ = env.step(action)
     env.close()
 

@@ -277,8 +277,8 @@ def test_which_env_a_controller_walks_and_a_policy_on_a_foreign_env():
         "CRunnerStepPush-v1", "heuristic", "2d")
     assert controller_env("mpc-timing+rl", "CRunnerStepPush-v2", "1d.npz", "2d") == (
         "CRunnerStepPush-v2", "mpc-timing", "2d")
-    assert policy_env(SHIPPED_POLICY) == "CRunnerPush-v0"
-    with pytest.raises(InputError, match=r"observation shape \(41,\) is not CRunnerStep-v1's \(47,\)"):
+    assert policy_env(SHIPPED_POLICY) == "CRunnerStepPush-v2"
+    with pytest.raises(InputError, match=r"observation shape \(48,\) is not CRunnerStep-v1's \(47,\)"):
         check_policy_env(load_policy(SHIPPED_POLICY), "CRunnerStep-v1")
 
 

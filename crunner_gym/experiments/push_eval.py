@@ -14,9 +14,10 @@ Protocol (fixed, all arguments have these defaults):
   (``hyperparams.env_kwargs``: the action's scales, e.g.; not with ``--policy-env``), less
   those the protocol sets (:data:`PROTOCOL_KEYWORDS`: its push only, the flat floor, the
   env's 20 s, no randomization; a policy trained on a changed inner loop, ``controller``, is an
-  error unless ``--controller-set`` makes the same change): the shipped policy walks ``CRunnerPush-v0`` (the 1-D
-  library), a policy of ``CRunnerStepPush-v1`` decides once per gait step on the 2-D library
-  (``-v2``: the balancer's CoM damping too);
+  error unless ``--controller-set`` makes the same change): a policy of ``CRunnerPush-v0`` acts
+  per tick on the 1-D library, one of ``CRunnerStepPush-v1`` once per gait step on the 2-D
+  library, one of ``-v2`` (the shipped one: the CoM damping alone) sets the balancer's CoM
+  damping too;
 - ``CRunner-v0`` at 0.175 m/s, pushes of 0.1 s on the trunk, impulses 0, 5,
   ..., 60 N s, forward (+) and backward (-) (issue [recovery]: the finer grid; the
   first protocol was 10 N s steps at phases 0.1, 0.4, 0.7: ``--impulse-step 10 --phases
@@ -305,7 +306,7 @@ def _plot(table: dict, impulses: list, out: Path, bounds: dict) -> str:
     import numpy as np
 
     out.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(10, 4))
     for c, row in table.items():
         rates = [row["success_rate"][_key(i)] for i in impulses]
         ax.plot(impulses, [np.nan if r is None else r for r in rates], "o-", label=c)
@@ -321,9 +322,9 @@ def _plot(table: dict, impulses: list, out: Path, bounds: dict) -> str:
     ax.set_xlabel("push impulse [N s] (+ forward)")
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.05, 1.05)
-    ax.legend()
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)   # beside the curves, not on them
     ax.set_title("push recovery while walking at 0.175 m/s")
     path = out / "push_recovery.png"
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(fig)
     return str(path)
