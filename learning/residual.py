@@ -314,8 +314,8 @@ def summarize(episodes: list[dict]) -> dict:
 
 def evaluate(env_id: str, policy: Callable[[np.ndarray], np.ndarray] | None, episodes: int, seed: int,
              env_kwargs: dict | None = None) -> dict:
-    """Roll ``policy`` (observation -> action; None: the zero action) for one episode on each seed ``seed .. seed+episodes-1``
-    (:func:`episode`) and :func:`summarize` them."""
+    """Roll ``policy`` (observation -> action; None: the zero action) for one episode on each seed
+    ``seed .. seed+episodes-1`` (:func:`episode`) and :func:`summarize` them."""
     if episodes <= 0:
         raise ValueError(f"episodes must be > 0, got {episodes}")
     return summarize([episode(env_id, policy, seed + k, env_kwargs) for k in range(episodes)])
