@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import re
 import typing
 from pathlib import Path
 from typing import Any, TypeVar
@@ -160,11 +161,14 @@ def with_overrides(config: T, overrides: Any, key: str) -> T:
     return from_mapping(type(config), merge(dataclasses.asdict(config), overrides), key)
 
 
+_EXPONENT_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
 def dotted_overrides(settings: list[str], base: dict, flag: str) -> dict:
     """The top-level keys of the YAML mapping ``base`` changed by ``KEY=VALUE`` settings (the
     command-line option ``flag``'s: dotted keys into nested blocks, values parsed as YAML), each
-    with its whole merged value; InputError naming ``flag`` on a bad one. A value that is a number to
-    Python but a string to YAML 1.1 (``1e-6``) is the number."""
+    with its whole merged value; InputError naming ``flag`` on a bad one. A number in exponent form
+    that YAML 1.1 reads as a string (``1e-6``, no dot) is the number."""
     merged, touched = copy.deepcopy(base), []
     for item in settings:
         key, sep, text = item.partition("=")
@@ -175,11 +179,8 @@ def dotted_overrides(settings: list[str], base: dict, flag: str) -> dict:
             value = yaml.safe_load(text)
         except yaml.YAMLError as exc:
             raise InputError(f"{flag} {item!r}: value is not YAML ({exc})") from exc
-        if isinstance(value, str):      # YAML 1.1 reads 1e-6 (no dot) as a string
-            try:
-                value = float(value)
-            except ValueError:
-                pass
+        if isinstance(value, str) and _EXPONENT_NUMBER.fullmatch(value.strip()):
+            value = float(value)        # YAML 1.1 reads 1e-6 (no dot) as a string
         node = merged
         for part in parts[:-1]:
             node = node.setdefault(part, {})

@@ -4,7 +4,8 @@ import copy
 
 import pytest
 
-from crunner_gym.config import ConfigError, from_mapping, load_yaml, with_overrides
+from crunner_gym.config import ConfigError, dotted_overrides, from_mapping, load_yaml, with_overrides
+from crunner_gym.errors import InputError
 from crunner_gym.robot.params import DEFAULT_ROBOT_YAML, RobotParams, load_robot
 
 
@@ -64,6 +65,17 @@ def test_bad_yaml(tmp_path):
     f.write_text("trunk: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_robot(f)
+
+
+def test_dotted_settings_merge_into_their_block_and_read_numbers_as_numbers():
+    base = {"balancer": {"com_damping_ratio": 0.3, "kp": 1.0}, "speed": 0.1}
+    out = dotted_overrides(["balancer.com_damping_ratio=0.7", "scale=1e-6", "tag=nan", "name=x1e3"], base, "--set")
+    assert out == {"balancer": {"com_damping_ratio": 0.7, "kp": 1.0}, "scale": 1e-6, "tag": "nan", "name": "x1e3"}
+    assert base["balancer"]["com_damping_ratio"] == 0.3                 # the base is not changed
+    for bad, named in (("speed", "expects KEY=VALUE"), ("speed.x=1", "speed is not a block"),
+                       ("a=[1", "value is not YAML")):
+        with pytest.raises(InputError, match=named):
+            dotted_overrides([bad], base, "--set")
 
 
 def test_overrides_are_validated_like_a_file():
