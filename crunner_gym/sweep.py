@@ -150,8 +150,10 @@ def options_from_args(args: argparse.Namespace, progress: bool = True) -> SweepO
 
 def report(outcome: Outcome) -> dict:
     """The keys every sweeping command adds to its JSON: ``failed`` and ``success`` (False, so
-    the CLI exits 1, when a job failed twice)."""
-    return {"failed": outcome.failed, "success": not outcome.failed}
+    the CLI exits 1, when a job failed twice), ``jobs_reused`` (results taken from the results
+    file of a resumed sweep) and ``jobs_run`` (job attempts made now, retries included)."""
+    return {"failed": outcome.failed, "success": not outcome.failed, "jobs_reused": outcome.reused,
+            "jobs_run": outcome.ran}
 
 
 def _jsonable(obj):

@@ -233,8 +233,9 @@ def test_ray_gives_the_results_of_the_process_pool(ray_local, tmp_path):
 
 # --- the commands on it ---------------------------------------------------------------------
 
-def _without_paths(res: dict) -> dict:
-    return {k: v for k, v in res.items() if k not in ("plot", "results")}
+def _figures(res: dict) -> dict:
+    """A sweep's JSON less where it wrote and how many of its jobs ran now."""
+    return {k: v for k, v in res.items() if k not in ("plot", "results", "jobs_reused", "jobs_run")}
 
 
 @pytest.mark.slow
@@ -247,16 +248,17 @@ def test_push_eval_grid_is_the_same_on_the_pool_and_on_ray_and_resumes(ray_local
     for name, where in (("pool", ["--workers", "2"]), ("ray", ["--ray", "auto"])):
         assert main([*grid, *where, "--out", str(tmp_path / name)]) == 0
         outs[name] = json.loads(capsys.readouterr().out)
-    assert json.dumps(_without_paths(outs["pool"])) == json.dumps(_without_paths(outs["ray"]))
+    assert json.dumps(_figures(outs["pool"])) == json.dumps(_figures(outs["ray"]))
     assert (tmp_path / "pool" / "trials.json").read_bytes() == (tmp_path / "ray" / "trials.json").read_bytes()
     assert set(json.loads((tmp_path / "pool" / "trials.json").read_text())["results"]) == {
         "controller=none,impulse_Ns=0.0,phase=0.4,trial=0", "controller=mpc,impulse_Ns=0.0,phase=0.4,trial=0"}
     assert outs["pool"]["failed"] == [] and outs["pool"]["success"] is True
+    assert outs["pool"]["jobs_run"] == 2 and outs["pool"]["jobs_reused"] == 0
     # resumed: nothing left to run (no simulation), the same figures
-    t0 = time.perf_counter()
     assert main([*grid, "--workers", "2", "--resume", "--out", str(tmp_path / "pool")]) == 0
-    assert time.perf_counter() - t0 < 5.0
-    assert json.dumps(_without_paths(json.loads(capsys.readouterr().out))) == json.dumps(_without_paths(outs["pool"]))
+    resumed = json.loads(capsys.readouterr().out)
+    assert resumed["jobs_run"] == 0 and resumed["jobs_reused"] == 2
+    assert json.dumps(_figures(resumed)) == json.dumps(_figures(outs["pool"]))
 
 
 class _StandInOCP:
@@ -326,8 +328,9 @@ def test_train_seeds_one_run_per_seed_each_in_its_folder_and_resumes(tmp_path, c
     assert res["best_seed"] in (3, 4) and (tmp_path / "curves.png").is_file()
     # the zero action on the same held-out seed, a job beside the runs (the curves' dashed level)
     assert res["zero_eval"] == summarize([episode("CRunnerPush-v0", None, EVAL_SEED0)])
-    t0 = time.perf_counter()
+    assert res["jobs_run"] == 3 and res["jobs_reused"] == 0          # two runs and the zero action
     assert main([*argv, "--resume"]) == 0
-    assert time.perf_counter() - t0 < 5.0 and json.loads(capsys.readouterr().out)["runs"] == res["runs"]
+    resumed = json.loads(capsys.readouterr().out)
+    assert resumed["jobs_run"] == 0 and resumed["jobs_reused"] == 3 and resumed["runs"] == res["runs"]
     assert main(["train", "--seed", "1", "--seeds", "2", "--out", str(tmp_path)]) == 2
     assert "--seed and --seeds" in capsys.readouterr().err
