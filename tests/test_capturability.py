@@ -81,27 +81,34 @@ def test_push_eval_reports_the_bound_and_the_timing_controller(capsys, tmp_path)
     assert set(res["controllers"]["mpc-timing"]["achieved_over_region_bound"]) == {"forward", "backward"}
 
 
-def test_push_eval_changes_the_inner_loop_for_every_controller(capsys, tmp_path, monkeypatch):
-    """``--controller-set`` reaches every trial's env as its controller mapping (the same for all
-    controllers); a key or value configs/controller.yaml does not have is named before any trial."""
+def test_push_eval_changes_the_inner_loop_and_the_walking_config_for_every_controller(capsys, tmp_path, monkeypatch):
+    """``--controller-set`` and ``--walking-set`` reach every trial's env as its controller and
+    walking mappings (the same for all controllers); a key or value the YAML file does not have,
+    or a walking key push-eval sets itself, is named before any trial."""
     import gymnasium
 
     made = []
     real_make = gymnasium.make
 
     def recording_make(env_id, **kwargs):
-        made.append(kwargs.get("controller"))
+        made.append((kwargs.get("controller"), kwargs.get("walking")))
         return real_make(env_id, **kwargs)
 
     monkeypatch.setattr(gymnasium, "make", recording_make)
-    args = ["push-eval", "--json", "--no-progress", "--controllers", "none", "--impulse-max", "0", "--phases", "0.5",
-            "--trials", "1", "--workers", "1", "--out", str(tmp_path)]
-    assert main(args + ["--controller-set", "balancer.com_damping_ratio=0.7"]) == 0
+    args = ["push-eval", "--json", "--no-progress", "--controllers", "none", "heuristic", "--impulse-max", "0",
+            "--phases", "0.5", "--trials", "1", "--workers", "1", "--out", str(tmp_path)]
+    assert main(args + ["--controller-set", "balancer.com_damping_ratio=0.7",
+                        "--walking-set", "adjustment.b0=0", "--walking-set", "adjustment.b1=0"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["protocol"]["controller_set"] == ["balancer.com_damping_ratio=0.7"]
-    assert made and all(c["balancer"]["com_damping_ratio"] == 0.7 for c in made)
-    assert made[0]["balancer"]["com_stiffness_diag"] == [770.0, 8000.0, 800.0]      # the rest of the block kept
-    for bad, message in (("balancer.com_damping_ratioo=0.7", "unknown key"), ("balancer.com_damping_ratio=x", "number"),
-                         ("nonsense", "KEY=VALUE")):
-        assert main(args + ["--controller-set", bad, "--out", str(tmp_path / "bad")]) == 2
+    assert res["protocol"]["walking_set"] == ["adjustment.b0=0", "adjustment.b1=0"]
+    assert len(made) == 2 and all(c["balancer"]["com_damping_ratio"] == 0.7 for c, _ in made)
+    assert made[0][0]["balancer"]["com_stiffness_diag"] == [770.0, 8000.0, 800.0]      # the rest of the block kept
+    assert all(w == {"adjustment": {"b0": 0, "b1": 0, "max_m": 0.1}} for _, w in made)   # eq. (17) off, its bound kept
+    for flag, bad, message in (("--controller-set", "balancer.com_damping_ratioo=0.7", "unknown key"),
+                               ("--controller-set", "balancer.com_damping_ratio=x", "number"),
+                               ("--controller-set", "nonsense", "KEY=VALUE"),
+                               ("--walking-set", "adjustment.b00=0", "unknown key"),
+                               ("--walking-set", "step_planner=none", "push-eval sets it by --controllers")):
+        assert main(args + [flag, bad, "--out", str(tmp_path / "bad")]) == 2
         assert message in capsys.readouterr().err and not (tmp_path / "bad").exists()

@@ -13,8 +13,9 @@ Protocol (fixed, all arguments have these defaults):
   (``--policy-env``, default its run's ``train.json``) with the keywords it was trained with
   (``hyperparams.env_kwargs``: the action's scales, e.g.; not with ``--policy-env``), less
   those the protocol sets (:data:`PROTOCOL_KEYWORDS`: its push only, the flat floor, the
-  env's 20 s, no randomization; a policy trained on a changed inner loop, ``controller``, is an
-  error unless ``--controller-set`` makes the same change): a policy of ``CRunnerPush-v0`` acts
+  env's 20 s, no randomization; a policy trained on a changed inner loop, ``controller``, or
+  walking configuration, ``walking``, is an error unless ``--controller-set`` or
+  ``--walking-set`` makes the same change): a policy of ``CRunnerPush-v0`` acts
   per tick on the 1-D library, one of ``CRunnerStepPush-v1`` once per gait step on the 2-D
   library, one of ``-v2`` (the shipped one: the CoM damping alone) sets the balancer's CoM
   damping too;
@@ -41,7 +42,10 @@ tighter bound over the library's region, each duration with its own longest step
 
 ``--controller-set KEY=VALUE`` changes the inner loop (``configs/controller.yaml``) of every
 controller alike, e.g. ``balancer.com_damping_ratio=0.7``: how much of the recovery is the
-balancer's and how much the step planner's.
+balancer's and how much the step planner's. ``--walking-set KEY=VALUE`` changes
+``configs/walking.yaml`` alike, e.g. ``adjustment.b0=0`` with ``adjustment.b1=0``: eq. (17)'s
+landing shift off (its ``step_planner`` and ``target_speed_mps`` are ``--controllers``' and
+``--speed``'s).
 
 The trials are a sweep (:mod:`crunner_gym.sweep`), one job per (controller, impulse, phase,
 trial): ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray
@@ -75,6 +79,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller-set", action="append", default=[], metavar="KEY=VALUE",
                    help="change one key of configs/controller.yaml for every controller (dotted, value parsed as "
                         "YAML; repeatable), e.g. balancer.com_damping_ratio=0.7: the inner loop's share in recovery")
+    p.add_argument("--walking-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="change one key of configs/walking.yaml for every controller (dotted, value parsed as "
+                        "YAML; repeatable), e.g. adjustment.b0=0: eq. (17)'s share in recovery")
     p.add_argument("--policy", default=None, help="residual policy of the +rl controllers (default: the shipped one)")
     p.add_argument("--policy-env", default=None,
                    help="env id the policy acts on (default: the one it was trained on, its train.json's)")
@@ -92,7 +99,9 @@ DEFAULT_TIMING_LIBRARY = Path(__file__).resolve().parents[2] / "optimization" / 
 # a policy's training keywords the protocol replaces (those of the trial's gym.make, and the
 # episode's length and randomization: the trial runs 4 s past its push on the nominal robot)
 PROTOCOL_KEYWORDS = ("step_planner", "target_speed_mps", "reset_noise_scale", "library", "realism", "pushes",
-                     "terrain", "controller", "episode_s", "randomization")
+                     "terrain", "controller", "walking", "episode_s", "randomization")
+# walking.yaml's keys that push-eval's own options set
+WALKING_PROTOCOL_KEYS = {"step_planner": "--controllers", "target_speed_mps": "--speed"}
 
 
 def _timing_library(args) -> str | None:
@@ -177,7 +186,7 @@ def _trial(policies, job: dict) -> dict:
         model = policies.get()
     env = gym.make(env_id, **kwargs, step_planner=planner, target_speed_mps=job["speed_mps"], reset_noise_scale=0.0,
                    library=library, realism=job["realism"], pushes=None, terrain="flat",
-                   controller=job["controller_overrides"] or None)
+                   controller=job["controller_overrides"] or None, walking=job["walking_overrides"] or None)
     step_s = env.unwrapped.walker.primitive_for(0.0).duration_s
     t_push = (5 + i + phase) * step_s
     pushes = [Push.from_impulse(impulse, job["duration_s"], t_push)] if impulse != 0.0 else []
@@ -231,16 +240,23 @@ def run(args: argparse.Namespace) -> dict:
     from crunner_gym.config import dotted_overrides, load_yaml, with_overrides
     from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML, load_controller
     from crunner_gym.errors import InputError
+    from crunner_gym.gait.walker import DEFAULT_WALKING_YAML, load_walking
 
-    controller_overrides = dotted_overrides(args.controller_set, load_yaml(DEFAULT_CONTROLLER_YAML),
-                                            "--controller-set")
-    inner_loop = with_overrides(load_controller(), controller_overrides, "controller")   # a bad key: named now
-    trained = (policy_env_kwargs(policy).get("controller") if env_of_policy is not None and args.policy_env is None
-               else None)
-    if trained is not None and with_overrides(load_controller(), trained, "the policy's controller") != inner_loop:
-        raise InputError(f"the policy was trained on another inner loop (its train.json's controller: {trained!r}); "
-                         "push-eval runs every controller on one, configs/controller.yaml changed by "
-                         "--controller-set: repeat the policy's changes there")
+    overrides = {}
+    trained_with = policy_env_kwargs(policy) if env_of_policy is not None and args.policy_env is None else {}
+    for key, flag, settings, yaml_path, load in (
+            ("controller", "--controller-set", args.controller_set, DEFAULT_CONTROLLER_YAML, load_controller),
+            ("walking", "--walking-set", args.walking_set, DEFAULT_WALKING_YAML, load_walking)):
+        overrides[key] = dotted_overrides(settings, load_yaml(yaml_path), flag)
+        ours = with_overrides(load(), overrides[key], key)                  # a bad key or value: named now
+        trained = trained_with.get(key)
+        if trained is not None and with_overrides(load(), trained, f"the policy's {key}") != ours:
+            raise InputError(f"the policy was trained on another {key} configuration (its train.json's {key}: "
+                             f"{trained!r}); push-eval runs every controller on one, {yaml_path.name} changed by "
+                             f"{flag}: repeat the policy's changes there")
+    for key, option in WALKING_PROTOCOL_KEYS.items():
+        if key in overrides["walking"]:
+            raise InputError(f"--walking-set {key}: push-eval sets it by {option}")
     timing_library = _timing_library(args)
     mags = np.arange(0.0, args.impulse_max + 1e-9, args.impulse_step)
     impulses = sorted({float(s * m) + 0.0 for m in mags for s in (1.0, -1.0)})
@@ -248,7 +264,8 @@ def run(args: argparse.Namespace) -> dict:
                 {"controller": c, "impulse_Ns": imp, "phase": float(ph), "trial": i,
                  "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
                  "realism": args.realism, "timing_library": timing_library, "policy_env": env_of_policy,
-                 "policy_env_kwargs": kwargs_of_policy, "controller_overrides": controller_overrides})
+                 "policy_env_kwargs": kwargs_of_policy, "controller_overrides": overrides["controller"],
+                 "walking_overrides": overrides["walking"]})
             for c in controllers for imp in impulses for ph in args.phases for i in range(args.trials)]
     out = Path(args.out)
     import functools
@@ -258,6 +275,7 @@ def run(args: argparse.Namespace) -> dict:
     context = {"command": "push-eval", "duration_s": args.duration, "speed_mps": args.speed, "policy": policy,
                "policy_env": env_of_policy, "policy_env_kwargs": kwargs_of_policy,
                "library": args.library, "realism": args.realism, "controller_set": args.controller_set,
+               "walking_set": args.walking_set,
                "policy_sha256": None if files is None else hashlib.sha256(files["policy.zip"]).hexdigest()[:16]}
     with Runner(options_from_args(args, progress=not args.no_progress), state=functools.partial(PolicyFromBytes, files),
                 results=out / "trials.json", context=context, desc="push trials", unit="trial") as runner:
@@ -291,7 +309,7 @@ def run(args: argparse.Namespace) -> dict:
     return {"protocol": {"impulses_Ns": impulses, "phases": args.phases, "trials": args.trials,
                          "duration_s": args.duration, "speed_mps": args.speed, "library": args.library,
                          "realism": args.realism, "timing_library": timing_library,
-                         "controller_set": args.controller_set},
+                         "controller_set": args.controller_set, "walking_set": args.walking_set},
             "controllers": table, "capturability": {str(lib): b for lib, b in bounds.items()}, "skipped": skipped,
             "policy_env": env_of_policy, "policy_env_kwargs": kwargs_of_policy, "plot": plot,
             "results": str(out / "trials.json"),
