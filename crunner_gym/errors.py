@@ -7,3 +7,7 @@ key) and exit with status 2; any other exception is a bug and keeps its tracebac
 
 class InputError(ValueError):
     """Bad input: a missing or corrupt file, an invalid configuration, an impossible argument."""
+
+
+class NotResetError(RuntimeError):
+    """A closed loop ticked before its reset (which sets the controller's start state)."""

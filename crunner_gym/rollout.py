@@ -19,6 +19,7 @@ from typing import Any, Callable, Iterable, Protocol, Sequence
 import numpy as np
 from tqdm import tqdm
 
+from crunner_gym.errors import NotResetError
 from crunner_gym.gait.walker import Fall, TickInfo
 from crunner_gym.metrics import EnergyMeter
 from crunner_gym.pushes import Push, PushSchedule
@@ -47,6 +48,7 @@ class Rollout:
         self.fell = False
         self.effort_Nm2s = 0.0      # int tau_m' tau_m dt since the reset (eq. (5)) [N^2 m^2 s]
         self.qp_infeasible_ticks = 0
+        self.started = False        # reset() has set the controller's start state
 
     @classmethod
     def of(cls, system: WalkingSystem) -> "Rollout":
@@ -60,9 +62,13 @@ class Rollout:
         self.fell = False
         self.effort_Nm2s = 0.0
         self.qp_infeasible_ticks = 0
+        self.started = True
 
     def tick(self) -> Any:
-        """One control tick; sets :attr:`fell`; returns the controller's tick info."""
+        """One control tick; sets :attr:`fell`; returns the controller's tick info. Raises
+        :class:`~crunner_gym.errors.NotResetError` before the first :meth:`reset`."""
+        if not self.started:
+            raise NotResetError("call Rollout.reset() before tick() or run(): it sets the controller's start state")
         sim = self.sim
         d = sim.data
         self.pushes.apply(d, d.time)
@@ -146,4 +152,11 @@ class Progress:
             self._shown = t
 
     def close(self) -> None:
+        """Ends the bar at 100 %: at the total, or at the time run when the run stopped early."""
+        t = self.sim.time
+        self.bar.update(t - self._shown)
+        self._shown = t
+        if self.bar.n < self.bar.total:
+            self.bar.total = self.bar.n
+        self.bar.refresh()
         self.bar.close()

@@ -127,6 +127,6 @@ def test_requests_far_outside_balance_never_raise():
 
 
 def test_plainest_admissible_wrench_satisfies_eq6():
-    W = _qp()._plain_admissible(np.array([[30.0, -50.0, 9.0], [0.0, 400.0, -80.0]]))
+    W = _qp().plain_admissible(np.array([[30.0, -50.0, 9.0], [0.0, 400.0, -80.0]]))
     assert all(CONTACT.satisfied(Wi) for Wi in W)
     np.testing.assert_allclose(W[:, 1], [CONTACT.f_min_N, 400.0])

@@ -222,12 +222,12 @@ def test_rigid_compare_limits_and_plot(tmp_path):
         return {"runs": [{"planned_speed_m_s": 0.1 * i, "walked": w} for i, w in enumerate(walked)],
                 "fastest_walked_m_s": max(0.1 * i for i, w in enumerate(walked) if w)}
 
-    limits = rigid_compare._limits({"sea": runs([True] * 4), "rigid": runs([True, True, False, True, False])})
+    limits = rigid_compare.speed_limits({"sea": runs([True] * 4), "rigid": runs([True, True, False, True, False])})
     sea, rigid = limits["sea"], limits["rigid"]
     assert sea["slowest_fall_m_s"] is None and sea["walks_every_speed_up_to_m_s"] == pytest.approx(0.3)
     assert rigid["fastest_walked_m_s"] == pytest.approx(0.3) and rigid["slowest_fall_m_s"] == 0.2
     assert rigid["walks_every_speed_up_to_m_s"] == 0.1 and rigid["fell_m_s"] == [0.2, 0.4]
-    path = rigid_compare._plot({"ideal": limits, "latency alone": limits}, tmp_path / "limits.png")
+    path = rigid_compare.plot_limits({"ideal": limits, "latency alone": limits}, tmp_path / "limits.png")
     assert (tmp_path / "limits.png").stat().st_size > 1000 and path.endswith("limits.png")
 
 
@@ -237,6 +237,6 @@ def test_rigid_compare_share_over_seeds():
     def result(walked):
         return {"rigid": {"runs": [{"planned_speed_m_s": 0.1 * i, "walked": w} for i, w in enumerate(walked)]}}
 
-    over = rigid_compare._over_seeds([result([True, True, True]), result([True, False, True])], [0, 1])["rigid"]
+    over = rigid_compare.over_seeds([result([True, True, True]), result([True, False, True])], [0, 1])["rigid"]
     assert over["walked_share"] == {"0.0000": 1.0, "0.1000": 0.5, "0.2000": 1.0}
     assert over["walks_in_every_seed_up_to_m_s"] == 0.0 and over["slowest_fall_in_any_seed_m_s"] == 0.1

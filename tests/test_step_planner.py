@@ -103,7 +103,7 @@ def test_solution_is_the_optimum_of_an_independent_solver(planner):
         if not plan.success:
             continue
         origin = state["touchdown_x_m"]
-        H, f, A, bu, *_ = planner._qp(state["com_x_m"] - origin, state["com_vx_mps"], state["com_z_m"],
+        H, f, A, bu, *_ = planner.qp_matrices(state["com_x_m"] - origin, state["com_vx_mps"], state["com_z_m"],
                                            state["stance_x_m"] - origin, state["target_speed_mps"])
         # quadprog: min 1/2 x'Gx - a'x  s.t.  C'x >= b
         x_ref = quadprog.solve_qp(H, -f, -A.T, -bu)[0]

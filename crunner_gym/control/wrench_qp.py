@@ -180,7 +180,7 @@ class WrenchQP:
             x, _, flag, _ = daqp.solve(H, f_fb, d["Ain"], d["bin"], d["bl_fb"],
                                        np.full(len(d["bin"]), _INEQ, dtype=np.int32))
             if flag != _DAQP_OPTIMAL or not np.isfinite(x).all():
-                x = self._plain_admissible(W_des).reshape(-1)
+                x = self.plain_admissible(W_des).reshape(-1)
         kernels.residual(G, x, w, r)
         return WrenchQPResult(x.reshape(n, 3), False, r)
 
@@ -228,7 +228,7 @@ class WrenchQP:
                     if not ws.fresh:
                         ws.log.append(inputs)
 
-    def _plain_admissible(self, W_des: np.ndarray) -> np.ndarray:
+    def plain_admissible(self, W_des: np.ndarray) -> np.ndarray:
         """[0, f_z, -p_mid f_z] per foot, f_z the planned normal force (at least f_min): satisfies eq. (6)."""
         c = self.contact
         f_z = np.maximum(W_des[:, 1], max(c.f_min_N, 1e-9))

@@ -78,7 +78,7 @@ def _compare(libraries: dict, realism, args: argparse.Namespace, label: str, see
     return out
 
 
-def _limits(result: dict) -> dict:
+def speed_limits(result: dict) -> dict:
     """Per library [m/s]: the planned speeds walked and fallen, the fastest walked, the slowest
     fallen, and the fastest below which every speed walked (None: none)."""
     out = {}
@@ -92,7 +92,7 @@ def _limits(result: dict) -> dict:
     return out
 
 
-def _over_seeds(results: list[dict], seeds: list[int]) -> dict:
+def over_seeds(results: list[dict], seeds: list[int]) -> dict:
     """Per library, over the seeds' results: the share of seeds that walked each planned speed
     (keyed by the speed [m/s], 4 decimals), the fastest speed below which every seed walked every
     speed, and the slowest speed any seed fell at [m/s] (None: none)."""
@@ -120,22 +120,22 @@ def run(args: argparse.Namespace) -> dict:
                  for name, path in (("sea", args.sea_library or DEFAULT_LIBRARY), ("rigid", rigid))}
     out = _compare(libraries, realism, args, args.realism, args.seed)
     out.update({"realism": args.realism, "realism_on": list(realism.blocks_on), "seed": args.seed,
-                "limits": _limits(out), "paper_rigid_limit_m_s": PAPER_RIGID_LIMIT_MPS})
+                "limits": speed_limits(out), "paper_rigid_limit_m_s": PAPER_RIGID_LIMIT_MPS})
     if args.seeds > 1 and realism.noisy:      # without noise every seed replays the same runs
         seeds = list(range(args.seed, args.seed + args.seeds))
         more = [_compare(libraries, realism, args, f"{args.realism}, seed {s}", s) for s in seeds[1:]]
-        out["over_seeds"] = _over_seeds([{k: out[k] for k in libraries}] + more, seeds)
+        out["over_seeds"] = over_seeds([{k: out[k] for k in libraries}] + more, seeds)
     if args.each:
         cases = {"ideal": Realism()} if realism.blocks_on else {}
         cases.update({f"{b} alone": realism.only(b) for b in DYNAMIC_BLOCKS if getattr(realism, b).enabled})
-        table = {label: _limits(_compare(libraries, r, args, label, args.seed)) for label, r in cases.items()}
+        table = {label: speed_limits(_compare(libraries, r, args, label, args.seed)) for label, r in cases.items()}
         table[args.realism] = out["limits"]
         out["by_nonideality"] = table
-        out["plot"] = _plot(table, Path(args.plot))
+        out["plot"] = plot_limits(table, Path(args.plot))
     return out
 
 
-def _plot(table: dict, path: Path) -> str:
+def plot_limits(table: dict, path: Path) -> str:
     """Per case and library, each planned speed walked (dot) or fallen (cross), beside the paper's limit."""
     import matplotlib
     matplotlib.use("Agg")

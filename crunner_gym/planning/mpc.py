@@ -319,7 +319,7 @@ class FootstepMpc:
         return L, np.array([0.0, m * g, 0.0])
 
     # ---- the QP ---------------------------------------------------------------------------
-    def _qp(self, x0, v0, z, p0, speed, next_step_bounds_m=None, later_step_bounds_m=None):
+    def qp_matrices(self, x0, v0, z, p0, speed, next_step_bounds_m=None, later_step_bounds_m=None):
         """H, f, A, b of min 1/2 v'Hv + f'v s.t. A v <= b (coordinates relative to p_1), and the
         offsets s (control points), p (footholds)."""
         c = self.config
@@ -370,7 +370,7 @@ class FootstepMpc:
         if com_z_m <= 0.0:
             raise ValueError(f"com_z_m must be > 0 (CoM above the floor), got {com_z_m}")
         origin = float(touchdown_x_m)
-        H, f, A, bu, s, p, r, fixed_steps, k_nominal = self._qp(com_x_m - origin, com_vx_mps, com_z_m,
+        H, f, A, bu, s, p, r, fixed_steps, k_nominal = self.qp_matrices(com_x_m - origin, com_vx_mps, com_z_m,
                                                                  stance_x_m - origin, target_speed_mps,
                                                                  next_step_bounds_m, later_step_bounds_m)
         kwargs = {}
