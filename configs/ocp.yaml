@@ -37,10 +37,10 @@ ipopt:
   print_level: 0
   hessian_approximation: exact   # or limited-memory (L-BFGS: quicker to build, more iterations)
 cost_scale: 1.0e-4            # IPOPT sees cost_scale * Gamma (eq. (5), [N^2 m^2 s])
-shaping:                      # optional posture/energy shaping (issue [fidelity] 3-4); 0 = off everywhere,
+shaping:                      # optional posture/energy shaping beyond the paper; 0 = off everywhere,
                               # which is the paper's OCP (and what libraries without this block used)
   pitch_max_rad: 0.1745       # > 0: |trunk pitch - pitch_center_rad| <= this all step; 0.1745 = 10 deg, the
-                              # shipped gait (issue [fidelity] item 4, optimization/data/variants/README.md)
+                              # shipped gait (optimization/data/variants/README.md)
   pitch_center_rad: 0.0       # centre of the pitch band (+ = leaning forward, 0 = upright)
   com_z_range_m: 0.0          # > 0: CoM height within +-this/2 of its step mean (vertical excursion <= this)
   normal_force_max_bw: 0.0    # > 0 (>= 1): f_z,r + f_z,l <= this * m g

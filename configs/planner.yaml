@@ -18,7 +18,7 @@ weights:                      # eq. (15), squared errors
   a1: 100.0                   # [s^2/m^2] terminal CoM velocity v_hat
   a2: 1.0                     # [s^3/m^2] integral of the squared CoM acceleration
   step_regularization: 0.1    # [1/m^2] (step length - v_hat T_step)^2 per future step; makes the footholds unique
-timing:                       # the timing-adapting planner `mpc-timing` (issue [recovery]): eq. (15)-(16) solved for
+timing:                       # the timing-adapting planner `mpc-timing`: eq. (15)-(16) solved for
                               # each candidate single support of the next step, the cheapest kept
   candidates_ssp_s: [0.4, 0.45, 0.5, 0.6, 0.7]   # [choice] clipped into the primitive library's durations
   timing_weight: 1.0          # [tuned] cost of ((T - T_nominal) / T_nominal)^2 beside the change of eq. (15)'s cost

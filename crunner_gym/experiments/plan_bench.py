@@ -5,7 +5,7 @@ each cold and warm-started from the previous state's plan (as at
 consecutive touchdowns). Times are the wall time of the whole ``plan()`` call
 (building the QP included), one core.
 
-``--library`` (a 2-D library folder, issue [recovery]) adds the timing-adapting planner
+``--library`` (a 2-D library folder) adds the timing-adapting planner
 (:class:`~crunner_gym.planning.planners.TimingMpcPlanner`): its whole decision per touchdown
 (two solves per candidate duration), from the same states, the reference state moving at
 the nominal 0.15 m/s; ``timing_ms_*`` and ``timing_candidates``.

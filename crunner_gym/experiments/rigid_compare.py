@@ -1,4 +1,4 @@
-"""`crunner rigid-compare`: SEA-optimal versus rigid-optimal primitives on the SEA robot (issue item 6).
+"""`crunner rigid-compare`: SEA-optimal versus rigid-optimal primitives on the SEA robot.
 
 The paper (sec. I, VIII) found that trajectories optimised for an equivalent
 rigid robot (tau_m = tau + B ddq, the motor inertia on the link) cannot walk

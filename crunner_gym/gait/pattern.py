@@ -10,7 +10,7 @@ of eq. (14) over the single support of the new step, from the primitive of
 the previous length (whose start is the mirrored end of the last step) to
 the primitive of the new one, so the reference stays C2.
 
-Steps of different durations (issue [recovery]). A primitive of single support
+Steps of different durations. A primitive of single support
 t_ssp,n follows one of t_ssp,a: the old primitive is sampled at a warped time tau(t) of
 the new step, so that its single support maps onto the new one's,
 

@@ -11,7 +11,7 @@ sample, the balancer's kinematics pass (which also gives eq. (17)'s CoM terms, s
 reference's and the robot's CoM are computed once per tick), the QP data, the cascade; the
 planner, the gains of a new contact state and the touchdown logic stay in Python (rare).
 
-Step timing (issue [recovery]): with a primitive source over durations
+Step timing: with a primitive source over durations
 (:class:`~crunner_gym.primitives.grid.TimedPrimitiveSource`) the planner's
 :class:`~crunner_gym.planning.planners.StepTask` carries the next step's single support, plus
 an external timing residual (the v1 envs' action), clipped into the source's durations; with

@@ -8,8 +8,8 @@ position and velocity; the rest (``n_free_params``, paper: 20) are free.
 Contacts. The plan starts at a touchdown: a double-support phase (DSP) on the
 old stance foot p_0 and the foot p_1 that just landed, then single support
 (SSP) on p_1 while p_0 swings to p_2, DSP on (p_1, p_2), and so on; the timing
-is fixed (paper: SSP 0.6 s, DSP 0.2 s), or given per planner as a :class:`StepTiming`
-(issue [recovery]): the DSP in progress d_0, the SSP / DSP of the next step and those of the
+is fixed (paper: SSP 0.6 s, DSP 0.2 s), or given per planner as a
+:class:`StepTiming`: the DSP in progress d_0, the SSP / DSP of the next step and those of the
 later steps (the same, or their own: T' = ssp' + dsp'), so p_1 loads over [0, d_0], p_2 touches
 down at d_0 + ssp and p_j (j >= 3) at d_0 + ssp + dsp + ssp' + (j - 3) T'. Every foothold that touches down within
 the horizon beyond p_1 is a decision variable, relative to p_1; each step

@@ -142,7 +142,7 @@ class MpcPlanner(StepPlanner):
 
 
 class TimingMpcPlanner(StepPlanner):
-    """``mpc-timing``: the next step's length and duration together (issue [recovery]).
+    """``mpc-timing``: the next step's length and duration together.
 
     For every candidate single support ssp_c (``planner.timing.candidates_ssp_s`` taken onto the
     primitives' walkable durations, :meth:`~crunner_gym.primitives.grid.FeasibleRegion.quantize`,
