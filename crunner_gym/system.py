@@ -6,8 +6,10 @@ controller configuration and the :class:`~crunner_gym.gait.walker.Walker` that t
 together. Every configuration comes from ``configs/*.yaml`` unless given; a given one is
 either a whole config object or a nested mapping of the fields to change
 (:func:`crunner_gym.config.with_overrides`). The simulated robot must be the one the
-library's primitives were optimized for (:meth:`PrimitiveLibrary.check_robot`); a
-randomized variant of it is made by :meth:`WalkingSystem.rebuild`.
+library's primitives were optimized for (:meth:`PrimitiveLibrary.check_robot`), and the
+target speed one the library walks (:attr:`WalkingSystem.speed_range_mps`); a randomized
+variant of the robot is made by :meth:`WalkingSystem.rebuild`, a fresh controller on the same
+robot by :meth:`WalkingSystem.new_walker`.
 
 Run it with :class:`crunner_gym.rollout.Rollout`.
 """
@@ -79,7 +81,28 @@ class WalkingSystem:
         self.nominal_robot = robot if robot is not None else load_robot()
         if self.library is not None:
             self.library.check_robot(self.nominal_robot)
+            self._check_speed()
         self.rebuild(self.nominal_robot)
+
+    @property
+    def speed_range_mps(self) -> tuple[float, float] | None:
+        """The target speeds the library walks [m/s]: its step lengths over its (nominal) step
+        duration; None for a given primitive source (no library)."""
+        if self.library is None:
+            return None
+        k_lo, k_hi = self.source.k_range
+        T = self.library.par.duration_s
+        return k_lo / T, k_hi / T
+
+    def _check_speed(self) -> None:
+        """``walking.target_speed_mps`` inside :attr:`speed_range_mps`, else a ValueError naming the range."""
+        lo, hi = self.speed_range_mps
+        v = self.walking.target_speed_mps
+        if not lo <= v <= hi:
+            k_lo, k_hi = self.source.k_range
+            raise ValueError(f"target_speed_mps must lie in [{lo:.6g}, {hi:.6g}] m/s (the library's step lengths "
+                             f"{k_lo:.6g} - {k_hi:.6g} m over the step duration "
+                             f"{self.library.par.duration_s:.6g} s), got {v}")
 
     def rebuild(self, robot: RobotParams) -> None:
         """(Re)build the plant and everything derived from it (controller model, gains, planner,
@@ -88,4 +111,10 @@ class WalkingSystem:
                               self.realism_seed)
         self.planner: StepPlanner = make_planner(self.walking.step_planner, self.planner_config,
                                                  self.sim.total_mass_kg, robot.foot, feasible_region(self.source))
+        self.new_walker()
+
+    def new_walker(self) -> Walker:
+        """A fresh walker (controller state, planner warm start and all) on the current plant and
+        planner; it replaces :attr:`walker` and is returned."""
         self.walker = Walker(self.sim, self.source, self.walking, self.controller, self.planner)
+        return self.walker

@@ -22,7 +22,7 @@ import time
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--env", default="CRunner-v0", help="env id (default %(default)s)")
+    p.add_argument("--env", default="CRunner-v2", help="env id, per-tick or footstep (default %(default)s)")
     p.add_argument("--steps", type=int, default=200, help="env steps timed")
     p.add_argument("--control-rate", type=float, default=None, help="control_rate_hz of the env")
     p.add_argument("--soak", type=int, default=0, help="run a soak of this many env steps instead")
@@ -55,18 +55,27 @@ def _make(env_id: str, **kwargs):
         raise SystemExit(f"crunner env-bench: {exc}") from exc
 
 
-def _rate(env, steps: int, seed: int, action) -> tuple[float, float, float]:
-    """(steps per s, simulated s per wall s, steps per CPU s of this thread) with zero or random
-    actions, resetting as needed. The CPU-time rate is what a core of its own would give (the
-    wall-clock rates count the time other processes hold the core)."""
+def _sim_time(env) -> float:
+    """Simulated time of the env's episode [s] (``data.time``: CRunner and Walker2d alike)."""
+    return float(env.unwrapped.data.time)
+
+
+def _rate(env, steps: int, seed: int, action) -> tuple[float, float, float, float]:
+    """(steps per s, simulated s per wall s, steps per CPU s of this thread, mean simulated s per
+    step) with zero or random actions, resetting as needed. The CPU-time rate is what a core of
+    its own would give (the wall-clock rates count the time other processes hold the core). A
+    footstep env's steps last a gait step each: the simulated time is summed step by step."""
     env.reset(seed=seed)
+    simulated = 0.0
     t0, c0 = time.perf_counter(), time.thread_time()
     for _ in range(steps):
+        before = _sim_time(env)
         _, _, term, trunc, _ = env.step(action())
+        simulated += _sim_time(env) - before
         if term or trunc:
             env.reset()
     wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
-    return steps / wall, steps * env.unwrapped.dt / wall, steps / cpu
+    return steps / wall, simulated / wall, steps / cpu, simulated / steps
 
 
 def _pin(cpu: int | None) -> int | None:
@@ -186,7 +195,7 @@ def _print_profile(prof: dict) -> None:
         print(f"{k:12s} {v['mean_us']:12.1f} {v['median_us']:8.1f}  {v['what']}", file=sys.stderr)
 
 
-def _vector_rate(make, n: int, steps: int, kind: str) -> float:
+def _vector_rate(make, n: int, steps: int, kind: str, action_shape: tuple[int, ...]) -> float:
     """Env steps per second of ``n`` workers stepping ``steps`` times (zero actions, auto-reset),
     after a warm-up (process start and the kernels' cache load are not timed)."""
     import numpy as np
@@ -196,7 +205,7 @@ def _vector_rate(make, n: int, steps: int, kind: str) -> float:
 
         venv = AsyncVectorEnv([make] * n)
         venv.reset(seed=0)
-        zero = np.zeros((n, 1), dtype=np.float32)
+        zero = np.zeros((n, *action_shape), dtype=np.float32)
         step = lambda: venv.step(zero)  # noqa: E731
     else:
         from stable_baselines3.common.vec_env import SubprocVecEnv
@@ -204,7 +213,7 @@ def _vector_rate(make, n: int, steps: int, kind: str) -> float:
         venv = SubprocVecEnv([make] * n)
         venv.seed(0)
         venv.reset()
-        zero = np.zeros((n, 1), dtype=np.float32)
+        zero = np.zeros((n, *action_shape), dtype=np.float32)
         step = lambda: venv.step(zero)  # noqa: E731
     try:
         for _ in range(3):
@@ -227,7 +236,7 @@ def _make_env(env_id: str, kwargs: dict):
     return gym.make(env_id, **kwargs)
 
 
-def vector(env_id: str, kwargs: dict, workers: int, steps: int) -> dict:
+def vector(env_id: str, kwargs: dict, workers: int, steps: int, action_shape: tuple[int, ...]) -> dict:
     """Env steps per second with 1 and ``workers`` workers, Gymnasium and (if installed) SB3."""
     import functools
 
@@ -240,8 +249,8 @@ def vector(env_id: str, kwargs: dict, workers: int, steps: int) -> dict:
     except ImportError:
         out["sb3"] = "not installed (pip install crunner-gym[learning])"
     for kind in kinds:
-        one = _vector_rate(make, 1, steps, kind)
-        many = _vector_rate(make, workers, steps, kind)
+        one = _vector_rate(make, 1, steps, kind, action_shape)
+        many = _vector_rate(make, workers, steps, kind, action_shape)
         key = "" if kind == "gymnasium" else "sb3_"
         out.update({f"{key}one_worker_steps_per_s": one, f"{key}vector_steps_per_s": many,
                     f"{key}vector_speedup": many / one})
@@ -266,9 +275,10 @@ def run(args: argparse.Namespace) -> dict:
         rss0, nonfinite, errors, resets, falls = _rss_mb(), 0, [], 0, 0
         rng = np.random.default_rng(args.seed)
         env.reset(seed=args.seed)
+        shape = env.action_space.shape
         t0 = time.perf_counter()
         for _ in range(args.soak):
-            action = rng.uniform(-1, 1, 1) if args.random_actions else np.zeros(1)
+            action = rng.uniform(-1, 1, shape) if args.random_actions else np.zeros(shape)
             try:
                 obs, _, term, trunc, _ = env.step(action.astype(np.float32))
             except Exception as exc:   # recorded, the soak goes on from a fresh episode
@@ -289,12 +299,12 @@ def run(args: argparse.Namespace) -> dict:
     env = _make(args.env, **kwargs)
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
     _rate(env, 5, args.seed, lambda: zero)          # first episode: caches, tables of the start steps
-    sps, rtf, sps_cpu = _rate(env, args.steps, args.seed, lambda: zero)
+    sps, rtf, sps_cpu, dt = _rate(env, args.steps, args.seed, lambda: zero)
     wall, cpu_s = tick_times(env, args.ticks, args.seed)
     ref = gym.make("Walker2d-v5")
     ref.action_space.seed(args.seed)
-    ref_sps, ref_rtf, ref_sps_cpu = _rate(ref, max(args.steps, 2000), args.seed, ref.action_space.sample)
-    dt, ref_dt = env.unwrapped.dt, ref.unwrapped.dt
+    ref_sps, ref_rtf, ref_sps_cpu, _ = _rate(ref, max(args.steps, 2000), args.seed, ref.action_space.sample)
+    ref_dt = ref.unwrapped.dt
     out = {"env": args.env, "env_steps_per_s": sps, "env_rtf": rtf, "env_dt_s": dt,
            "walker2d_steps_per_s": ref_sps, "walker2d_rtf": ref_rtf, "walker2d_dt_s": ref_dt,
            "rtf_ratio_to_walker2d": rtf / ref_rtf, "tick_us": float(np.median(wall) * 1e6),
@@ -308,5 +318,5 @@ def run(args: argparse.Namespace) -> dict:
     if args.workers:
         if affinity is not None:
             os.sched_setaffinity(0, affinity)     # the workers inherit it
-        out.update(vector(args.env, kwargs, args.workers, max(args.steps // 2, 20)))
+        out.update(vector(args.env, kwargs, args.workers, max(args.steps // 2, 20), env.action_space.shape))
     return out

@@ -1,4 +1,8 @@
-"""``crunner video``: an mp4 of the robot walking in one of the envs, rendered headless."""
+"""``crunner video``: an mp4 of the robot walking in one of the envs, rendered headless, true to
+simulated time: a per-tick env (``CRunner*-v2``) runs at ``--fps`` (one frame per env step), a
+footstep env (``CRunnerFootstep*-v0``) collects frames at ``--fps`` inside each decision
+(``render_mode="rgb_array_list"``). The actions are zero (the model-based system), or a trained
+policy's (``--policy``)."""
 
 from __future__ import annotations
 
@@ -6,10 +10,17 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--env", default="CRunner-v0", help="env id (default %(default)s)")
+    p.add_argument("--env", default="CRunner-v2", help="env id, per-tick or footstep (default %(default)s)")
+    p.add_argument("--policy", default=None,
+                   help="a trained policy (policy.zip) to act; default: the zero action. A per-tick policy's "
+                        "control rate is --fps")
+    p.add_argument("--residuals", nargs="+", default=None,
+                   help="the env's residuals (landing, timing, damping), as the policy was trained with "
+                        "(default: the id's)")
     p.add_argument("--seconds", type=float, default=10.0, help="simulated time [s]")
     p.add_argument("--fps", type=int, default=25,
-                   help="frames per second, the env's control rate: it must divide the 1 kHz physics rate")
+                   help="frames per second of simulated time (a per-tick env's control rate); it must divide the "
+                        "1 kHz physics rate")
     p.add_argument("--width", type=int, default=640, help="frame width [px]")
     p.add_argument("--height", type=int, default=400, help="frame height [px]")
     p.add_argument("--seed", type=int, default=0, help="seed of the env reset")
@@ -24,24 +35,53 @@ def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
     import crunner_gym  # noqa: F401  (registers the envs; headless GL)
+    from crunner_gym.envs import ALL_ENV_IDS, FOOTSTEP_ENV_IDS
+    from crunner_gym.errors import InputError
 
     if not (args.seconds > 0 and args.fps > 0):
-        raise SystemExit("--seconds and --fps must be > 0")
-    try:        # one frame per env step; the env ends the episode after --seconds
-        env = gym.make(args.env, control_rate_hz=float(args.fps), episode_s=float(args.seconds),
-                       render_mode="rgb_array", width=args.width, height=args.height)
+        raise InputError("--seconds and --fps must be > 0")
+    if args.env not in ALL_ENV_IDS:
+        raise InputError(f"--env must be one of {list(ALL_ENV_IDS)}, got {args.env!r}")
+    footstep = args.env in FOOTSTEP_ENV_IDS
+    rate = {"render_fps": float(args.fps)} if footstep else {"control_rate_hz": float(args.fps)}
+    residuals = {} if args.residuals is None else {"residuals": tuple(args.residuals)}
+    try:
+        env = gym.make(args.env, episode_s=float(args.seconds), render_mode="rgb_array_list" if footstep else
+                       "rgb_array", width=args.width, height=args.height, **rate, **residuals)
     except (TypeError, ValueError) as exc:
-        raise SystemExit(f"crunner video: {exc}") from exc
-    env.reset(seed=args.seed)
+        raise InputError(f"{exc}") from exc
+    if args.policy is None:
+        zero = np.zeros(env.action_space.shape, dtype=np.float32)
+        policy = lambda obs: zero  # noqa: E731
+    else:
+        from learning.residual import act, load_policy
+
+        try:
+            trained = load_policy(args.policy)
+        except (FileNotFoundError, ValueError) as exc:
+            raise InputError(f"--policy: {exc}") from exc
+        for what, ours, theirs in (("observation", trained.observation_space, env.observation_space),
+                                   ("action", trained.action_space, env.action_space)):
+            if ours.shape != theirs.shape:
+                raise InputError(f"the policy's {what} shape {ours.shape} is not {args.env}'s "
+                                 f"{theirs.shape} (with these --residuals): it was trained on another env")
+        policy = lambda obs: act(trained, obs)  # noqa: E731
+    obs, _ = env.reset(seed=args.seed)
+    fps = env.metadata["render_fps"]
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    frames, fell, truncated = 0, False, False
+    frames, steps, fell, truncated = 0, 0, False, False
     tmp = out.with_name(f".{out.name}.tmp.mp4")
-    with imageio.get_writer(tmp, fps=args.fps, macro_block_size=1) as writer:
+    with imageio.get_writer(tmp, fps=fps, macro_block_size=1) as writer:
+        if footstep:
+            env.render()                        # the reset's frame: the video starts 1 / fps in, as per tick
         while not (fell or truncated):
-            _, _, fell, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
-            writer.append_data(env.render())
-            frames += 1
+            obs, _, fell, truncated, _ = env.step(policy(obs))
+            steps += 1
+            for frame in (env.render() if footstep else [env.render()]):
+                writer.append_data(frame)
+                frames += 1
     tmp.replace(out)            # a finished video only
     env.close()
-    return {"path": str(out), "frames": frames, "seconds": env.unwrapped.sim.time, "fell": fell}
+    return {"path": str(out), "frames": frames, "steps": steps, "fps": fps, "seconds": env.unwrapped.sim.time,
+            "fell": fell, "policy": args.policy}
