@@ -42,11 +42,6 @@ def _dim(env_id):
     return 2 if env_id in FOOTSTEP_ENV_IDS else 1
 
 
-def _steps(env_id, seconds):
-    """Env steps of about ``seconds`` of simulated time (a footstep is about 0.8 s)."""
-    return max(1, round(seconds / (0.8 if env_id in FOOTSTEP_ENV_IDS else 0.1)))
-
-
 # ---- every registered id: Gymnasium's and SB3's checks, determinism, copies, vectors, wrappers ----
 def test_the_registered_ids():
     assert ENV_IDS == ("CRunner-v2", "CRunnerPush-v2", "CRunnerSeesaw-v2")
@@ -84,8 +79,7 @@ def test_same_seed_same_rollout_and_copies_go_on_alike(env_id):
     """3 s of simulated time with pushes and a randomized robot, bit for bit; another seed gives
     another episode; pickled and deep-copied envs, before a reset and mid-episode, go on exactly
     as the original."""
-    n = _steps(env_id, 3.0)
-    actions = _actions(n, dim=_dim(env_id))
+    actions = _actions(100, dim=_dim(env_id))            # the episode ends first
     runs = []
     for seed in (3, 3):
         env = gym.make(env_id, episode_s=3.0, **PERTURBED)
@@ -100,18 +94,17 @@ def test_same_seed_same_rollout_and_copies_go_on_alike(env_id):
     before = (pickle.loads(pickle.dumps(env)), copy.deepcopy(env))
     assert not np.array_equal(env.reset(seed=4)[0], reset_a[0])
     for dup in before:
-        assert data_equivalence(dup.reset(seed=3), reset_a, exact=True)
+        assert data_equivalence(dup.reset(seed=3), reset_a, exact=True) and same(run(dup, actions[:2]), a[:2])
     env.reset(seed=3)
-    k = max(1, n // 2)
+    k = len(a) // 2
     run(env, actions[:k])
     mid = (pickle.loads(pickle.dumps(env)), copy.deepcopy(env))
     rest = run(env, actions[k:])
     assert same(rest, a[k:])
-    for dup in (*before, *mid):
-        if dup in mid:
-            assert same(run(dup, actions[k:]), rest)
-        dup.close()
-    env.close()
+    for dup in mid:
+        assert same(run(dup, actions[k:]), rest)
+    for e in (env, *before, *mid):
+        e.close()
 
 
 def test_seeds_matter_without_perturbations_and_a_reset_forgets_the_last_episode():
@@ -326,6 +319,16 @@ def test_scheduled_push_moves_the_robot_and_renders_headless(tmp_path):
     copied.close()
     env.close()
     env.close()                                                            # closing twice is fine
+
+
+def test_rgb_array_list_through_gymnasiums_render_collection():
+    env = gym.make("CRunner-v2", render_mode="rgb_array_list", control_rate_hz=25.0, width=32, height=24)
+    env.reset(seed=0)
+    for _ in range(2):
+        env.step(ZERO)
+    frames = env.render()
+    assert len(frames) == 3 and frames[0].shape == (24, 32, 3) and env.metadata["render_fps"] == 25
+    env.close()
 
 
 def test_randomized_resets_build_other_robots():

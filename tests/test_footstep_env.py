@@ -41,8 +41,8 @@ def test_documented_info_keys_sections_and_rewards():
     assert info["time_s"] == pytest.approx(info["duration_s"])
     section = re.search(r"\nInfo\n(.*?)\n\S", footstep.__doc__, re.S).group(1)
     assert {"duration_s", "decision"} <= set(re.findall(r"``(\w+)``", section))
-    for heading in ("Description", "Action Space", "Observation Space", "Rewards", "Episode End", "Arguments",
-                    "Version History"):
+    for heading in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State", "Episode End",
+                    "Info", "Arguments", "Version History"):
         assert f"\n{heading}\n" in footstep.__doc__
     env.close()
 

@@ -69,6 +69,10 @@ Rewards
     ``w_alive`` times the env step's simulated duration, so that a return means the same per
     second of walking as there.
 
+Starting State
+    As the per-tick env (the start primitive's lift-off, seeded noise, fresh controller, pushes
+    drawn at the reset); the reset is the first decision point, a lift-off.
+
 Episode End
     Terminated on a fall (the env step ends at the falling tick); truncated when ``episode_s``
     (default 20 s) of simulated time have passed: the env step in progress is cut there, so
