@@ -17,7 +17,7 @@ Run it with :class:`crunner_gym.rollout.Rollout`.
 from __future__ import annotations
 
 from pathlib import Path
-from crunner_gym.config import with_overrides
+from crunner_gym.config import ConfigError, with_overrides
 from crunner_gym.control.params import ControllerConfig, load_controller
 from crunner_gym.gait.walker import Walker, WalkingConfig, load_walking
 from crunner_gym.planning.mpc import PlannerConfig, load_planner_config
@@ -95,14 +95,15 @@ class WalkingSystem:
         return k_lo / T, k_hi / T
 
     def _check_speed(self) -> None:
-        """``walking.target_speed_mps`` inside :attr:`speed_range_mps`, else a ValueError naming the range."""
+        """``walking.target_speed_mps`` inside :attr:`speed_range_mps`, else a ConfigError (a
+        ValueError) naming the key and the range."""
         lo, hi = self.speed_range_mps
         v = self.walking.target_speed_mps
         if not lo <= v <= hi:
             k_lo, k_hi = self.source.k_range
-            raise ValueError(f"target_speed_mps must lie in [{lo:.6g}, {hi:.6g}] m/s (the library's step lengths "
-                             f"{k_lo:.6g} - {k_hi:.6g} m over the step duration "
-                             f"{self.library.par.duration_s:.6g} s), got {v}")
+            raise ConfigError(f"walking.target_speed_mps must lie in [{lo:.6g}, {hi:.6g}] m/s (the library's step "
+                              f"lengths {k_lo:.6g} - {k_hi:.6g} m over the step duration "
+                              f"{self.library.par.duration_s:.6g} s), got {v}")
 
     def rebuild(self, robot: RobotParams) -> None:
         """(Re)build the plant and everything derived from it (controller model, gains, planner,

@@ -171,9 +171,9 @@ Arguments
     ========================= ============================================= ===================
 
     Every argument is checked at construction: a wrong type is a ``TypeError``, a value outside
-    its range a ``ValueError`` naming the argument and the range (the target speed's range by
-    :class:`~crunner_gym.system.WalkingSystem`), a bad configuration field a
-    :class:`~crunner_gym.config.ConfigError` naming the dotted key. ``step_planner`` and
+    its range a ``ValueError`` naming the argument and the range, a bad configuration field a
+    :class:`~crunner_gym.config.ConfigError` (a ``ValueError``) naming the dotted key; the
+    target speed's range is :class:`~crunner_gym.system.WalkingSystem`'s check. ``step_planner`` and
     ``target_speed_mps`` override the same fields of ``walking``. The fall height is
     ``walking={"fall": {"base_height_min_m": ...}}``.
 

@@ -1,5 +1,7 @@
 """``crunner env-bench``: env steps per second and real-time factor on one core, beside
-Gymnasium's ``Walker2d-v5`` measured in the same run, and the median 1 kHz control tick
+Gymnasium's ``Walker2d-v5`` measured in the same run (a per-tick id, default ``CRunner-v2``, or
+a footstep id, whose env step is a gait step: ``env_dt_s`` is then the mean simulated time per
+step), and the median 1 kHz control tick
 (``tick_us``: the whole controller, physics and fall check, timed tick by tick on the same
 core); ``--profile``: the per-part breakdown of the tick [us per tick]; ``--workers N``: a
 vector env of N workers (Gymnasium's ``AsyncVectorEnv`` and SB3's ``SubprocVecEnv``) against
