@@ -9,6 +9,7 @@ import copy
 import pickle
 import re
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -464,3 +465,32 @@ def test_pushes_as_a_mapping_and_the_speed_range_in_the_walking_system():
     assert system.speed_range_mps == pytest.approx((0.0, 0.46875))
     old = system.walker
     assert system.new_walker() is system.walker and system.walker is not old
+
+
+# ---- the first release's rollouts ------------------------------------------------------------------
+FIRST_RELEASE = {   # name: (env, keywords); stored from CRunner-v0, CRunner-v1, CRunnerStep-v2 (git 440a45b)
+    "landing": (CRunnerEnv, {"residuals": ("landing",)}),
+    "landing_timing": (CRunnerEnv, {"residuals": ("landing", "timing"), "step_planner": "mpc-timing",
+                                    "library": task.default_timing_library()}),
+    "footstep_all": (CRunnerFootstepEnv, {"residuals": ("landing", "timing", "damping")}),
+    "footstep_damping": (CRunnerFootstepEnv, {"residuals": ("damping",)}),
+}
+
+
+@pytest.mark.parametrize("name", FIRST_RELEASE)
+def test_the_first_releases_rollouts_bit_for_bit(name):
+    """tests/data/first_release_rollouts.npz: 2 s with three random pushes (seed 2) and uniform
+    random actions in [-0.5, 0.5] (stored) of CRunner-v0 (here residuals ("landing",), its 41
+    entries), CRunner-v1 (("landing", "timing") with mpc-timing on the 2-D library), CRunnerStep-v2
+    (all three residuals) and CRunnerStep-v2 acting (0, 0, a) (here ("damping",) acting a)."""
+    stored = np.load(Path(__file__).parent / "data" / "first_release_rollouts.npz")
+    make, kwargs = FIRST_RELEASE[name]
+    env = make(episode_s=2.0, pushes={"interval_s": 0.6, "impulse_min_Ns": 5.0, "impulse_max_Ns": 12.0,
+                                      "start_after_s": 0.3}, **kwargs)
+    obs, _ = env.reset(seed=2)
+    assert len(env.pushes.pushes) == 3
+    steps = run(env, stored[f"{name}_actions"])
+    observations = np.array([obs] + [s[0] for s in steps])
+    expected = stored[f"{name}_obs"]
+    assert steps[-1][3] and np.array_equal(observations[:, :expected.shape[1]], expected)
+    assert np.array_equal([s[1] for s in steps], stored[f"{name}_rewards"])
