@@ -145,7 +145,8 @@ Arguments
                               0 < xi_lo <= xi_0 <= xi_hi
     ``episode_s``             episode length [s], > 0                       20
     ``pushes``                :class:`~crunner_gym.pushes.RandomPushes`, a  None (Push-v2: the
-                              mapping of its fields to change, or None      defaults)
+                              mapping of its fields (the others its         defaults)
+                              defaults, not the id's), or None
     ``randomization``         :class:`~crunner_gym.envs.randomize.          None
                               Randomization` or None
     ``reset_noise_scale``     start-state noise, >= 0 [m, rad, m/s, rad/s]  5e-3
