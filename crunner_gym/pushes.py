@@ -12,6 +12,22 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def _number(name: str, value) -> float:
+    """``value`` as a finite float, else ValueError (TypeError for a non-number) naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number, got {value!r}")
+    if not np.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value}")
+    return float(value)
+
+
+def _positive(name: str, value) -> float:
+    """``value`` as a finite float > 0, else ValueError naming ``name``."""
+    if not _number(name, value) > 0.0:
+        raise ValueError(f"{name} must be > 0, got {value}")
+    return float(value)
+
+
 @dataclass(frozen=True)
 class Push:
     force_N: float            # horizontal, + forward
@@ -19,16 +35,16 @@ class Push:
     start_s: float            # simulated time the push begins
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.force_N):
-            raise ValueError(f"push force_N must be finite, got {self.force_N}")
-        if not (np.isfinite(self.duration_s) and self.duration_s > 0.0):
-            raise ValueError(f"push duration_s must be > 0, got {self.duration_s}")
-        if not (np.isfinite(self.start_s) and self.start_s >= 0.0):
+        _number("push force_N", self.force_N)
+        _positive("push duration_s", self.duration_s)
+        if not _number("push start_s", self.start_s) >= 0.0:
             raise ValueError(f"push start_s must be >= 0, got {self.start_s}")
 
     @classmethod
     def from_impulse(cls, impulse_Ns: float, duration_s: float, start_s: float) -> "Push":
-        return cls(impulse_Ns / duration_s, duration_s, start_s)
+        """The push of ``impulse_Ns`` [N s] spread evenly over ``duration_s`` (> 0) [s] from ``start_s`` [s]."""
+        return cls(_number("push impulse_Ns", impulse_Ns) / _positive("push duration_s", duration_s),
+                   duration_s, start_s)
 
     @property
     def impulse_Ns(self) -> float:
@@ -52,10 +68,14 @@ class RandomPushes:
     max_pushes: int | None = None
 
     def __post_init__(self) -> None:
-        if not (self.interval_s > 0 and self.duration_s > 0 and self.start_after_s >= 0):
-            raise ValueError("random pushes need interval_s > 0, duration_s > 0, start_after_s >= 0")
-        if not 0.0 <= self.impulse_min_Ns <= self.impulse_max_Ns:
-            raise ValueError("random pushes need 0 <= impulse_min_Ns <= impulse_max_Ns")
+        _positive("random pushes interval_s", self.interval_s)
+        _positive("random pushes duration_s", self.duration_s)
+        if not _number("random pushes start_after_s", self.start_after_s) >= 0.0:
+            raise ValueError(f"random pushes start_after_s must be >= 0, got {self.start_after_s}")
+        if not 0.0 <= _number("random pushes impulse_min_Ns", self.impulse_min_Ns) <= _number(
+                "random pushes impulse_max_Ns", self.impulse_max_Ns):
+            raise ValueError(f"random pushes need 0 <= impulse_min_Ns <= impulse_max_Ns, got {self.impulse_min_Ns} "
+                             f"and {self.impulse_max_Ns}")
         if self.max_pushes is not None and (isinstance(self.max_pushes, bool) or not isinstance(self.max_pushes, int)
                                             or self.max_pushes < 1):
             raise ValueError(f"random pushes need max_pushes None or an integer >= 1, got {self.max_pushes!r}")
@@ -71,6 +91,15 @@ class RandomPushes:
             t += self.duration_s
 
 
+def _pushes(pushes) -> list[Push]:
+    """``pushes`` as a list, TypeError unless each is a :class:`Push`."""
+    pushes = list(pushes)
+    wrong = [p for p in pushes if not isinstance(p, Push)]
+    if wrong:
+        raise TypeError(f"pushes must be crunner_gym.pushes.Push objects, got {wrong[0]!r}")
+    return pushes
+
+
 class PushSchedule:
     """The pushes of one episode on one body, through ``xfrc_applied``.
 
@@ -80,11 +109,11 @@ class PushSchedule:
 
     def __init__(self, body_id: int, pushes: list[Push] | tuple[Push, ...] = ()):
         self.body_id = body_id
-        self.pushes = sorted(pushes, key=lambda p: p.start_s)
+        self.pushes = sorted(_pushes(pushes), key=lambda p: p.start_s)
         self._applied_N = 0.0     # the force this schedule has in xfrc_applied now
 
     def add(self, push: Push) -> None:
-        self.pushes = sorted([*self.pushes, push], key=lambda p: p.start_s)
+        self.pushes = sorted([*self.pushes, *_pushes([push])], key=lambda p: p.start_s)
 
     def force_at(self, t_s: float) -> float:
         return float(sum(p.force_at(t_s) for p in self.pushes))

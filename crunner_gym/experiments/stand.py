@@ -11,7 +11,8 @@ controller :class:`~crunner_gym.control.standing.Stander` driven by
    lift it ``--lift-m``, hold on one foot until ``--ss-s`` s after the switch;
 3. pushes: from fresh double-support starts, a horizontal force on the trunk
    (a :class:`~crunner_gym.pushes.Push`) for ``--push-duration-s``, forward and backward,
-   impulse by bisection up to the largest one recovered standing (no stepping).
+   impulse by bisection up to the largest one recovered standing (no stepping), by
+   :class:`~crunner_gym.benchmark.StandingPushes` (its recovery criterion).
 
 Writes PNG plots into ``--out`` and returns the figures (see :func:`run`).
 """
@@ -24,12 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-SETTLE_S = 0.5             # double support before a push [s]
-# stand's recovery criterion after a push (a fall is the one criterion of configs/walking.yaml):
-RECOVERY_COM_ERROR_MAX_M = 0.15    # the CoM once farther than this from its reference: not recovered (run stops)
-RECOVERED_COM_ERROR_M = 0.02       # at the end: the CoM this near its start ...
-RECOVERED_COM_SPEED_M_S = 0.05     # ... and this slow ...
-FEET_MOVED_MAX_M = 0.01            # ... and neither foot slid or stepped further
+from crunner_gym.benchmark import SETTLE_S, StandingPushes
+
 POSITIVE = ("ds_s", "ss_s", "shift_s", "push_duration_s", "push_max_Ns", "recover_s", "lift_m", "effort_push_Ns")
 
 
@@ -84,60 +81,6 @@ class StandLog:
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in self.rows.items()}
-
-
-class Pushes:
-    """Push runs from fresh double-support starts at ``y0``, tallying ticks, wall time,
-    QP-infeasible ticks and wrench violations over them."""
-
-    def __init__(self, rollout, stander, y0: np.ndarray, args: argparse.Namespace):
-        self.rollout, self.stander, self.args = rollout, stander, args
-        self.hold = stander.hold(y0, SETTLE_S + args.push_duration_s + args.recover_s, "push")
-        self.com0 = stander.com_of(y0)
-        self.unlogged_ticks, self.unlogged_wall_s, self.qp_infeasible, self.violations = 0, 0.0, 0, 0
-
-    def recovered(self, impulse_Ns: float, log: StandLog | None = None) -> bool:
-        """Settle, push, ``--recover-s``: no fall, the CoM never beyond
-        :data:`RECOVERY_COM_ERROR_MAX_M` of its reference, and at the end near its start
-        and slow, the feet where they were."""
-        from crunner_gym.pushes import Push
-        r, sim = self.rollout, self.rollout.sim
-        self.stander.follow([self.hold])
-        r.reset([Push.from_impulse(impulse_Ns, self.args.push_duration_s, SETTLE_S)])
-        feet0 = [sim.foot_pose(s) for s in (0, 1)]
-        lost = []
-
-        def watch(info) -> None:
-            if np.hypot(*info.com_error[:2]) > RECOVERY_COM_ERROR_MAX_M:
-                lost.append(True)
-
-        wall0 = time.perf_counter()
-        n = r.run(max_ticks=self.hold.ticks, observers=[watch] if log is None else [log, watch],
-                  stop=lambda: bool(lost))
-        if log is None:
-            self.unlogged_ticks += n
-            self.unlogged_wall_s += time.perf_counter() - wall0
-        self.qp_infeasible += r.qp_infeasible_ticks
-        self.violations += self.stander.violation_ticks
-        if r.fell or lost:
-            return False
-        feet_moved = max(np.abs(sim.foot_pose(s)[:2] - feet0[s][:2]).max() for s in (0, 1))
-        return bool(np.hypot(*(sim.com() - self.com0)) < RECOVERED_COM_ERROR_M
-                    and np.hypot(*sim.com_velocity()) < RECOVERED_COM_SPEED_M_S
-                    and feet_moved < FEET_MOVED_MAX_M)
-
-    def largest(self, sign: float) -> float:
-        """Largest recovered impulse [N s] in direction ``sign`` by bisection on [0, --push-max-Ns]."""
-        lo, hi = 0.0, self.args.push_max_Ns
-        if self.recovered(sign * hi):
-            return hi
-        for _ in range(self.args.push_iterations):
-            mid = 0.5 * (lo + hi)
-            if self.recovered(sign * mid):
-                lo = mid
-            else:
-                hi = mid
-        return lo
 
 
 def _raw_step_rate(sim, steps: int = 2000, repeats: int = 3) -> float:
@@ -249,12 +192,12 @@ def _push_predicted_eq34(stander, gains_ds, c0: np.ndarray) -> float:
     return float(np.sqrt(2.0 * mass * stiffness.w_max(float(gains_ds.K_com[0, 0]), mass, float(c0[1]), s_rem)))
 
 
-def _push_figures(args: argparse.Namespace, pushes: Pushes, stander, gains_ds, c0: np.ndarray) -> dict:
+def _push_figures(args: argparse.Namespace, pushes: StandingPushes, stander, gains_ds, c0: np.ndarray) -> dict:
     """Part 3: the largest recovered pushes by bisection, eq. (34)'s prediction, and the motor
     effort of one push (the paper: the intrinsic stiffness lowers it)."""
-    fwd, bwd = pushes.largest(+1.0), pushes.largest(-1.0)
+    fwd, bwd = (pushes.largest(sign, args.push_max_Ns, args.push_iterations) for sign in (+1.0, -1.0))
     log = StandLog(stander.sim)
-    recovered = pushes.recovered(args.effort_push_Ns, log)
+    recovered = pushes.recovered(args.effort_push_Ns, [log])
     eff, dt = log.arrays(), stander.dt
     return {"max_push_Ns": float(min(fwd, bwd)), "max_push_forward_Ns": float(fwd),
             "max_push_backward_Ns": float(bwd), "push_duration_s": args.push_duration_s,
@@ -274,10 +217,10 @@ def run(args: argparse.Namespace) -> dict:
     bal = _balance(args, stander, rollout)
     y0, gains_ds, log, dt = bal["_y0"], bal["_gains_ds"], bal["_log"], stander.dt
     c0, ticks = stander.com_of(y0), len(log["t"])
-    pushes = Pushes(rollout, stander, y0, args)
+    pushes = StandingPushes(rollout, stander, y0, args.push_duration_s, args.recover_s)
     result = {k: v for k, v in bal.items() if not k.startswith("_")}
     result.update(_push_figures(args, pushes, stander, gains_ds, c0))
-    loop_rate = pushes.unlogged_ticks / pushes.unlogged_wall_s    # pushes: closed loop, no logging
+    loop_rate = pushes.unobserved_ticks / pushes.unobserved_wall_s    # pushes: closed loop, no logging
     result.update({
         "wrench_violations": bal["_violations"] + pushes.violations,
         "wrench_violations_ds_ss": bal["_violations"],
@@ -297,13 +240,13 @@ def run(args: argparse.Namespace) -> dict:
     return result
 
 
-def _figures(args: argparse.Namespace, stander, pushes: Pushes, bal: dict, push_fwd: float) -> list[str]:
+def _figures(args: argparse.Namespace, stander, pushes: StandingPushes, bal: dict, push_fwd: float) -> list[str]:
     """The plots of parts 1-2 and of the largest recovered forward push (run again, logged)."""
     out = Path(args.out)
     paths = _plots(bal["_log"], stander, out, bal["_marks"], "DS | CoM shift | SS")
     if push_fwd > 0.0:
         log = StandLog(stander.sim)
-        pushes.recovered(push_fwd, log)
+        pushes.recovered(push_fwd, [log])
         paths += _plots(log.arrays(), stander, out, [SETTLE_S, SETTLE_S + args.push_duration_s],
                         f"push {push_fwd:.1f} N s forward", prefix="push_")
     return paths

@@ -1,0 +1,157 @@
+"""Push recovery as a library call (:mod:`crunner_gym.benchmark`): the protocol's checks, which
+env and library each controller walks, a policy's configurations, and small grids of trials."""
+
+import gymnasium
+import numpy as np
+import pytest
+
+from crunner_gym.benchmark import (CONTROLLERS, PolicySpec, PushProtocol, capturability_bounds, push_recovery,
+                                   trial_env)
+from crunner_gym.errors import InputError
+from crunner_gym.primitives.library import DEFAULT_LIBRARY
+from crunner_gym.sweep import SweepOptions
+
+INLINE = SweepOptions(workers=1, progress=False)
+
+
+def _zero_action(obs: np.ndarray) -> np.ndarray:
+    return np.zeros(1, dtype=np.float32)
+
+
+def zero_policy():
+    """A stand-in policy factory (top level: picklable): the zero landing residual."""
+    return _zero_action
+
+
+def test_protocol_grid_and_defaults():
+    p = PushProtocol(impulse_max_Ns=10, impulse_step_Ns=5, phases=[0.5], trials=1)
+    assert p.impulses_Ns == [-10.0, -5.0, 0.0, 5.0, 10.0] and p.phases == (0.5,)
+    assert list(p.magnitudes_Ns) == [0.0, 5.0, 10.0]
+    assert p.walked_library(False) == str(DEFAULT_LIBRARY)
+    assert PushProtocol(library="x.npz", timing_library="grid").walked_library(True) == "grid"
+    assert PushProtocol(library="x.npz").walked_library(False) == "x.npz"
+    assert PushProtocol().impulses_Ns[0] == -60.0 and PushProtocol().trials == 2
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"impulse_max_Ns": -1.0}, "impulse_max_Ns must be finite and >= 0"),
+    ({"impulse_step_Ns": 0.0}, "impulse_step_Ns must be finite and > 0"),
+    ({"duration_s": 0.0}, "duration_s must be finite and > 0"),
+    ({"speed_mps": float("nan")}, "speed_mps must be finite and > 0"),
+    ({"trials": 0}, "trials must be an integer >= 1"),
+    ({"trials": 1.5}, "trials must be an integer >= 1"),
+    ({"phases": [1.0]}, r"phases must lie in \[0, 1\)"),
+    ({"phases": []}, "phases must be a non-empty sequence"),
+    ({"phases": ["a"]}, "phases must be a number"),
+    ({"library": 3}, "library must be a path"),
+    ({"realism": None}, "realism must be a path"),
+    ({"controller": {"balancer": {"com_damping_ratioo": 0.7}}}, "unknown key"),
+    ({"controller": [1]}, "controller must be a mapping"),
+    ({"walking": {"adjustment": {"b00": 0}}}, "unknown key"),
+    ({"walking": {"step_planner": "none"}}, "walking.step_planner: the protocol sets it by its controllers"),
+    ({"walking": {"target_speed_mps": 0.2}}, "the protocol sets it by its speed_mps"),
+])
+def test_protocol_refuses_bad_fields_by_name(kwargs, message):
+    with pytest.raises(InputError, match=message):
+        PushProtocol(**kwargs)
+
+
+def test_which_env_and_library_each_controller_walks():
+    p = PushProtocol(library="1d.npz", timing_library="2d", controller={"balancer": {"com_damping_ratio": 0.7}})
+    env_id, kw = trial_env("mpc", p)
+    assert env_id == "CRunner-v0" and kw["library"] == "1d.npz" and kw["step_planner"] == "mpc"
+    assert kw["pushes"] is None and kw["reset_noise_scale"] == 0.0 and kw["terrain"] == "flat"
+    assert kw["controller"] == {"balancer": {"com_damping_ratio": 0.7}} and kw["walking"] is None
+    env_id, kw = trial_env("mpc-timing", p)
+    assert env_id == "CRunner-v1" and kw["library"] == "2d" and kw["step_planner"] == "mpc-timing"
+    # a policy's env: the library kind its env walks, its acting keywords, the protocol's own replaced
+    tick = PolicySpec("CRunnerPush-v0", zero_policy, {"max_residual_m": 0.05, "episode_s": 8.0, "pushes": {}})
+    env_id, kw = trial_env("heuristic+rl", PushProtocol(), tick)
+    assert env_id == "CRunnerPush-v0" and kw["library"] == str(DEFAULT_LIBRARY) and kw["step_planner"] == "heuristic"
+    assert kw["max_residual_m"] == 0.05 and "episode_s" not in kw and kw["pushes"] is None
+    step = PolicySpec("CRunnerStepPush-v1", zero_policy)
+    env_id, kw = trial_env("mpc+rl", PushProtocol(timing_library="2d"), step)
+    assert env_id == "CRunnerStepPush-v1" and kw["library"] == "2d" and kw["step_planner"] == "mpc"
+    with pytest.raises(InputError, match=r"unknown controller 'mpc\+ml'"):
+        trial_env("mpc+ml", p)
+    with pytest.raises(InputError, match="needs a policy"):
+        trial_env("mpc+rl", p)
+    assert {"heuristic+rl", "mpc+rl", "mpc-timing+rl", "none+rl"} <= set(CONTROLLERS)
+
+
+def test_policy_spec_is_checked_and_a_policy_on_another_config_refused():
+    with pytest.raises(InputError, match="registered env id"):
+        PolicySpec("CRunnerNope-v9", zero_policy)
+    with pytest.raises(InputError, match="factory must be callable"):
+        PolicySpec("CRunnerPush-v0", None)
+    spec = PolicySpec("CRunnerPush-v0", zero_policy, {"controller": {"balancer": {"com_damping_ratio": 0.7}}})
+    with pytest.raises(InputError, match="trained on another controller configuration"):
+        spec.check_configs(PushProtocol())
+    spec.check_configs(PushProtocol(controller={"balancer": {"com_damping_ratio": 0.7}}))     # repeated: accepted
+    with pytest.raises(InputError, match="trained on another walking configuration"):
+        PolicySpec("CRunnerPush-v0", zero_policy, {"walking": {"adjustment": {"b0": 0}}}).check_configs(PushProtocol())
+    with pytest.raises(InputError, match="need a policy"):
+        push_recovery(["mpc+rl"], PushProtocol(impulse_max_Ns=0, phases=[0.5], trials=1), sweep=INLINE)
+    with pytest.raises(InputError, match="unknown controllers"):
+        push_recovery(["mpc", "walk"], sweep=INLINE)
+    with pytest.raises(InputError, match="non-empty list"):
+        push_recovery("mpc", sweep=INLINE)
+
+
+def test_capturability_bounds_name_the_library_and_grow_with_n():
+    b = capturability_bounds(None, 0.175)
+    assert set(b["impulse_Ns"]) == {"1", "2", "3", "inf"} and b["step_time_min_s"] > 0
+    assert b["impulse_Ns"]["inf"]["forward"] >= b["impulse_Ns"]["1"]["forward"] > 0
+    assert b == capturability_bounds(str(DEFAULT_LIBRARY), 0.175)
+
+
+@pytest.mark.slow
+def test_push_recovery_reports_rates_bounds_and_the_library_walked(tmp_path):
+    protocol = PushProtocol(impulse_max_Ns=5, impulse_step_Ns=5, phases=[0.5], trials=1)
+    res = push_recovery(["mpc", "mpc-timing"], protocol, sweep=INLINE, results=tmp_path / "trials.json")
+    assert res.all_trials_ran and (tmp_path / "trials.json").is_file()
+    for c in ("mpc", "mpc-timing"):
+        row = res.controllers[c]
+        assert row.success_rate[0.0] == 1.0 and set(row.success_rate) == {-5.0, 0.0, 5.0}
+        assert row.library in res.capturability and set(row.achieved_over_bound) == {"forward", "backward"}
+        for d in ("forward", "backward"):
+            bound = res.capturability[row.library]
+            assert 0 < bound["region_impulse_Ns"]["inf"][d] <= bound["impulse_Ns"]["inf"][d]
+            assert row.achieved_over_bound[d] == row.largest_90pct_Ns[d] / bound["impulse_Ns"]["inf"][d]
+    assert res.controllers["mpc"].library == str(DEFAULT_LIBRARY)
+    assert res.controllers["mpc-timing"].library != res.controllers["mpc"].library
+    doc = res.to_json()
+    assert doc["success"] is True and doc["failed"] == [] and doc["jobs_run"] == 6 and doc["jobs_reused"] == 0
+    assert set(doc["controllers"]["mpc"]["success_rate"]) == {"-5.0", "+0.0", "+5.0"}
+    assert doc["controllers"]["mpc"]["capturability_library"] == str(DEFAULT_LIBRARY)
+    assert None not in doc["capturability"] and "None" not in doc["capturability"]
+    assert doc["protocol"]["impulses_Ns"] == [-5.0, 0.0, 5.0] and doc["protocol"]["phases"] == [0.5]
+    # resumed: nothing runs again, the same figures
+    again = push_recovery(["mpc", "mpc-timing"], protocol, sweep=SweepOptions(workers=1, progress=False, resume=True),
+                          results=tmp_path / "trials.json")
+    assert again.outcome.ran == 0 and again.outcome.reused == 6
+    assert again.to_json()["controllers"] == doc["controllers"]
+
+
+@pytest.mark.slow
+def test_overrides_reach_every_trial_and_a_zero_policy_is_its_planner(monkeypatch):
+    """The protocol's controller and walking mappings reach every trial's env alike; a policy
+    acting with the zero residual recovers as its planner alone, on the same trials."""
+    made = []
+    real_make = gymnasium.make
+
+    def recording_make(env_id, **kwargs):
+        made.append((env_id, kwargs.get("controller"), kwargs.get("walking")))
+        return real_make(env_id, **kwargs)
+
+    monkeypatch.setattr(gymnasium, "make", recording_make)
+    protocol = PushProtocol(impulse_max_Ns=25, impulse_step_Ns=25, phases=[0.25], trials=1,
+                            controller={"balancer": {"com_damping_ratio": 0.7}},
+                            walking={"adjustment": {"b0": 0, "b1": 0}})
+    res = push_recovery(["mpc", "mpc+rl"], protocol, PolicySpec("CRunnerPush-v0", zero_policy), sweep=INLINE)
+    trials = [m for m in made if m[1] is not None]
+    assert len(trials) == 6 and {m[0] for m in trials} == {"CRunner-v0", "CRunnerPush-v0"}
+    assert all(c == {"balancer": {"com_damping_ratio": 0.7}} and w == {"adjustment": {"b0": 0, "b1": 0}}
+               for _, c, w in trials)
+    assert res.controllers["mpc+rl"].success_rate == res.controllers["mpc"].success_rate
+    assert res.policy_env == "CRunnerPush-v0" and res.policy_env_kwargs == {}
