@@ -155,3 +155,27 @@ def test_overrides_reach_every_trial_and_a_zero_policy_is_its_planner(monkeypatc
                for _, c, w in trials)
     assert res.controllers["mpc+rl"].success_rate == res.controllers["mpc"].success_rate
     assert res.policy_env == "CRunnerPush-v0" and res.policy_env_kwargs == {}
+
+
+def test_push_eval_command_names_a_bad_option_before_any_trial(capsys, tmp_path):
+    """The one thin command test beside tests/test_experiments.py's contract: a bad option is an
+    error (exit 2) naming it, before any trial or file."""
+    from crunner_gym.cli import main
+
+    base = ["push-eval", "--json", "--no-progress", "--controllers", "none", "--impulse-max", "0", "--phases", "0.5",
+            "--trials", "1", "--workers", "1", "--out", str(tmp_path / "bad")]
+    for extra, message in ((["--controller-set", "balancer.com_damping_ratioo=0.7"], "unknown key"),
+                           (["--controller-set", "nonsense"], "KEY=VALUE"),
+                           (["--walking-set", "step_planner=none"], "the protocol sets it by its controllers"),
+                           (["--phases", "1.5"], r"phases must lie in [0, 1)"),
+                           (["--controllers", "walk"], "unknown controllers ['walk']"),
+                           (["--realism", "nope"], "unknown profile 'nope'")):
+        assert main(base + extra) == 2
+        assert message in capsys.readouterr().err and not (tmp_path / "bad").exists()
+
+
+def test_standing_pushes_refuse_a_non_positive_duration():
+    from crunner_gym.benchmark import StandingPushes
+
+    with pytest.raises(ValueError, match="duration_s must be > 0"):
+        StandingPushes(None, None, np.zeros(6), duration_s=0.0)

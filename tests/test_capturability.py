@@ -1,11 +1,10 @@
-"""The N-step capturability bound (Koolen et al. 2012) and push-eval's report of it."""
+"""The N-step capturability bound (Koolen et al. 2012); the benchmark's report of it is
+tests/test_benchmark.py's."""
 
-import json
 import math
 
 import pytest
 
-from crunner_gym.cli import main
 from crunner_gym.planning.capturability import (capture_bound, capture_offset_m, region_capture_bound,
                                                 region_capture_offset_m)
 from crunner_gym.robot.params import GRAVITY_M_S2
@@ -62,53 +61,3 @@ def test_the_region_bound_couples_step_length_and_time():
         region_capture_offset_m(1, omega, [], r)
     with pytest.raises(ValueError, match="capturability"):
         region_capture_offset_m(1, omega, [(0.1, -0.5)], r)
-
-
-@pytest.mark.slow
-def test_push_eval_reports_the_bound_and_the_timing_controller(capsys, tmp_path):
-    main(["push-eval", "--json", "--controllers", "mpc", "mpc-timing", "--impulse-max", "5", "--impulse-step", "5",
-          "--phases", "0.5", "--trials", "1", "--workers", "1", "--out", str(tmp_path), "--no-progress"])
-    res = json.loads(capsys.readouterr().out)
-    assert res["protocol"]["phases"] == [0.5]
-    for c in ("mpc", "mpc-timing"):
-        row = res["controllers"][c]
-        assert row["success_rate"]["+0.0"] == 1.0 and set(row["achieved_over_bound"]) == {"forward", "backward"}
-    bound = next(iter(res["capturability"].values()))
-    assert bound["step_time_min_s"] > 0 and set(bound["impulse_Ns"]) == {"1", "2", "3", "inf"}
-    assert bound["impulse_Ns"]["inf"]["forward"] >= bound["impulse_Ns"]["1"]["forward"] > 0
-    for d in ("forward", "backward"):
-        assert 0 < bound["region_impulse_Ns"]["inf"][d] <= bound["impulse_Ns"]["inf"][d]
-    assert set(res["controllers"]["mpc-timing"]["achieved_over_region_bound"]) == {"forward", "backward"}
-
-
-def test_push_eval_changes_the_inner_loop_and_the_walking_config_for_every_controller(capsys, tmp_path, monkeypatch):
-    """``--controller-set`` and ``--walking-set`` reach every trial's env as its controller and
-    walking mappings (the same for all controllers); a key or value the YAML file does not have,
-    or a walking key push-eval sets itself, is named before any trial."""
-    import gymnasium
-
-    made = []
-    real_make = gymnasium.make
-
-    def recording_make(env_id, **kwargs):
-        made.append((kwargs.get("controller"), kwargs.get("walking")))
-        return real_make(env_id, **kwargs)
-
-    monkeypatch.setattr(gymnasium, "make", recording_make)
-    args = ["push-eval", "--json", "--no-progress", "--controllers", "none", "heuristic", "--impulse-max", "0",
-            "--phases", "0.5", "--trials", "1", "--workers", "1", "--out", str(tmp_path)]
-    assert main(args + ["--controller-set", "balancer.com_damping_ratio=0.7",
-                        "--walking-set", "adjustment.b0=0", "--walking-set", "adjustment.b1=0"]) == 0
-    res = json.loads(capsys.readouterr().out)
-    assert res["protocol"]["controller_set"] == ["balancer.com_damping_ratio=0.7"]
-    assert res["protocol"]["walking_set"] == ["adjustment.b0=0", "adjustment.b1=0"]
-    assert len(made) == 2 and all(c["balancer"]["com_damping_ratio"] == 0.7 for c, _ in made)
-    assert made[0][0]["balancer"]["com_stiffness_diag"] == [770.0, 8000.0, 800.0]      # the rest of the block kept
-    assert all(w == {"adjustment": {"b0": 0, "b1": 0, "max_m": 0.1}} for _, w in made)   # eq. (17) off, its bound kept
-    for flag, bad, message in (("--controller-set", "balancer.com_damping_ratioo=0.7", "unknown key"),
-                               ("--controller-set", "balancer.com_damping_ratio=x", "number"),
-                               ("--controller-set", "nonsense", "KEY=VALUE"),
-                               ("--walking-set", "adjustment.b00=0", "unknown key"),
-                               ("--walking-set", "step_planner=none", "push-eval sets it by --controllers")):
-        assert main(args + [flag, bad, "--out", str(tmp_path / "bad")]) == 2
-        assert message in capsys.readouterr().err and not (tmp_path / "bad").exists()

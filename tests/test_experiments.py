@@ -32,12 +32,22 @@ def test_seesaw_is_crossed(capsys):
 
 
 def test_push_eval_contract(capsys, tmp_path):
+    """The command's JSON keys (the library call's figures are tests/test_benchmark.py's)."""
     res = _run(capsys, "push-eval", "--json", "--controllers", "mpc", "--impulse-max", "10",
-               "--impulse-step", "10", "--phases", "0.4", "--trials", "1", "--workers", "1", "--out", str(tmp_path))
+               "--impulse-step", "10", "--phases", "0.4", "--trials", "1", "--workers", "1", "--out", str(tmp_path),
+               "--controller-set", "balancer.com_damping_ratio=0.7")
     row = res["controllers"]["mpc"]
     assert set(row["success_rate"]) == {"-10.0", "+0.0", "+10.0"}
     assert row["success_rate"]["+0.0"] == 1.0
     assert set(row["largest_90pct_Ns"]) == {"forward", "backward"}
+    assert set(row["achieved_over_bound"]) == set(row["achieved_over_region_bound"]) == {"forward", "backward"}
+    assert row["capturability_library"].endswith("primitives.npz") and row["capturability_library"] in res["capturability"]
+    assert res["protocol"]["controller_set"] == ["balancer.com_damping_ratio=0.7"] and res["protocol"]["walking_set"] == []
+    assert res["protocol"]["controller"]["balancer"]["com_damping_ratio"] == 0.7
+    for key in ("skipped", "policy_env", "policy_env_kwargs", "failed", "jobs_reused", "jobs_run"):
+        assert key in res
+    assert res["success"] is True and res["failed"] == []         # every trial ran
+    assert (tmp_path / "push_recovery.png").is_file() and (tmp_path / "trials.json").is_file()
 
 
 def test_video_is_written_headless(capsys, tmp_path):

@@ -74,3 +74,21 @@ def test_random_pushes_at_most_max_pushes():
     many = often.sample(np.random.default_rng(3), 20.0)
     assert len(many) > 5
     assert once.sample(np.random.default_rng(3), 20.0) == many[:1]      # the same draws, cut after the first
+
+
+@pytest.mark.parametrize("make, error, message", [
+    (lambda: Push.from_impulse(20.0, 0.0, 1.0), ValueError, "push duration_s must be > 0, got 0"),
+    (lambda: Push.from_impulse(20.0, -0.1, 1.0), ValueError, "push duration_s must be > 0"),
+    (lambda: Push.from_impulse(float("nan"), 0.1, 1.0), ValueError, "push impulse_Ns must be finite"),
+    (lambda: Push.from_impulse("20", 0.1, 1.0), TypeError, "push impulse_Ns must be a number"),
+    (lambda: Push(10.0, 0.1, -1.0), ValueError, "push start_s must be >= 0"),
+    (lambda: RandomPushes(interval_s=0.0), ValueError, "random pushes interval_s must be > 0"),
+    (lambda: RandomPushes(duration_s=0.0), ValueError, "random pushes duration_s must be > 0"),
+    (lambda: RandomPushes(start_after_s=-1.0), ValueError, "random pushes start_after_s must be >= 0"),
+    (lambda: RandomPushes(impulse_min_Ns=30.0), ValueError, "0 <= impulse_min_Ns <= impulse_max_Ns"),
+    (lambda: PushSchedule(0, [12.0]), TypeError, "pushes must be crunner_gym.pushes.Push objects"),
+    (lambda: PushSchedule(0).add((12.0, 0.1, 1.0)), TypeError, "pushes must be crunner_gym.pushes.Push objects"),
+])
+def test_pushes_name_a_bad_argument(make, error, message):
+    with pytest.raises(error, match=message):
+        make()

@@ -265,19 +265,16 @@ def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_p
     assert json.loads(capsys.readouterr().out)["controllers"]["mpc-timing+rl"]["success_rate"]["+0.0"] == 1.0
 
 
-def test_which_env_a_controller_walks_and_a_policy_on_a_foreign_env():
+def test_the_shipped_policy_for_push_eval_and_a_policy_on_a_foreign_env():
+    from crunner_gym.benchmark import PushProtocol, trial_env
     from crunner_gym.errors import InputError
-    from crunner_gym.experiments.push_eval import CONTROLLERS, controller_env
+    from crunner_gym.experiments.push_eval import policy_spec
     from learning.residual import SHIPPED_POLICY, check_policy_env, load_policy, policy_env
 
-    assert {"heuristic+rl", "mpc+rl", "mpc-timing+rl", "none+rl"} <= set(CONTROLLERS)
-    assert controller_env("mpc", None, "1d.npz", "2d") == ("CRunner-v0", "mpc", "1d.npz")
-    assert controller_env("mpc-timing", None, "1d.npz", "2d") == ("CRunner-v1", "mpc-timing", "2d")
-    assert controller_env("mpc+rl", "CRunnerPush-v0", "1d.npz", "2d") == ("CRunnerPush-v0", "mpc", "1d.npz")
-    assert controller_env("heuristic+rl", "CRunnerStepPush-v1", "1d.npz", "2d") == (
-        "CRunnerStepPush-v1", "heuristic", "2d")
-    assert controller_env("mpc-timing+rl", "CRunnerStepPush-v2", "1d.npz", "2d") == (
-        "CRunnerStepPush-v2", "mpc-timing", "2d")
+    spec = policy_spec(SHIPPED_POLICY)
+    assert spec.env_id == "CRunnerStepPush-v2" and spec.digest and spec.name == str(SHIPPED_POLICY)
+    env_id, kw = trial_env("mpc-timing+rl", PushProtocol(timing_library="2d"), spec)
+    assert (env_id, kw["step_planner"], kw["library"]) == ("CRunnerStepPush-v2", "mpc-timing", "2d")
     assert policy_env(SHIPPED_POLICY) == "CRunnerStepPush-v2"
     with pytest.raises(InputError, match=r"observation shape \(48,\) is not CRunnerStep-v1's \(47,\)"):
         check_policy_env(load_policy(SHIPPED_POLICY), "CRunnerStep-v1")

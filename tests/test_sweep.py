@@ -1,7 +1,7 @@
 """The sweep runner (:mod:`crunner_gym.sweep`): the same results in this process, on a local
 process pool and on a local 2-CPU Ray; a failing job retried once, then reported; an interrupted
 or killed sweep resumed without redoing finished jobs; worker state built once per worker; the
-OCP continuation chains and the push-eval grid on it."""
+OCP continuation chains and the push-recovery grid on it."""
 
 import json
 import os
@@ -231,34 +231,30 @@ def test_ray_gives_the_results_of_the_process_pool(ray_local, tmp_path):
     assert 1 <= len(pids) <= 2 and {v["pid"] for v in res.results.values()} <= set(pids)
 
 
-# --- the commands on it ---------------------------------------------------------------------
-
-def _figures(res: dict) -> dict:
-    """A sweep's JSON less where it wrote and how many of its jobs ran now."""
-    return {k: v for k, v in res.items() if k not in ("plot", "results", "jobs_reused", "jobs_run")}
-
+# --- the benchmark on it --------------------------------------------------------------------
 
 @pytest.mark.slow
-def test_push_eval_grid_is_the_same_on_the_pool_and_on_ray_and_resumes(ray_local, tmp_path, capsys):
-    from crunner_gym.cli import main
+def test_push_recovery_grid_is_the_same_on_the_pool_and_on_ray_and_resumes(ray_local, tmp_path):
+    from crunner_gym.benchmark import PushProtocol, push_recovery
 
-    grid = ["push-eval", "--json", "--no-progress", "--controllers", "none", "mpc", "--impulse-max", "0",
-            "--phases", "0.4", "--trials", "1"]
+    protocol = PushProtocol(impulse_max_Ns=0, phases=[0.4], trials=1)
     outs = {}
-    for name, where in (("pool", ["--workers", "2"]), ("ray", ["--ray", "auto"])):
-        assert main([*grid, *where, "--out", str(tmp_path / name)]) == 0
-        outs[name] = json.loads(capsys.readouterr().out)
-    assert json.dumps(_figures(outs["pool"])) == json.dumps(_figures(outs["ray"]))
+    for name, where in (("pool", SweepOptions(workers=2, progress=False)),
+                        ("ray", SweepOptions(ray="auto", progress=False))):
+        outs[name] = push_recovery(["none", "mpc"], protocol, sweep=where, results=tmp_path / name / "trials.json")
+    figures = {name: {k: v for k, v in res.to_json().items() if k not in ("results", "jobs_reused", "jobs_run")}
+               for name, res in outs.items()}
+    assert json.dumps(figures["pool"]) == json.dumps(figures["ray"])
     assert (tmp_path / "pool" / "trials.json").read_bytes() == (tmp_path / "ray" / "trials.json").read_bytes()
     assert set(json.loads((tmp_path / "pool" / "trials.json").read_text())["results"]) == {
         "controller=none,impulse_Ns=0.0,phase=0.4,trial=0", "controller=mpc,impulse_Ns=0.0,phase=0.4,trial=0"}
-    assert outs["pool"]["failed"] == [] and outs["pool"]["success"] is True
-    assert outs["pool"]["jobs_run"] == 2 and outs["pool"]["jobs_reused"] == 0
+    assert outs["pool"].all_trials_ran and outs["pool"].outcome.ran == 2 and outs["pool"].outcome.reused == 0
     # resumed: nothing left to run (no simulation), the same figures
-    assert main([*grid, "--workers", "2", "--resume", "--out", str(tmp_path / "pool")]) == 0
-    resumed = json.loads(capsys.readouterr().out)
-    assert resumed["jobs_run"] == 0 and resumed["jobs_reused"] == 2
-    assert json.dumps(_figures(resumed)) == json.dumps(_figures(outs["pool"]))
+    resumed = push_recovery(["none", "mpc"], protocol, sweep=SweepOptions(workers=2, progress=False, resume=True),
+                            results=tmp_path / "pool" / "trials.json")
+    assert resumed.outcome.ran == 0 and resumed.outcome.reused == 2
+    assert json.dumps({k: v for k, v in resumed.to_json().items() if k not in ("results", "jobs_reused", "jobs_run")}) \
+        == json.dumps(figures["pool"])
 
 
 class _StandInOCP:
