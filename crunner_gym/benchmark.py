@@ -18,7 +18,7 @@ Walking protocol (:class:`PushProtocol`; ``crunner push-eval`` is its command):
   so each meets a different state of the walk, and resets with seed i;
 - a trial succeeds if the robot has not fallen by the end of the first env step that ends
   :data:`RECOVERY_S` or more after the push (0.1 s steps for the per-tick envs, one gait step
-  for the per-gait-step envs).
+  for the footstep envs).
 
 The result (:class:`PushRecoveryResult`) holds per controller the success rate at every signed
 impulse and the largest impulse per direction recovered with at least :data:`SUCCESS_RATE_MIN`
@@ -47,7 +47,7 @@ import numpy as np
 import crunner_gym.envs  # noqa: F401  (registers the env ids)
 from crunner_gym.config import with_overrides
 from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML, load_controller
-from crunner_gym.envs.walk_v1 import default_library as default_timing_library
+from crunner_gym.envs.task import default_timing_library
 from crunner_gym.errors import InputError
 from crunner_gym.gait.walker import DEFAULT_WALKING_YAML, load_walking
 from crunner_gym.planning.capturability import capture_bound, region_capture_bound
@@ -62,8 +62,7 @@ PLANNER_CONTROLLERS = ("none", "heuristic", "mpc", "mpc-timing")
 RL = "+rl"                  # a planner with the residual policy
 CONTROLLERS = PLANNER_CONTROLLERS + tuple(c + RL for c in PLANNER_CONTROLLERS)
 TIMING_PLANNERS = ("mpc-timing",)     # the planners choosing step durations: they walk the 2-D library
-# the per-tick env a planner walks with the zero action, by whether its library is 2-D
-ZERO_ACTION_ENV = {False: "CRunner-v0", True: "CRunner-v1"}
+ZERO_ACTION_ENV = "CRunner-v2"     # the per-tick env a planner alone walks (the zero action), on either library
 FIRST_PUSHED_STEP = 5       # trial i pushes during gait step FIRST_PUSHED_STEP + i
 RECOVERY_S = 4.0            # a trial succeeds if not fallen this long after its push [s]
 SUCCESS_RATE_MIN = 0.9      # the largest impulse "recovered": every one up to it at this rate or more
@@ -232,9 +231,9 @@ def _walks_2d(env_id: str, kwargs: dict) -> bool:
 def trial_env(controller: str, protocol: PushProtocol, policy: PolicySpec | None = None) -> tuple[str, dict]:
     """(env id, ``gym.make`` keywords) of ``controller``'s trials: the library kind decides
     first, the 2-D one for the timing planners (:data:`TIMING_PLANNERS`) and for a policy whose
-    env walks one by default, else the 1-D one; a planner alone walks the per-tick env of that
-    kind (:data:`ZERO_ACTION_ENV`) with the zero action, ``P+rl`` the policy's env with planner
-    P and the policy's acting keywords. The protocol's keywords: its speed, library, realism,
+    env walks one by default, else the 1-D one; a planner alone walks the per-tick env
+    (:data:`ZERO_ACTION_ENV`) on that library with the zero action, ``P+rl`` the policy's env
+    with planner P and the policy's acting keywords. The protocol's keywords: its speed, library, realism,
     configuration overrides, the flat floor, no reset noise (the exact start: the protocol
     varies the pushed step, not the start) and no random pushes (its push only)."""
     if controller not in CONTROLLERS:
@@ -247,7 +246,7 @@ def trial_env(controller: str, protocol: PushProtocol, policy: PolicySpec | None
         two_d = _walks_2d(env_id, kwargs)
     else:
         two_d = planner in TIMING_PLANNERS
-        env_id, kwargs = ZERO_ACTION_ENV[two_d], {}
+        env_id, kwargs = ZERO_ACTION_ENV, {}
     return env_id, {**kwargs, "step_planner": planner, "target_speed_mps": protocol.speed_mps,
                     "reset_noise_scale": 0.0, "library": protocol.walked_library(two_d),
                     "realism": protocol.realism, "pushes": None, "terrain": "flat",
