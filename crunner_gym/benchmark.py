@@ -434,7 +434,8 @@ def push_recovery(controllers: Sequence[str], protocol: PushProtocol = PushProto
             ok = [outcome.results[j.id]["recovered"] for j in jobs
                   if j.params["controller"] == c and j.params["impulse_Ns"] == imp and j.id in outcome.results]
             rates[imp] = float(np.mean(ok)) if ok else None
-        largest = {d: _largest(rates, protocol.magnitudes_Ns, sign) for sign, d in ((1.0, "forward"), (-1.0, "backward"))}
+        largest = {d: _largest(rates, protocol.magnitudes_Ns, sign)
+                   for sign, d in ((1.0, "forward"), (-1.0, "backward"))}
         ratios = {}
         for name, key in (("achieved_over_bound", "impulse_Ns"), ("achieved_over_region_bound", "region_impulse_Ns")):
             limit = bounds[walked[c]][key]["inf"]

@@ -41,8 +41,10 @@ def test_push_eval_contract(capsys, tmp_path):
     assert row["success_rate"]["+0.0"] == 1.0
     assert set(row["largest_90pct_Ns"]) == {"forward", "backward"}
     assert set(row["achieved_over_bound"]) == set(row["achieved_over_region_bound"]) == {"forward", "backward"}
-    assert row["capturability_library"].endswith("primitives.npz") and row["capturability_library"] in res["capturability"]
-    assert res["protocol"]["controller_set"] == ["balancer.com_damping_ratio=0.7"] and res["protocol"]["walking_set"] == []
+    library = row["capturability_library"]
+    assert library.endswith("primitives.npz") and library in res["capturability"]
+    assert res["protocol"]["controller_set"] == ["balancer.com_damping_ratio=0.7"]
+    assert res["protocol"]["walking_set"] == []
     assert res["protocol"]["controller"]["balancer"]["com_damping_ratio"] == 0.7
     for key in ("skipped", "policy_env", "policy_env_kwargs", "failed", "jobs_reused", "jobs_run"):
         assert key in res

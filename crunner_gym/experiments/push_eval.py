@@ -44,9 +44,12 @@ import functools
 import hashlib
 from pathlib import Path
 
+import gymnasium as gym
+
 from crunner_gym.benchmark import CONTROLLERS, RL, PolicySpec, PushProtocol, PushRecoveryResult, push_recovery
 from crunner_gym.config import dotted_overrides, load_yaml
 from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML
+from crunner_gym.envs import ALL_ENV_IDS
 from crunner_gym.errors import InputError
 from crunner_gym.gait.walker import DEFAULT_WALKING_YAML
 from crunner_gym.sweep import add_arguments as add_sweep_arguments
@@ -113,6 +116,9 @@ def policy_spec(path: str | Path, env_id: str | None = None) -> PolicySpec:
     the keywords it was trained with), refused when its spaces are not the env's."""
     trained_env = env_id is None
     env_id = policy_env(path) if trained_env else env_id
+    if env_id not in gym.registry:
+        raise InputError(f"the policy's env {env_id} is not a registered env id (a policy of an older id: "
+                         f"give --policy-env, one of {', '.join(ALL_ENV_IDS)})")
     check_policy_env(load_policy(path), env_id)             # a foreign policy: named before any trial
     files = policy_files(path)
     return PolicySpec(env_id=env_id, factory=functools.partial(policy_actor, files),
