@@ -1,4 +1,4 @@
-"""``crunner evaluate``: a residual policy (:mod:`learning.residual`) versus the zero action (the
+"""``crunner evaluate``: a residual policy (:mod:`learning.policy`) versus the zero action (the
 env's planner alone) on the same episode seeds: mean return, falls, mean CoM distance walked and
 speed, actuator-limit ticks;
 on the env the policy was trained on, with the keywords it was trained with (its run's
@@ -11,8 +11,10 @@ push-trained policy walking undisturbed on its own action scales: ``--env-set pu
 The episodes are a sweep (:mod:`crunner_gym.sweep`), one job per (controller, seed), each on a
 fresh env: ``--workers`` local processes (default one per CPU), or ``--ray ADDRESS`` on a Ray
 cluster; every episode goes into ``--out``/episodes.json as it ends, ``--resume`` goes on from
-there after an interruption; an episode that fails twice is listed in ``failed`` (the means are
-then over the episodes that ran) and the command exits 1."""
+there after an interruption; an episode that fails twice (raises) is listed in ``failed`` (the
+means are then over the episodes that ran, ``episodes_complete`` is false) and the command exits
+1. Whether the policy or the zero action kept the robot up is ``policy_success_rate`` /
+``zero_success_rate`` (episodes without a fall)."""
 
 from __future__ import annotations
 
@@ -20,13 +22,13 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--policy", default=None, help="SB3 zip of the policy (default the shipped one)")
-    p.add_argument("--env", default=None, help="env id (default: the one the policy was trained on, its "
-                                                "train.json's)")
+    p.add_argument("--policy", default=None, help="SB3 zip of the policy; unset: the shipped one")
+    p.add_argument("--env", default=None, help="env id; unset: the one the policy was trained on, its "
+                                                "train.json's")
     p.add_argument("--env-set", action="append", default=[], metavar="KEY=VALUE",
                    help="change one gym.make keyword of the episodes (dotted into a mapping, value parsed as YAML), "
                         "e.g. pushes=null; repeatable")
-    p.add_argument("--episodes", type=int, default=10, help="episodes per controller (default %(default)s)")
+    p.add_argument("--episodes", type=int, default=10, help="episodes per controller")
     p.add_argument("--seed", type=int, default=100, help="seed of the first episode; episode k uses seed + k")
     p.add_argument("--out", default="out/evaluate", help="folder for episodes.json (the results)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -40,7 +42,9 @@ def _episode(policy, job: dict) -> dict:
     keywords (as train.json keeps them)."""
     import torch
 
-    from learning.residual import act, env_kwargs_from_mapping, episode
+    from learning.hyperparams import env_kwargs_from_mapping
+    from learning.policy import act
+    from learning.rollouts import episode
 
     torch.set_num_threads(1)
     kwargs = env_kwargs_from_mapping("train.json: hyperparams.env_kwargs", job["env_kwargs"])
@@ -54,18 +58,20 @@ def run(args: argparse.Namespace) -> dict:
     from pathlib import Path
 
     from crunner_gym.config import dotted_overrides
+    from crunner_gym.errors import InputError
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
-    from learning.residual import (SHIPPED_POLICY, SUMMARY_KEYS, PolicyFromBytes, check_policy_env,
-                                   jsonable_env_kwargs, load_policy, policy_env, policy_env_kwargs, policy_files,
-                                   summarize)
+    from learning.hyperparams import jsonable_env_kwargs
+    from learning.policy import (SHIPPED_POLICY, PolicyFromBytes, check_policy_env, load_policy, policy_env,
+                                 policy_env_kwargs, policy_files)
+    from learning.rollouts import SUMMARY_KEYS, summarize
 
     path = str(SHIPPED_POLICY if args.policy is None else args.policy)
     if args.episodes <= 0:
-        raise SystemExit(f"episodes must be > 0, got {args.episodes}")
+        raise InputError(f"--episodes must be > 0, got {args.episodes}")
     try:
         policy = load_policy(path)       # a missing or foreign file is named before any episode runs
     except (FileNotFoundError, ValueError) as e:
-        raise SystemExit(str(e))
+        raise InputError(str(e)) from e
     env_id = args.env if args.env is not None else policy_env(path)
     # the training keywords, as train.json has them (JSON: a sweep job's parameters travel as JSON)
     kwargs = jsonable_env_kwargs(policy_env_kwargs(path)) if args.env is None else {}
@@ -86,5 +92,8 @@ def run(args: argparse.Namespace) -> dict:
         done = [outcome.results[j.id] for j in js if j.id in outcome.results]
         summary = summarize(done) if done else dict.fromkeys(SUMMARY_KEYS)
         figures.update({f"{who}_{k}": v for k, v in summary.items()})
+    # the sweep's "success" (every job ran) renamed: beside the success rates it reads as the policy's
+    ran = report(outcome)
+    ran["episodes_complete"] = ran.pop("success")
     return {"env": env_id, "env_kwargs": kwargs, "episodes": args.episodes, "seed": args.seed, "policy": path, **figures,
-            "results": str(out / "episodes.json"), **report(outcome)}
+            "results": str(out / "episodes.json"), **ran}
