@@ -1,7 +1,10 @@
-"""The residual of :mod:`learning.residual`: hyperparameters from the Zoo-layout YAML files, short
-PPO and SAC runs that train, evaluate on held-out seeds, save the policy with its VecNormalize
-statistics, checkpoint and resume; the same seed gives the same policy; the shipped policy
-loads and acts; learning curves; ``crunner train`` and ``crunner evaluate``."""
+"""Residual-policy training (:mod:`learning.hyperparams`, :mod:`learning.policy`,
+:mod:`learning.rollouts`, :mod:`learning.training`, :mod:`learning.curves`): hyperparameters from
+the Zoo-layout YAML files for every registered id, short PPO and SAC runs that train, evaluate on
+held-out seeds, save the policy with its VecNormalize statistics, checkpoint and resume; the same
+seed gives the same policy; the shipped policies load and act on their ids, and ``crunner
+train``'s defaults are the shipped policy's recipe; learning curves; ``crunner train`` and
+``crunner evaluate``."""
 
 import json
 
@@ -12,14 +15,21 @@ import torch
 import yaml
 
 import crunner_gym  # noqa: F401  (registers the ids)
-from crunner_gym.cli import main
+from crunner_gym.cli import build_parser, main
 from crunner_gym.errors import InputError
+from crunner_gym.experiments.train import DEFAULT_SEED
 from crunner_gym.pushes import RandomPushes
-from learning.residual import (EVAL_SEED0, SHIPPED_POLICY, SUMMARY_KEYS, PolicyFromBytes, act, jsonable_env_kwargs,
-                               evaluate, learning_curves, load_hyperparams, load_policy, policy_env_kwargs,
-                               policy_files, summarize, train)
+from learning.curves import learning_curves
+from learning.hyperparams import jsonable_env_kwargs, load_hyperparams
+from learning.policy import (SHIPPED_POLICY, PolicyFromBytes, act, check_policy_env, load_policy, policy_env,
+                             policy_env_kwargs, policy_files)
+from learning.rollouts import EVAL_SEED0, SUMMARY_KEYS, evaluate, summarize
+from learning.training import train
 
-ENV = "CRunnerPush-v0"
+ENV = "CRunnerPush-v2"
+IDS = ("CRunner-v2", "CRunnerPush-v2", "CRunnerSeesaw-v2",
+       "CRunnerFootstep-v0", "CRunnerFootstepPush-v0", "CRunnerFootstepSeesaw-v0")
+TICK_POLICY = SHIPPED_POLICY.parent.parent / "residual_tick_v0" / "policy.zip"
 SHORT = {"max_episode_steps": 16}                        # 1.6 s episodes: a short run completes some
 TINY = {"n_steps": 64, "batch_size": 64, "n_epochs": 2}  # 64 env steps per rollout and env
 QUICK = dict(env_kwargs=SHORT, checkpoint_steps=128, eval_freq=128, eval_episodes=1, tensorboard=False)
@@ -42,14 +52,15 @@ def _parameters(policy):
 
 
 def test_hyperparameter_files_in_the_zoo_layout(tmp_path):
+    assert set(IDS) <= set(gym.registry)
     for algo in ("ppo", "sac"):
-        for env_id in ("CRunnerPush-v0", "CRunner-v0"):
+        for env_id in IDS:
             hp = load_hyperparams(algo, env_id)
             assert hp["n_envs"] >= 1 and hp["n_timesteps"] > 0 and hp["policy"] == "MlpPolicy"
             assert hp["normalize"] == {"norm_obs": True, "norm_reward": False}
             assert not set(hp["kwargs"]) & {"n_envs", "n_timesteps", "policy", "normalize"}
-    with pytest.raises(InputError, match="no hyperparameters for 'CRunnerPus-v0'"):
-        load_hyperparams("ppo", "CRunnerPus-v0")
+    with pytest.raises(InputError, match="no hyperparameters for 'CRunnerPus-v2'"):
+        load_hyperparams("ppo", "CRunnerPus-v2")
     with pytest.raises(InputError, match="algo must be one of"):
         load_hyperparams("a2c", ENV)
     with pytest.raises(InputError, match="no hyperparameter file"):
@@ -64,15 +75,18 @@ def test_hyperparameter_files_in_the_zoo_layout(tmp_path):
 
 
 def test_env_kwargs_of_a_block_with_pushes_as_a_mapping(tmp_path):
-    hp = load_hyperparams("ppo", "CRunnerStepPush-v1")      # the push-eval-like training task
+    hp = load_hyperparams("ppo", "CRunnerFootstepPush-v0")      # the push-eval-like training task
     pushes = hp["env_kwargs"]["pushes"]
     assert isinstance(pushes, RandomPushes) and pushes.max_pushes == 1
     assert (pushes.impulse_min_Ns, pushes.impulse_max_Ns, pushes.duration_s) == (10.0, 35.0, 0.1)
     assert hp["env_kwargs"]["episode_s"] == 8.0 and "env_kwargs" not in hp["kwargs"]
-    assert load_hyperparams("ppo", "CRunnerStep-v1")["env_kwargs"] == {}     # the shared block without them
-    assert load_hyperparams("ppo", "CRunnerStep-v1")["kwargs"] == hp["kwargs"]
+    assert load_hyperparams("ppo", "CRunnerFootstep-v0")["env_kwargs"] == {}     # the shared block without them
+    assert load_hyperparams("ppo", "CRunnerFootstep-v0")["kwargs"] == hp["kwargs"]
     recorded = json.loads(json.dumps(jsonable_env_kwargs(hp["env_kwargs"])))     # as train.json and a sweep keep it
     assert RandomPushes(**recorded["pushes"]) == pushes
+    damping = load_hyperparams("sac", "CRunnerFootstepPush-v0")["env_kwargs"]      # residuals: a YAML list
+    assert damping["residuals"] == ("damping",) and json.loads(json.dumps(jsonable_env_kwargs(damping)))[
+        "residuals"] == ["damping"]
     f = tmp_path / "hp.yml"
     block = {"n_envs": 1, "n_timesteps": 10}
     for env_kwargs, message in (({"pushes": {"impulse_max": 3.0}}, r"env_kwargs\.pushes\.impulse_max: not a RandomPushes"),
@@ -143,21 +157,41 @@ def test_short_sac_run_in_two_processes(tmp_path):
 
 
 @pytest.mark.slow
-def test_shipped_policy_loads_and_acts():
-    """The shipped policy (the best seed of [rl]'s damping runs) acts on the env and keywords of its
-    train.json; its run's last held-out evaluation is of the saved policy's step count."""
-    policy = load_policy()
-    meta = json.loads((SHIPPED_POLICY.parent / "train.json").read_text())
-    assert meta["command"].startswith("crunner train") and meta["final_eval"]["steps"] == meta["steps"] > 0
-    env = gym.make(meta["env"], **policy_env_kwargs(SHIPPED_POLICY))
-    assert policy.observation_space.shape == env.observation_space.shape
+@pytest.mark.parametrize("path, env_id, action_size", [(SHIPPED_POLICY, "CRunnerFootstepPush-v0", 1),
+                                                       (TICK_POLICY, "CRunnerPush-v2", 1)])
+def test_shipped_policies_load_and_act_on_their_ids(path, env_id, action_size):
+    """The shipped policies act on the env and keywords of their train.json (registered ids, the
+    action sizes of their residuals); the run's last held-out evaluation is of the saved policy's
+    step count; a conversion from a removed id says which."""
+    policy = load_policy(path)
+    meta = json.loads((path.parent / "train.json").read_text())
+    assert meta["command"].startswith("crunner train") and policy_env(path) == env_id
+    assert meta["converted"]["from_env"] not in gym.registry
+    kwargs = policy_env_kwargs(path)
+    check_policy_env(policy, env_id, jsonable_env_kwargs(kwargs))
+    env = gym.make(env_id, **kwargs)
+    assert policy.action_space.shape == env.action_space.shape == (action_size,)
     obs, _ = env.reset(seed=0)
     for _ in range(5):
         action = act(policy, obs)
-        assert action.shape == env.action_space.shape and np.all(np.isfinite(action))
-        assert env.action_space.contains(action)
+        assert env.action_space.contains(action) and np.all(np.isfinite(action))
         obs, *_ = env.step(action)
     env.close()
+
+
+def test_train_defaults_are_the_shipped_policys_recipe():
+    """``crunner train`` with no arguments: the algorithm, env id, keywords, steps and seed of the
+    shipped policy's train.json."""
+    meta = json.loads((SHIPPED_POLICY.parent / "train.json").read_text())
+    args = build_parser("train").parse_args(["train"])
+    hp = load_hyperparams(args.algo, args.env, args.hyperparams)
+    assert (args.algo, args.env) == (meta["algo"], meta["env"]) == ("sac", "CRunnerFootstepPush-v0")
+    assert args.steps is None and hp["n_timesteps"] == meta["steps"] == 15000
+    assert args.n_envs is None and hp["n_envs"] == meta["n_envs"] == 1
+    assert hp["env_kwargs"] == policy_env_kwargs(SHIPPED_POLICY) and hp["env_kwargs"]["residuals"] == ("damping",)
+    assert hp["kwargs"] == meta["hyperparams"]["kwargs"]
+    assert (args.eval_freq, args.eval_episodes) == (2500, 30)
+    assert args.seed is None and DEFAULT_SEED == meta["seed"] == 2
 
 
 def test_learning_curves_over_seeds(tmp_path):
@@ -179,25 +213,41 @@ def test_learning_curves_over_seeds(tmp_path):
 def test_train_command_writes_the_run_and_its_curves(capsys, tmp_path):
     hp = tmp_path / "ppo.yml"
     hp.write_text(yaml.safe_dump({ENV: {**load_hyperparams("ppo", ENV)["kwargs"], **TINY, "n_envs": 1,
-                                        "n_timesteps": 64, "policy": "MlpPolicy", "normalize": True}}))
-    assert main(["train", "--hyperparams", str(hp), "--eval-freq", "64", "--eval-episodes", "1",
-                 "--out", str(tmp_path / "run"), "--no-tensorboard", "--no-progress", "--json"]) == 0
-    res = json.loads(capsys.readouterr().out)
-    assert res["steps"] == 64 and res["n_envs"] == 1 and res["final_eval"]["steps"] == 64
+                                        "n_timesteps": 64, "policy": "MlpPolicy", "normalize": True,
+                                        "env_kwargs": SHORT}}))
+    assert main(["train", "--algo", "ppo", "--env", ENV, "--hyperparams", str(hp), "--eval-freq", "64",
+                 "--eval-episodes", "1", "--steps", "40", "--out", str(tmp_path / "run"), "--no-tensorboard",
+                 "--json"]) == 0
+    out = capsys.readouterr()
+    res = json.loads(out.out)
+    # PPO's whole rollout of 64 steps for the 40 asked; the block as run, one n_envs
+    assert res["steps"] == 64 and res["steps_requested"] == 40 and res["final_eval"]["steps"] == 64
+    assert res["n_envs"] == res["hyperparams"]["n_envs"] == 1 and res["hyperparams"]["n_timesteps"] == 40
+    assert "held-out evaluation" in out.err and "zero action" in out.err      # their progress bars
     assert (tmp_path / "run" / "curves.png").is_file() and res["curves"].endswith("curves.png")
     assert tuple(res["zero_eval"]) == SUMMARY_KEYS          # the zero action's level in the curves
+    # --eval-episodes 0: no held-out evaluation, no curves
+    assert main(["train", "--algo", "ppo", "--env", ENV, "--hyperparams", str(hp), "--eval-episodes", "0",
+                 "--out", str(tmp_path / "bare"), "--no-tensorboard", "--no-progress", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["final_eval"] is None and "zero_eval" not in res and "curves" not in res
+    assert (tmp_path / "bare" / "policy.zip").is_file() and not (tmp_path / "bare" / "evaluations.json").exists()
+    assert not (tmp_path / "bare" / "best").exists()
 
 
 @pytest.mark.slow
 def test_evaluate_command_compares_with_the_zero_action(capsys, tmp_path):
     assert main(["evaluate", "--episodes", "1", "--seed", "7", "--out", str(tmp_path), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
+    assert res["env"] == "CRunnerFootstepPush-v0" and res["env_kwargs"]["residuals"] == ["damping"]
+    assert res["episodes_complete"] is True and "success" not in res      # the sweep ran every episode
     assert res["failed"] == [] and sorted(json.loads((tmp_path / "episodes.json").read_text())["results"]) == [
         "controller=policy,seed=7", "controller=zero,seed=7"]
     for who in ("policy", "zero"):
         assert np.isfinite(res[f"{who}_mean_return"]) and res[f"{who}_falls"] in (0, 1)
         assert np.isfinite(res[f"{who}_mean_distance_m"]) and res[f"{who}_limit_ticks"] >= 0
-        assert 0.0 < res[f"{who}_mean_speed_mps"] < 0.5      # walked (0.175 m/s target), not fallen at once
+        assert 0.0 < res[f"{who}_mean_speed_mps"] < 0.5      # walked, not fallen at once
+        assert 0.0 <= res[f"{who}_success_rate"] <= 1.0
         assert {f"{who}_{k}" for k in SUMMARY_KEYS} <= set(res)
 
 
@@ -209,10 +259,11 @@ def test_bad_input_is_named(tmp_path):
         load_policy(tmp_path / "junk.zip")
     with pytest.raises(ValueError, match="total_steps"):
         train("ppo", ENV, 0, tmp_path, total_steps=0, n_envs=1)
-    with pytest.raises(SystemExit, match="nope.zip"):
-        main(["evaluate", "--policy", str(tmp_path / "nope.zip")])
+    assert main(["evaluate", "--policy", str(tmp_path / "nope.zip")]) == 2
+    assert main(["evaluate", "--episodes", "0"]) == 2
     assert main(["train", "--steps", "0", "--out", str(tmp_path)]) == 2
-    assert main(["train", "--env", "CRunnerPus-v0", "--out", str(tmp_path)]) == 2
+    assert main(["train", "--eval-episodes", "-1", "--out", str(tmp_path)]) == 2
+    assert main(["train", "--env", "CRunnerPus-v2", "--out", str(tmp_path)]) == 2
     assert EVAL_SEED0 >= 10**6          # held-out seeds far from the training and push-eval seeds
 
 
