@@ -7,7 +7,7 @@ summary. Command modules keep heavy imports (torch, casadi) inside ``run``,
 so building the parser stays cheap.
 
 Exit status: 0; 1 when the result says ``"success": false`` (e.g. ``walk`` fell or did not
-reach its distance: the JSON is printed all the same); 2 for bad input (a
+reach its distance) or lists ``"failed"`` sweep jobs (the JSON is printed all the same); 2 for bad input (a
 :class:`~crunner_gym.errors.InputError`: a missing or corrupt file, an invalid
 configuration), printed as one line on stderr.
 """
@@ -41,7 +41,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "video": ("crunner_gym.experiments.video", "an mp4 of the robot walking in an env, rendered headless"),
     "walk": ("crunner_gym.experiments.walk", "experiment 1: flat walking, cost of transport, Fig. 5-8"),
     "learn": ("crunner_gym.experiments.learn", "retrain the GP and NN primitive generators, or --evaluate them on held-out steps"),
-    "train": ("crunner_gym.experiments.train", "train the PPO residual on step placement over the planner"),
+    "train": ("crunner_gym.experiments.train", "train a residual policy (SAC or PPO, configs/rl/) over the model-based controller; no arguments: the shipped policy's recipe"),
     "evaluate": ("crunner_gym.experiments.evaluate", "a residual policy versus the zero action (the planner alone) on the same seeds"),
     "stand": ("crunner_gym.experiments.stand", "balance in double and single support, then pushes, through the SEA inner loop"),
     "gait-variants": ("crunner_gym.experiments.gait_variants", "posture, CoM motion, stance load and CoT of primitive libraries"),
@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         for key, value in result.items():
             print(f"{key}: {value}")
-    return 0 if result.get("success", True) else 1
+    return 0 if result.get("success", True) and not result.get("failed") else 1
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_p
     block["env_kwargs"]["max_residual_m"] = 0.05         # an action scale: push-eval must act with it too
     hp.write_text(yaml.safe_dump({"CRunnerFootstepPush-v0": {**block, "n_steps": 32, "batch_size": 32}}))
     out = tmp_path / "run"
-    assert main(["train", "--json", "--env", "CRunnerFootstepPush-v0", "--steps", "64", "--n-envs", "1", "--hyperparams",
+    assert main(["train", "--json", "--algo", "ppo", "--env", "CRunnerFootstepPush-v0", "--steps", "64", "--n-envs", "1", "--hyperparams",
                  str(hp), "--eval-freq", "64", "--eval-episodes", "1", "--no-tensorboard", "--no-progress",
                  "--out", str(out)]) == 0
     figures = json.loads(capsys.readouterr().out)

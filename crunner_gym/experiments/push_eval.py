@@ -54,8 +54,6 @@ from crunner_gym.errors import InputError
 from crunner_gym.gait.walker import DEFAULT_WALKING_YAML
 from crunner_gym.sweep import add_arguments as add_sweep_arguments
 from crunner_gym.sweep import options_from_args
-from learning.residual import (SHIPPED_POLICY, PolicyFromBytes, act, check_policy_env, jsonable_env_kwargs, load_policy,
-                               policy_env, policy_env_kwargs, policy_files)
 
 DEFAULTS = PushProtocol()
 # the plot's per-controller vertical offset: identical curves side by side, not on top of each other
@@ -104,8 +102,10 @@ def protocol_from_args(args: argparse.Namespace) -> PushProtocol:
 
 def policy_actor(files: dict[str, bytes]):
     """A :class:`~crunner_gym.benchmark.PolicySpec` factory: the saved policy of ``files``
-    (:func:`learning.residual.policy_files`) as ``observation -> action``, torch on one thread."""
+    (:func:`learning.policy.policy_files`) as ``observation -> action``, torch on one thread."""
     import torch
+
+    from learning.policy import PolicyFromBytes, act
 
     torch.set_num_threads(1)
     return functools.partial(act, PolicyFromBytes(files).get())
@@ -113,7 +113,11 @@ def policy_actor(files: dict[str, bytes]):
 
 def policy_spec(path: str | Path, env_id: str | None = None) -> PolicySpec:
     """The saved policy at ``path`` for the benchmark: on ``env_id`` (None: its train.json's, with
-    the keywords it was trained with), refused when its spaces are not the env's."""
+    the keywords it was trained with), refused when its spaces are not the env's. Needs the
+    ``[learning]`` extra (imported here: the planners alone run without it)."""
+    from learning.hyperparams import jsonable_env_kwargs
+    from learning.policy import check_policy_env, load_policy, policy_env, policy_env_kwargs, policy_files
+
     trained_env = env_id is None
     env_id = policy_env(path) if trained_env else env_id
     if env_id not in gym.registry:

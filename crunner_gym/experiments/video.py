@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> dict:
         zero = np.zeros(env.action_space.shape, dtype=np.float32)
         policy = lambda obs: zero  # noqa: E731
     else:
-        from learning.residual import act, load_policy
+        from learning.policy import act, load_policy
 
         try:
             trained = load_policy(args.policy)
