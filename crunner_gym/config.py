@@ -19,11 +19,8 @@ from typing import Any, TypeVar
 import yaml
 
 from crunner_gym.errors import InputError
+from crunner_gym.paths import CONFIG_DIR, PACKAGE_ROOT  # noqa: F401  (the configs' folder; PACKAGE_ROOT for importers)
 
-# the folder holding crunner_gym/, configs/, optimization/ and learning/ (the repository, or
-# site-packages for a wheel): the shipped configuration and data are found from it
-PACKAGE_ROOT = Path(__file__).resolve().parent.parent
-CONFIG_DIR = PACKAGE_ROOT / "configs"
 
 T = TypeVar("T")
 

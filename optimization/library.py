@@ -29,7 +29,8 @@ import numpy as np
 from crunner_gym.config import from_mapping, load_yaml
 from crunner_gym.errors import InputError
 from crunner_gym.io import write_text_atomic
-from crunner_gym.primitives.library import (DEFAULT_LIBRARY, FORMAT, FORMAT_VERSION, find_breaks, read_library,
+from crunner_gym.paths import PRIMITIVE_LIBRARY
+from crunner_gym.primitives.library import (FORMAT, FORMAT_VERSION, find_breaks, read_library,
                                             write_library)
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_ssp
 from crunner_gym.robot.params import DEFAULT_ROBOT_YAML, RobotParams
@@ -117,7 +118,7 @@ def make_ocp(robot_map: dict, ocp_map: dict) -> WalkingOCP:
     return WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, ocp_map, "ocp"))
 
 
-def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1, progress: bool = True,
+def generate(step_lengths, path: str | Path = PRIMITIVE_LIBRARY, workers: int = 1, progress: bool = True,
              robot_yaml: str | Path = DEFAULT_ROBOT_YAML, ocp_yaml: str | Path | None = None,
              ocp_overrides: dict | None = None, bidirectional: bool = False, refine_breaks: int = 0,
              ray: str | None = None, resume: bool = False) -> dict:

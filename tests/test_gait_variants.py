@@ -13,7 +13,8 @@ import pytest
 from crunner_gym.cli import main
 from crunner_gym.config import ConfigError, from_mapping, load_yaml
 from crunner_gym.errors import InputError
-from crunner_gym.primitives.library import DEFAULT_LIBRARY, PrimitiveLibrary
+from crunner_gym.paths import PRIMITIVE_LIBRARY
+from crunner_gym.primitives.library import PrimitiveLibrary
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, Shaping, load_ocp_config, parameterization
 
 PITCH_BAND_RAD = 0.1745      # the shipped gait's band (10 deg)
@@ -22,7 +23,7 @@ PITCH_BAND_RAD = 0.1745      # the shipped gait's band (10 deg)
 @pytest.fixture(scope="module")
 def leaning() -> PrimitiveLibrary:
     """The library of the paper's OCP (no shaping), the default until 2026-12-20."""
-    return PrimitiveLibrary(DEFAULT_LIBRARY.parent / "variants" / "leaning_full.npz")
+    return PrimitiveLibrary(PRIMITIVE_LIBRARY.parent / "variants" / "leaning_full.npz")
 
 
 def test_the_shipped_library_is_the_default_ocp(library, leaning):

@@ -15,13 +15,14 @@ import pytest
 
 from crunner_gym.cli import main as cli_main
 from crunner_gym.robot.sim import CRunnerSim
-from crunner_gym.primitives.library import DEFAULT_LIBRARY, LibraryFormatError, PrimitiveLibrary, read_library
+from crunner_gym.paths import PRIMITIVE_LIBRARY
+from crunner_gym.primitives.library import LibraryFormatError, PrimitiveLibrary, read_library
 from crunner_gym.primitives.reference import mirror
 from optimization.library import generate
 from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
 
 
-RIGID_LIBRARY = DEFAULT_LIBRARY.with_name("primitives_rigid.npz")   # the rigid comparison, issue item 6
+RIGID_LIBRARY = PRIMITIVE_LIBRARY.with_name("primitives_rigid.npz")   # the rigid comparison, issue item 6
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +35,7 @@ def ocp(lib):
     return WalkingOCP(lib.robot_params, lib.ocp_config)
 
 
-@pytest.fixture(scope="module", params=[DEFAULT_LIBRARY, RIGID_LIBRARY], ids=["sea", "rigid"])
+@pytest.fixture(scope="module", params=[PRIMITIVE_LIBRARY, RIGID_LIBRARY], ids=["sea", "rigid"])
 def shipped(request):
     """Each shipped library (SEA and rigid) with its OCP (NumPy checks only)."""
     lib = PrimitiveLibrary(request.param)
@@ -177,7 +178,7 @@ def test_corrupt_library_files_are_rejected(tmp_path):
         read_library(bad)
     with pytest.raises(LibraryFormatError, match="no primitive library .made by .crunner optimize"):
         read_library(tmp_path / "missing.npz")
-    meta, data = read_library(DEFAULT_LIBRARY)
+    meta, data = read_library(PRIMITIVE_LIBRARY)
     meta["version"] = 999
     wrong = tmp_path / "wrong.npz"
     np.savez(wrong, metadata=np.array(json.dumps(meta)), **data)

@@ -17,7 +17,8 @@ from crunner_gym.gait.pattern import RIGHT, PatternGenerator, time_warp
 from crunner_gym.planning.mpc import FootstepMpc, StepTiming, load_planner_config
 from crunner_gym.planning.planners import Touchdown, make_planner
 from crunner_gym.primitives.grid import TimedPrimitiveSource, TimingGrid, TimingGridError, feasible_region
-from crunner_gym.primitives.library import DEFAULT_LIBRARY, PrimitiveLibrary, read_library, write_library
+from crunner_gym.paths import PRIMITIVE_LIBRARY
+from crunner_gym.primitives.library import PrimitiveLibrary, read_library, write_library
 from crunner_gym.primitives.ocp_config import OcpConfig, with_ssp
 from crunner_gym.primitives.source import PrimitiveSource
 from crunner_gym.robot.params import load_robot
@@ -25,7 +26,7 @@ from crunner_gym.robot.params import load_robot
 
 def retimed_library(folder, ssps):
     """The shipped library re-timed to each single support in ``ssps`` (``folder/ssp_*.npz``)."""
-    meta, data = read_library(DEFAULT_LIBRARY)
+    meta, data = read_library(PRIMITIVE_LIBRARY)
     cfg = from_mapping(OcpConfig, meta["ocp"], "ocp")
     for ssp in ssps:
         c = dataclasses.asdict(with_ssp(cfg, ssp))
@@ -45,7 +46,7 @@ def test_grid_region_and_source(grid_folder):
     assert region.ssp_s == (0.45, 0.6) and region.nominal_ssp_s == 0.6
     assert region.dsp_ratio == pytest.approx(1 / 3) and region.duration_s(0.45) == pytest.approx(0.6)
     src = TimedPrimitiveSource(grid)
-    one_d = PrimitiveSource(PrimitiveLibrary(DEFAULT_LIBRARY))
+    one_d = PrimitiveSource(PrimitiveLibrary(PRIMITIVE_LIBRARY))
     # at the nominal duration exactly the 1-D source's primitive
     assert np.array_equal(src(0.137).controls, one_d(0.137).controls)
     assert np.array_equal(src(0.137, 0.6).controls, one_d(0.137).controls)
@@ -63,7 +64,7 @@ def test_grid_region_and_source(grid_folder):
 def test_grid_rejects_libraries_that_do_not_fit(tmp_path):
     with pytest.raises(Exception, match="no ssp_"):
         TimingGrid.from_folder(tmp_path)
-    lib = PrimitiveLibrary(DEFAULT_LIBRARY)
+    lib = PrimitiveLibrary(PRIMITIVE_LIBRARY)
     with pytest.raises(TimingGridError, match="same single support"):
         TimingGrid([lib, lib])
 

@@ -123,11 +123,11 @@ def library_figures(path, dt_s: float = 0.001, cost_at_m: float = 0.15, entries:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from crunner_gym.primitives.library import DEFAULT_LIBRARY
+    from crunner_gym.paths import PRIMITIVE_LIBRARY
 
     if not (args.dt > 0 and args.speed > 0 and args.distance > 0 and args.warmup_s >= 0):
         raise SystemExit("--dt, --speed and --distance must be > 0, --warmup-s >= 0")
-    paths = args.libraries or [str(DEFAULT_LIBRARY)]
+    paths = args.libraries or [str(PRIMITIVE_LIBRARY)]
     libraries = [library_figures(p, args.dt, args.cost_at, not args.no_entries) for p in paths]
     result = {"libraries": libraries, "walked": bool(args.walk)}
     if args.walk:

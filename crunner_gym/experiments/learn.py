@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> dict:
     from pathlib import Path
 
     from learning.evaluation import DATA_DIR, HELDOUT_PATH
-    from optimization.library import DEFAULT_LIBRARY
+    from crunner_gym.paths import PRIMITIVE_LIBRARY
     from crunner_gym.primitives.library import PrimitiveLibrary
 
     from crunner_gym.errors import InputError
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> dict:
     models = Path(args.models) if args.models else (DATA_DIR if args.evaluate else Path("out/learn"))
     if args.timing:
         return _leave_duration_out(args) if args.loo else _train_timing(args, models / "timing")
-    library = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
+    library = PrimitiveLibrary(args.library or PRIMITIVE_LIBRARY)
     if args.evaluate:
         default_heldout = Path("out/learn/heldout.npz") if args.recompute_heldout else HELDOUT_PATH
         out = _evaluate(args, library, models, Path(args.heldout) if args.heldout else default_heldout)

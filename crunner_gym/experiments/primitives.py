@@ -21,11 +21,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
-    from optimization.library import DEFAULT_LIBRARY
+    from crunner_gym.paths import PRIMITIVE_LIBRARY
     from crunner_gym.primitives.library import PrimitiveLibrary
 
     try:
-        lib = PrimitiveLibrary(args.library or DEFAULT_LIBRARY)
+        lib = PrimitiveLibrary(args.library or PRIMITIVE_LIBRARY)
         prim = None if args.sample is None else lib.primitive(args.sample)
     except ValueError as exc:          # LibraryFormatError, ConfigError, unknown step length
         raise SystemExit(f"crunner primitives: {exc}") from None

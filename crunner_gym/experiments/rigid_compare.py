@@ -109,15 +109,16 @@ def _over_seeds(results: list[dict], seeds: list[int]) -> dict:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from crunner_gym.primitives.library import DEFAULT_LIBRARY, PrimitiveLibrary
+    from crunner_gym.paths import PRIMITIVE_LIBRARY
+    from crunner_gym.primitives.library import PrimitiveLibrary
     from crunner_gym.robot.realism import DYNAMIC_BLOCKS, Realism, load_realism
 
     realism = load_realism(args.realism)      # an unknown profile: its named error before any run
     if args.seeds < 1:
         raise SystemExit("--seeds must be >= 1")
-    rigid = args.rigid_library or DEFAULT_LIBRARY.parent / "primitives_rigid.npz"
+    rigid = args.rigid_library or PRIMITIVE_LIBRARY.parent / "primitives_rigid.npz"
     libraries = {name: (path, PrimitiveLibrary(path))
-                 for name, path in (("sea", args.sea_library or DEFAULT_LIBRARY), ("rigid", rigid))}
+                 for name, path in (("sea", args.sea_library or PRIMITIVE_LIBRARY), ("rigid", rigid))}
     out = _compare(libraries, realism, args, args.realism, args.seed)
     out.update({"realism": args.realism, "realism_on": list(realism.blocks_on), "seed": args.seed,
                 "limits": _limits(out), "paper_rigid_limit_m_s": PAPER_RIGID_LIMIT_MPS})

@@ -36,9 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from crunner_gym.config import PACKAGE_ROOT, ConfigError, from_mapping
+from crunner_gym.config import ConfigError, from_mapping
 from crunner_gym.errors import InputError
 from crunner_gym.io import read_npz, write_npz
+from crunner_gym.paths import PRIMITIVE_LIBRARY
 from crunner_gym.primitives.ocp_config import OcpConfig, parameterization
 from crunner_gym.primitives.primitive import Primitive
 from crunner_gym.primitives.step import SeaBiped
@@ -47,7 +48,6 @@ from crunner_gym.robot.params import RobotParams
 
 FORMAT = "crunner-primitives"
 FORMAT_VERSION = 1
-DEFAULT_LIBRARY = PACKAGE_ROOT / "optimization" / "data" / "primitives.npz"   # shipped data
 BREAK_FACTOR = 3.0   # a jump: a neighbour change this many times the median change (find_breaks)
 ARRAYS = ("step_length_m", "x", "controls", "cost", "max_violation", "margins", "peaks",
           "iterations", "solve_time_s", "backoff")
@@ -72,7 +72,7 @@ def _differing_fields(a, b, key: str, rel_tol: float = 1e-12) -> list[str]:
     return [] if same else [key]
 
 
-def read_library(path: str | Path = DEFAULT_LIBRARY) -> tuple[dict, dict]:
+def read_library(path: str | Path = PRIMITIVE_LIBRARY) -> tuple[dict, dict]:
     """(metadata, arrays) of a library file; :class:`LibraryFormatError` naming the problem."""
     path = Path(path)
     meta, data = read_npz(path, LibraryFormatError, "primitive library (made by `crunner optimize`)")
@@ -124,7 +124,7 @@ def write_library(path: str | Path, meta: dict, arrays: dict) -> Path:
 class PrimitiveLibrary:
     """The shipped library (``optimization/data/primitives.npz`` by default)."""
 
-    def __init__(self, path: str | Path = DEFAULT_LIBRARY):
+    def __init__(self, path: str | Path = PRIMITIVE_LIBRARY):
         self.path = Path(path)
         self.meta, self.data = read_library(self.path)
         try:
