@@ -4,7 +4,7 @@
 Data: the timing folder (``optimization/data/timing``, :func:`optimization.library.generate_timing`),
 one library per single-support duration; input (k [m], ssp [s]), output the entry's 72 free
 parameters x, the same parameterization at every duration (the knots at the same phases, so the
-cyclic projection S is one matrix: :class:`crunner_gym.primitives.generators.TimingGenerator`).
+cyclic projection S is one matrix: :class:`crunner_gym.primitives.generators.Generator` over (k, ssp)).
 Branches: :func:`crunner_gym.primitives.library.find_breaks` per file, joined across the
 durations into curves k_j(ssp) where every file has as many (:func:`break_curves`); otherwise the
 fit is over one branch and :attr:`TimingDataset.breaks_note` says why.
@@ -229,8 +229,9 @@ def leave_duration_out(make_generator, data: TimingDataset, ssp_s: float, folder
     if not data.durations_s[0] < s < data.durations_s[-1] or s not in data.durations_s:
         raise InputError(f"leave-one-duration-out needs an interior duration of {data.durations_s.tolist()}, got {s}")
     keep = data.ssp_s != s
-    gen = make_generator().fit(data.step_length_m[keep], data.ssp_s[keep], data.x[keep],
-                               np.delete(data.breaks_m, int(np.flatnonzero(data.durations_s == s)[0]), axis=1))
+    gen = make_generator().fit(data.step_length_m[keep], data.x[keep],
+                               np.delete(data.breaks_m, int(np.flatnonzero(data.durations_s == s)[0]), axis=1),
+                               ssp_s=data.ssp_s[keep])
     out = data.ssp_s == s
     lo, hi = gen.k_range(s)
     rows = out & (data.step_length_m >= lo - 1e-9) & (data.step_length_m <= hi + 1e-9)

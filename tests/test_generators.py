@@ -8,8 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crunner_gym.primitives.generators import (FORMAT_VERSION, CorruptModelError, Generator, GpGenerator,
-                                               NnGenerator, OutOfRangeError)
+from crunner_gym.primitives.generators import CorruptModelError, OutOfRangeError, load_generator
+from crunner_gym.primitives.generators.files import K_LAYOUT
+from crunner_gym.primitives.generators.gp import GpGenerator
+from crunner_gym.primitives.generators.nn import NnGenerator
 from learning.generators import make_generator
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,7 +28,7 @@ def _family(k):
 K_TRAIN = np.linspace(0.0, 0.4, 9)
 
 
-@pytest.mark.parametrize("kind,kwargs,tol", [("interp", {}, 1e-12), ("gp", {}, 1e-3), ("nn", {"epochs": 1500}, 2e-2)])
+@pytest.mark.parametrize("kind,kwargs,tol", [("linear", {}, 1e-12), ("gp", {}, 1e-3), ("nn", {"epochs": 1500}, 2e-2)])
 def test_fit_reproduces_training_points_and_round_trips(tmp_path, kind, kwargs, tol):
     gen = make_generator(kind, n_components=5, **kwargs).fit(K_TRAIN, _family(K_TRAIN))
     P_train = _family(K_TRAIN)
@@ -37,14 +39,14 @@ def test_fit_reproduces_training_points_and_round_trips(tmp_path, kind, kwargs, 
     pred = gen.predict(k_test)
     assert np.max(np.abs(pred - _family(k_test))) < 0.05
     folder = gen.save(tmp_path / kind)
-    loaded = Generator.load(folder)
+    loaded = load_generator(folder)
     np.testing.assert_array_equal(loaded.predict(k_test), pred)     # exact round trip
     assert loaded.predict(0.2).shape == (40,)
     assert gen.size_bytes(folder) > 0
 
 
 def test_out_of_range_and_bad_input():
-    gen = make_generator("interp").fit(K_TRAIN, _family(K_TRAIN))
+    gen = make_generator("linear").fit(K_TRAIN, _family(K_TRAIN))
     with pytest.raises(OutOfRangeError, match="outside the trained range"):
         gen.predict(0.5)
     with pytest.raises(OutOfRangeError):
@@ -56,13 +58,13 @@ def test_out_of_range_and_bad_input():
 
 
 def test_corrupt_folder_is_reported(tmp_path):
-    gen = make_generator("interp").fit(K_TRAIN, _family(K_TRAIN))
+    gen = make_generator("linear").fit(K_TRAIN, _family(K_TRAIN))
     folder = gen.save(tmp_path / "g")
     (folder / "arrays.npz").write_bytes(b"not an npz")
     with pytest.raises(CorruptModelError, match="arrays.npz: not a readable generator"):
-        Generator.load(folder)
+        load_generator(folder)
     with pytest.raises(CorruptModelError):
-        Generator.load(tmp_path / "missing")
+        load_generator(tmp_path / "missing")
 
 
 def _two_branches(k):
@@ -70,7 +72,7 @@ def _two_branches(k):
     return _family(k) + np.where(np.atleast_1d(k) > 0.2, 1.0, 0.0)[:, None]
 
 
-@pytest.mark.parametrize("kind,kwargs", [("interp", {}), ("gp", {}), ("nn", {"epochs": 1500})])
+@pytest.mark.parametrize("kind,kwargs", [("linear", {}), ("gp", {}), ("nn", {"epochs": 1500})])
 def test_pieces_between_breaks_do_not_mix_branches(tmp_path, kind, kwargs):
     k_train = np.linspace(0.0, 0.4, 17)                        # 0.025 m spacing, a jump between 0.2 and 0.225
     P = _two_branches(k_train)
@@ -80,14 +82,14 @@ def test_pieces_between_breaks_do_not_mix_branches(tmp_path, kind, kwargs):
                                    atol=0.05)                  # at the break: the piece below, extrapolated
     plain = make_generator(kind, n_components=5, **kwargs).fit(k_train, P)
     assert np.max(np.abs(plain.predict(0.2125) - _family(0.2125)[0])) > 0.2   # one model smears the jump
-    loaded = Generator.load(gen.save(tmp_path / kind))
-    np.testing.assert_array_equal(loaded.breaks_m, [0.2125])
+    loaded = load_generator(gen.save(tmp_path / kind))
+    np.testing.assert_array_equal(loaded.breaks_m, [[0.2125]])
     np.testing.assert_array_equal(loaded.predict(k_train), gen.predict(k_train))
 
 
 def test_a_piece_needs_two_training_points():
     with pytest.raises(ValueError, match="needs two training points"):
-        make_generator("interp").fit(K_TRAIN, _family(K_TRAIN), breaks_m=[0.01])
+        make_generator("linear").fit(K_TRAIN, _family(K_TRAIN), breaks_m=[0.01])
 
 
 def test_find_breaks_finds_the_jump_and_nothing_in_a_smooth_family():
@@ -110,8 +112,8 @@ def test_numpy_prediction_equals_sklearn_and_torch(tmp_path, kind, kwargs):
     np.testing.assert_allclose(gen.predict(k), reference, rtol=0, atol=1e-10)
     folder = gen.save(tmp_path / kind)
     assert sorted(f.name for f in folder.iterdir()) == ["arrays.npz", "meta.json"]
-    assert json.loads((folder / "meta.json").read_text())["format_version"] == FORMAT_VERSION
-    loaded = Generator.load(folder)
+    assert json.loads((folder / "meta.json").read_text())["format_version"] == K_LAYOUT.version
+    loaded = load_generator(folder)
     assert type(loaded) is {"gp": GpGenerator, "nn": NnGenerator}[kind]
     np.testing.assert_array_equal(loaded.predict(k), gen.predict(k))
     np.testing.assert_allclose(loaded.predict(k), reference, rtol=0, atol=1e-10)
@@ -137,7 +139,7 @@ def test_truncated_arrays_raise_corrupt_model_error_naming_the_file(tmp_path, sa
     data = (folder / "arrays.npz").read_bytes()
     (folder / "arrays.npz").write_bytes(data[:int(keep * len(data))])
     with pytest.raises(CorruptModelError, match="not a readable generator.s arrays") as err:
-        Generator.load(folder)
+        load_generator(folder)
     assert str(folder / "arrays.npz") in str(err.value)
 
 
@@ -159,7 +161,7 @@ def test_malformed_meta_raises_corrupt_model_error_naming_the_folder(tmp_path, s
     meta = json.loads((folder / "meta.json").read_text())
     (folder / "meta.json").write_text(json.dumps(edit(meta)))
     with pytest.raises(CorruptModelError) as err:
-        Generator.load(folder)
+        load_generator(folder)
     assert str(folder) in str(err.value)
 
 
@@ -178,7 +180,7 @@ def test_inconsistent_arrays_raise_corrupt_model_error_naming_the_file(tmp_path,
         arrays = {k: z[k] for k in z.files}
     np.savez(folder / "arrays.npz", **edit(arrays))
     with pytest.raises(CorruptModelError) as err:
-        Generator.load(folder)
+        load_generator(folder)
     assert str(folder / "arrays.npz") in str(err.value)
 
 
@@ -189,10 +191,10 @@ import sys
 sys.modules["sklearn"] = None
 sys.modules["torch"] = None
 import numpy as np
-from crunner_gym.primitives.generators import Generator
+from crunner_gym.primitives.generators import load_generator
 for kind in ("gp", "nn"):
-    gen = Generator.load({str(SHIPPED)!r} + "/" + kind)
-    lo, hi = gen.k_range
+    gen = load_generator({str(SHIPPED)!r} + "/" + kind)
+    lo, hi = gen.k_range()
     P = gen.predict(np.linspace(lo, hi, 50))
     assert P.shape == (50, gen.P_train.shape[1]) and np.all(np.isfinite(P)), kind
     assert gen.predict(0.5 * (lo + hi)).shape == (gen.P_train.shape[1],)
@@ -212,4 +214,18 @@ def test_find_breaks_never_leaves_an_entry_alone():
     k = np.linspace(0.0, 0.4, 17)
     x = _family(k) + np.where(k > 0.2, 1.0, 0.0)[:, None] + np.where(k > 0.225, 2.0, 0.0)[:, None]
     np.testing.assert_allclose(find_breaks(k, x), [0.2375])                  # the jump of 2, not the one of 1
-    make_generator("interp", n_components=5).fit(k, x, breaks_m=find_breaks(k, x))
+    make_generator("linear", n_components=5).fit(k, x, breaks_m=find_breaks(k, x))
+
+
+@pytest.mark.parametrize("inputs,kind", [("k", "gp"), ("k", "nn"), ("k_ssp", "linear"), ("k_ssp", "gp"),
+                                         ("k_ssp", "nn")])
+def test_shipped_folders_predict_what_the_separate_1d_and_2d_classes_predicted(inputs, kind):
+    """The one generator family reads both shipped layouts (over k: learning/data/{gp,nn}; over
+    (k, ssp): learning/data/timing/{linear,gp,nn}) and predicts bit for bit what the former
+    ``Generator`` / ``TimingGenerator`` classes predicted on the same inputs (stored in
+    tests/data/shipped_generator_predictions.npz)."""
+    with np.load(ROOT / "tests" / "data" / "shipped_generator_predictions.npz") as z:
+        ref = {name.split("/")[2]: z[name] for name in z.files if name.startswith(f"{inputs}/{kind}/")}
+    gen = load_generator(SHIPPED / ("timing" if inputs == "k_ssp" else "") / kind)
+    assert gen.n_inputs == (2 if inputs == "k_ssp" else 1)
+    np.testing.assert_array_equal(gen.predict(ref["k_m"], ref.get("ssp_s")), ref["x"])

@@ -14,7 +14,7 @@ from crunner_gym.cli import main
 from crunner_gym.primitives.generators import choose_n_components
 from learning.dataset import PrimitiveDataset
 from learning.evaluation import DATA_DIR, MIN_HELDOUT, heldout_step_lengths, load_heldout
-from crunner_gym.primitives.generators import Generator, OutOfRangeError
+from crunner_gym.primitives.generators import OutOfRangeError, load_generator
 from crunner_gym.primitives.source import PrimitiveSource
 
 LEARNED = ("gp", "nn")
@@ -33,26 +33,26 @@ def data(lib):
 
 @pytest.mark.parametrize("kind", LEARNED)
 def test_shipped_generator_reproduces_the_library_within_its_tolerance(kind, data):
-    gen = Generator.load(DATA_DIR / kind)
+    gen = load_generator(DATA_DIR / kind)
     assert gen.info["library_fingerprint"] == data.fingerprint, "trained on another library: run `crunner learn`"
     assert gen.n_components == choose_n_components(data.x)
-    np.testing.assert_array_equal(gen.k_train, data.step_length_m)
-    np.testing.assert_array_equal(gen.breaks_m, data.breaks_m)      # one model per branch of the optima
+    np.testing.assert_array_equal(gen.X_train[:, 0], data.step_length_m)
+    np.testing.assert_array_equal(gen.breaks_m[:, 0], data.breaks_m)      # one model per branch of the optima
     err = np.abs(gen.predict(data.step_length_m) - data.x) / data.x.std(axis=0)
     assert err.max() <= gen.train_tol_std, f"{kind}: {err.max():.2e} std"
 
 
 @pytest.mark.parametrize("kind", LEARNED)
 def test_save_load_round_trip_is_exact(kind, tmp_path):
-    gen = Generator.load(DATA_DIR / kind)
-    again = Generator.load(gen.save(tmp_path / kind))
+    gen = load_generator(DATA_DIR / kind)
+    again = load_generator(gen.save(tmp_path / kind))
     np.testing.assert_array_equal(again.predict(OFF_GRID_M), gen.predict(OFF_GRID_M))
-    assert again.info == gen.info and again.k_range == gen.k_range
+    assert again.info == gen.info and again.k_range() == gen.k_range()
 
 
 def test_out_of_range_step_length_is_a_clear_error_and_the_source_clamps(lib):
-    gen = Generator.load(DATA_DIR / "gp")
-    lo, hi = gen.k_range
+    gen = load_generator(DATA_DIR / "gp")
+    lo, hi = gen.k_range()
     with pytest.raises(OutOfRangeError, match=r"outside the trained range \[0.0000, 0.3750\] m"):
         gen.predict(hi + 0.01)
     source = PrimitiveSource(lib, generator=DATA_DIR / "gp")       # a saved folder serves directly
@@ -64,7 +64,7 @@ def test_out_of_range_step_length_is_a_clear_error_and_the_source_clamps(lib):
 
 
 def test_a_generator_of_another_library_is_refused(lib, tmp_path):
-    gen = Generator.load(DATA_DIR / "gp")
+    gen = load_generator(DATA_DIR / "gp")
     gen.save(tmp_path / "gp", info={"library_fingerprint": "0000000000000000"})
     with pytest.raises(ValueError, match="trained on library 0000000000000000"):
         PrimitiveSource(lib, generator=tmp_path / "gp")
@@ -87,7 +87,7 @@ def test_learn_retrains_the_shipped_generators(tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     for kind in LEARNED:
         assert res[kind]["train_max_err_std"] <= res[kind]["train_tol_std"]
-        shipped, retrained = Generator.load(DATA_DIR / kind), Generator.load(tmp_path / kind)
+        shipped, retrained = load_generator(DATA_DIR / kind), load_generator(tmp_path / kind)
         # the GP's fit is exact arithmetic; the network's 3000 Adam epochs amplify the float
         # differences between CPUs (AVX2 / AVX-512 kernels): on another CPU than the one that
         # trained it the retrained network was 0.04 std of the parameters away (same seed)
@@ -125,7 +125,7 @@ def test_leave_one_out_of_the_library_by_interpolation(lib):
     from optimization.ocp import WalkingOCP
 
     ocp = WalkingOCP(lib.robot_params, lib.ocp_config)
-    res = leave_one_out(lambda: make_generator("interp", n_components=choose_n_components(lib.data["x"])), lib, ocp)
+    res = leave_one_out(lambda: make_generator("linear", n_components=choose_n_components(lib.data["x"])), lib, ocp)
     ks = res["per_step"]["step_length_m"]
     assert lib.step_lengths[0] not in ks and lib.step_lengths[-1] not in ks and len(ks) >= len(lib.step_lengths) - 4
     assert abs(res["cost_increase_pct_median"]) < 0.5           # a left-out optimum is nearly recovered

@@ -7,10 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from crunner_gym.primitives.generators import (TIMING_KINDS, CorruptModelError, OutOfRangeError, TimingGenerator,
-                                               break_curves)
+from crunner_gym.primitives.generators import KINDS, CorruptModelError, OutOfRangeError, break_curves, load_generator
 from crunner_gym.primitives.ocp_config import parameterization, with_ssp
-from learning.generators import make_timing_generator
+from learning.generators import make_generator
 from learning.timing import HELDOUT_TIMING_PATH, MODELS_DIR, TimingDataset, evaluate_timing, heldout_pairs, \
     load_heldout_timing
 
@@ -31,14 +30,14 @@ def _synthetic(breaks=False):
 FAST = {"linear": {}, "gp": {}, "nn": {"epochs": 200, "hidden": 32}}
 
 
-@pytest.mark.parametrize("kind", TIMING_KINDS)
+@pytest.mark.parametrize("kind", KINDS)
 def test_numpy_prediction_is_the_fitted_model_and_survives_save_and_load(kind, tmp_path):
     K, S, P, curves = _synthetic(breaks=True)
-    gen = make_timing_generator(kind, n_components=4, seed=0, **FAST[kind]).fit(K, S, P, curves)
+    gen = make_generator(kind, n_components=4, seed=0, **FAST[kind]).fit(K, P, curves, ssp_s=S)
     k, s = np.array([-0.175, 0.025, 0.125, 0.275]), np.array([0.45, 0.55, 0.42, 0.6])
     if kind != "linear":
         np.testing.assert_allclose(gen.predict(k, s), gen.predict_fitted(k, s), rtol=0, atol=1e-10)
-    loaded = TimingGenerator.load(gen.save(tmp_path / kind, info={"note": "x"}))
+    loaded = load_generator(gen.save(tmp_path / kind, info={"note": "x"}))
     np.testing.assert_array_equal(loaded.predict(k, s), gen.predict(k, s))
     assert loaded.info == {"note": "x"} and loaded.kind == kind
     scale = P.std(axis=0)
@@ -50,7 +49,7 @@ def test_branches_follow_the_break_curves():
     """Across the jump the baseline keeps each branch's own values: a point just above the curve
     at 0.45 s is predicted from the upper branch (+1), just below from the lower."""
     K, S, P, curves = _synthetic(breaks=True)
-    gen = make_timing_generator("linear", n_components=4).fit(K, S, P, curves)
+    gen = make_generator("linear", n_components=4).fit(K, P, curves, ssp_s=S)
     s = 0.45
     k_break = 0.125 + 0.1 * (s - 0.4)
     below, above = gen.predict(k_break - 0.01, s)[0], gen.predict(k_break + 0.01, s)[0]
@@ -61,7 +60,7 @@ def test_branches_follow_the_break_curves():
 
 def test_domain_and_corrupt_folders_are_named_errors(tmp_path):
     K, S, P, _ = _synthetic()
-    gen = make_timing_generator("linear", n_components=4).fit(K[S < 0.55], S[S < 0.55], P[S < 0.55])
+    gen = make_generator("linear", n_components=4).fit(K[S < 0.55], P[S < 0.55], ssp_s=S[S < 0.55])
     with pytest.raises(OutOfRangeError, match="duration"):
         gen.predict(0.0, 0.55)
     with pytest.raises(OutOfRangeError, match="step length"):
@@ -71,9 +70,9 @@ def test_domain_and_corrupt_folders_are_named_errors(tmp_path):
     meta = json.loads((folder / "meta.json").read_text())
     (folder / "meta.json").write_text(json.dumps({**meta, "format_version": 99}))
     with pytest.raises(CorruptModelError, match="unknown kind/version"):
-        TimingGenerator.load(folder)
+        load_generator(folder)
     with pytest.raises(CorruptModelError, match="cannot read"):
-        TimingGenerator.load(tmp_path / "missing")
+        load_generator(tmp_path / "missing")
 
 
 # ---- the shipped models -----------------------------------------------------------------------
@@ -82,12 +81,12 @@ def data():
     return TimingDataset.from_folder()
 
 
-@pytest.mark.parametrize("kind", TIMING_KINDS)
+@pytest.mark.parametrize("kind", KINDS)
 def test_shipped_timing_generators_reproduce_the_library_at_its_grid_points(kind, data):
     """The linear baseline and the GP to their tolerance. The NN does not (README): on the 116
     entries of the 0.05 s grid its worst training error is 0.155 std of a parameter (3000
     epochs; 12000 gave 0.064), against its 0.01; the 65 entries of the first grid it fitted."""
-    gen = TimingGenerator.load(MODELS_DIR / kind)
+    gen = load_generator(MODELS_DIR / kind)
     assert gen.info["timing_fingerprint"] == data.fingerprint
     scale = np.where(data.x.std(axis=0) > 1e-12, data.x.std(axis=0), 1.0)
     err = np.abs(gen.predict(data.step_length_m, data.ssp_s) - data.x) / scale
@@ -113,7 +112,7 @@ def test_shipped_2d_generators_on_the_cached_heldout_pairs_give_the_documented_f
     increase / worst violation: linear +3.59 % / 50.8 %, GP +3.16 % / 196.9 % (the worst
     violations a contact row next to the frontier: 0.375 m at 0.675 s)."""
     heldout = load_heldout_timing(data, HELDOUT_TIMING_PATH)
-    got = {kind: evaluate_timing(TimingGenerator.load(MODELS_DIR / kind), data, heldout, MODELS_DIR / kind, repeats=1)
+    got = {kind: evaluate_timing(load_generator(MODELS_DIR / kind), data, heldout, MODELS_DIR / kind, repeats=1)
            for kind in ("linear", "gp")}
     assert got["linear"]["cost_increase_pct"] == pytest.approx(3.59, abs=0.05)
     assert got["linear"]["max_violation_pct"] == pytest.approx(50.8, abs=0.1)

@@ -20,7 +20,7 @@ file is removed once the cache is written. A solve that fails twice is listed in
 
 Over step length x step duration (issue [recovery] item 2): ``crunner learn --timing`` fits the
 2-D ``linear`` baseline (bilinear on the (k, ssp) grid, per branch), ``gp`` and ``nn``
-(:mod:`learning.generators`, ``make_timing_generator``) on the timing folder
+(:func:`learning.generators.make_generator` with durations) on the timing folder
 (``--timing-dir``, default ``optimization/data/timing``) and saves them to ``<models>/timing/``
 (the shipped ones are ``learning/data/timing/``, replaced only when named). ``--evaluate``
 adds the key ``timing``: the three on the 2-D held-out pairs (``learning/data/heldout_timing.npz``,
@@ -120,8 +120,9 @@ def _leave_one_out(args, library) -> dict:
     n = choose_n_components(PrimitiveDataset.from_library(library).x)
     ocp = WalkingOCP(library.robot_params, library.ocp_config)
     out = {"library": str(library.path), "gp_nu": args.gp_nu}
-    for kind in tqdm(("interp", *LEARNED), desc="leave-one-out", unit="model", disable=args.no_progress):
-        out[kind] = leave_one_out(lambda: make_generator(kind, n_components=n, **_kwargs(kind, args)), library, ocp)
+    for name, kind in tqdm((("interp", "linear"), *((k, k) for k in LEARNED)), desc="leave-one-out", unit="model",
+                           disable=args.no_progress):
+        out[name] = leave_one_out(lambda: make_generator(kind, n_components=n, **_kwargs(kind, args)), library, ocp)
     out["wall_s"] = time.perf_counter() - t0
     return out
 
@@ -165,7 +166,7 @@ def _evaluate(args, library, models, heldout_path) -> dict:
     from crunner_gym.primitives.generators import choose_n_components
     from learning.dataset import PrimitiveDataset
     from learning.evaluation import StaleHeldOutError, evaluate, load_heldout, save_heldout, solve_heldout
-    from crunner_gym.primitives.generators import Generator
+    from crunner_gym.primitives.generators import load_generator
     from learning.generators import make_generator
     from optimization.ocp import WalkingOCP
 
@@ -191,13 +192,13 @@ def _evaluate(args, library, models, heldout_path) -> dict:
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for kind in LEARNED:
-            gen = Generator.load(models / kind)
+            gen = load_generator(models / kind)
             if gen.info.get("library_fingerprint") != data.fingerprint:
                 raise SystemExit(f"{models / kind} was trained on another library; retrain with `crunner learn`")
             results[kind] = evaluate(gen, library, heldout, ocp, models / kind)
         n = choose_n_components(data.x)
         for name, breaks in (("interp", ()), ("interp_piecewise", data.breaks_m)):
-            gen = make_generator("interp", n_components=n).fit(data.step_length_m, data.x, breaks)
+            gen = make_generator("linear", n_components=n).fit(data.step_length_m, data.x, breaks)
             results[name] = evaluate(gen, library, heldout, ocp, gen.save(Path(tmp) / name))
     # issue 6: cost within 2 % of the optimum and no constraint violated by more than 5 % of its limit
     meets = {m: r["cost_increase_pct"] <= 2.0 and r["max_violation_pct"] <= 5.0 for m, r in results.items()}
@@ -215,8 +216,8 @@ def _train_timing(args, folder) -> dict:
     import numpy as np
     from tqdm import tqdm
 
-    from crunner_gym.primitives.generators import TIMING_KINDS
-    from learning.generators import make_timing_generator
+    from crunner_gym.primitives.generators import KINDS
+    from learning.generators import make_generator
     from learning.timing import TIMING_DIR, TimingDataset, timing_components
 
     data = TimingDataset.from_folder(args.timing_dir or TIMING_DIR)
@@ -225,12 +226,12 @@ def _train_timing(args, folder) -> dict:
            "n_entries": len(data.step_length_m), "durations_s": data.durations_s, "n_components": n,
            "breaks_m": data.breaks_m, "breaks_note": data.breaks_note}
     scale = np.where(data.x.std(axis=0) > 1e-12, data.x.std(axis=0), 1.0)
-    kinds = tqdm(TIMING_KINDS, desc="training 2-D", unit="model", disable=args.no_progress)
+    kinds = tqdm(KINDS, desc="training 2-D", unit="model", disable=args.no_progress)
     for kind in kinds:
         kinds.set_postfix_str(kind)
         t0 = time.perf_counter()
-        gen = make_timing_generator(kind, n_components=n, **_kwargs(kind, args)).fit(
-            data.step_length_m, data.ssp_s, data.x, data.breaks_m)
+        gen = make_generator(kind, n_components=n, **_kwargs(kind, args)).fit(
+            data.step_length_m, data.x, data.breaks_m, ssp_s=data.ssp_s)
         fit_s = time.perf_counter() - t0
         saved = gen.save(folder / kind, info={"timing_fingerprint": data.fingerprint})
         err = np.max(np.abs(gen.predict(data.step_length_m, data.ssp_s) - data.x) / scale)
@@ -246,7 +247,7 @@ def _evaluate_timing(args, folder) -> dict:
     from pathlib import Path
 
     from crunner_gym.errors import InputError
-    from crunner_gym.primitives.generators import TIMING_KINDS, TimingGenerator
+    from crunner_gym.primitives.generators import KINDS, load_generator
     from crunner_gym.sweep import options_from_args
     from learning.timing import (HELDOUT_TIMING_PATH, TIMING_DIR, TimingDataset, evaluate_timing, heldout_pairs,
                                  load_heldout_timing, save_heldout_timing, solve_heldout_timing)
@@ -254,7 +255,7 @@ def _evaluate_timing(args, folder) -> dict:
     data = TimingDataset.from_folder(args.timing_dir or TIMING_DIR)
     path = Path(args.heldout_timing) if args.heldout_timing else (
         Path("out/learn/heldout_timing.npz") if args.recompute_heldout_timing else HELDOUT_TIMING_PATH)
-    gens = {kind: TimingGenerator.load(folder / kind) for kind in TIMING_KINDS}
+    gens = {kind: load_generator(folder / kind) for kind in KINDS}
     for kind, gen in gens.items():
         if gen.info.get("timing_fingerprint") != data.fingerprint:
             raise InputError(f"{folder / kind} was trained on another timing folder; retrain with "
@@ -290,8 +291,8 @@ def _leave_duration_out(args) -> dict:
     import time
     from pathlib import Path
 
-    from crunner_gym.primitives.generators import TIMING_KINDS
-    from learning.generators import make_timing_generator
+    from crunner_gym.primitives.generators import KINDS
+    from learning.generators import make_generator
     from learning.timing import TIMING_DIR, TimingDataset, leave_duration_out, timing_components
 
     t0 = time.perf_counter()
@@ -302,7 +303,7 @@ def _leave_duration_out(args) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for s in data.durations_s[1:-1]:
             out[f"{s:.2f}"] = {kind: leave_duration_out(
-                lambda kind=kind: make_timing_generator(kind, n_components=n, **_kwargs(kind, args)), data, s,
-                Path(tmp) / f"{kind}_{s:.2f}") for kind in TIMING_KINDS}
+                lambda kind=kind: make_generator(kind, n_components=n, **_kwargs(kind, args)), data, s,
+                Path(tmp) / f"{kind}_{s:.2f}") for kind in KINDS}
     out["wall_s"] = time.perf_counter() - t0
     return out

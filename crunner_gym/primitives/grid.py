@@ -11,7 +11,7 @@ timing.
 Generalization (:class:`GridInterpolator`, the baseline a learned 2-D generator with the same
 ``predict(k_m, ssp_s)`` can replace): per duration, linear interpolation in k between that
 library's entries, piece by piece between its branch breaks
-(:class:`~crunner_gym.primitives.generators.InterpGenerator`); between two neighbouring durations
+(:class:`~crunner_gym.primitives.generators.linear.LinearGenerator`); between two neighbouring durations
 ssp_i <= ssp <= ssp_i+1, linear in ssp:
 
     x(k, ssp) = (1 - w) x_i(k) + w x_i+1(k),   w = (ssp - ssp_i) / (ssp_i+1 - ssp_i),
@@ -145,7 +145,7 @@ class GridInterpolator:
     def predict(self, k_m: float, ssp_s: float) -> np.ndarray:
         i, j, w = self.bracket(ssp_s)
         gens = [self.sources[n].generator for n in (i, j)]
-        x = [g.predict(float(np.clip(k_m, *g.k_range))) for g in gens]
+        x = [g.predict(float(np.clip(k_m, *g.k_range()))) for g in gens]
         return x[0] if w == 0.0 else (x[1] if w == 1.0 else (1.0 - w) * x[0] + w * x[1])
 
 

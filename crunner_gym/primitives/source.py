@@ -1,7 +1,7 @@
 """Step length -> walking primitive, for any k in the library's range (paper sec. IV).
 
 The pattern generator and the step planner ask for continuous step lengths;
-a :class:`~crunner_gym.primitives.generators.Generator` (interp, gp or nn) predicts the
+a :class:`~crunner_gym.primitives.generators.Generator` (linear, gp or nn) predicts the
 primitive's free parameters, which the library's parameterization turns into
 a full, cyclic step. Step lengths are quantized to ``resolution_m`` for a
 small cache (a primitive tabulates itself once on a 1 ms grid), and clamped
@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from crunner_gym.primitives.generators import Generator, InterpGenerator, choose_n_components
+from crunner_gym.primitives.generators import Generator, choose_n_components, load_generator
+from crunner_gym.primitives.generators.linear import LinearGenerator
 
 
 class PrimitiveSource:
@@ -33,10 +34,10 @@ class PrimitiveSource:
             raise ValueError(f"resolution_m must be > 0, got {resolution_m}")
         self.library = library
         if isinstance(generator, (str, Path)):
-            generator = Generator.load(generator)
+            generator = load_generator(generator)
         if generator is None:
             x = library.data["x"]
-            generator = InterpGenerator(n_components=choose_n_components(x)).fit(library.step_lengths, x,
+            generator = LinearGenerator(n_components=choose_n_components(x)).fit(library.step_lengths, x,
                                                                                  library.breaks_m)
         n_params = generator.P_train.shape[1]
         if n_params != library.par.n_free:
@@ -54,7 +55,7 @@ class PrimitiveSource:
 
     @property
     def k_range(self) -> tuple[float, float]:
-        return self.generator.k_range
+        return self.generator.k_range()
 
     def __call__(self, k_m: float):
         if not np.isfinite(k_m):
