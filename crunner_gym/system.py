@@ -20,8 +20,9 @@ from crunner_gym.control.params import ControllerConfig, load_controller
 from crunner_gym.gait.walker import Walker, WalkingConfig, load_walking
 from crunner_gym.planning.mpc import PlannerConfig, load_planner_config
 from crunner_gym.planning.planners import StepPlanner, make_planner
+from crunner_gym.paths import PRIMITIVE_LIBRARY
 from crunner_gym.primitives.generators import Generator
-from crunner_gym.primitives.grid import TimedPrimitiveSource, TimingGrid, feasible_region
+from crunner_gym.primitives.grid import LibraryGrid, feasible_region
 from crunner_gym.primitives.library import PrimitiveLibrary
 from crunner_gym.primitives.protocol import PrimitiveFor
 from crunner_gym.primitives.source import PrimitiveSource
@@ -36,18 +37,19 @@ class WalkingSystem:
 
     def __init__(self, walking: WalkingConfig | dict | None = None, controller: ControllerConfig | dict | None = None,
                  planner: PlannerConfig | dict | None = None, robot: RobotParams | None = None,
-                 library: PrimitiveLibrary | str | Path | None = None, generator: Generator | str | Path | None = None,
+                 library: PrimitiveLibrary | LibraryGrid | str | Path | None = None,
+                 generator: Generator | str | Path | None = None,
                  terrain: Seesaw | None = None, source: PrimitiveFor | None = None,
                  realism: Realism | str | dict | None = None, realism_seed: int = 0):
         """``walking``, ``controller``, ``planner``: configurations (objects, or mappings of the
         fields to change in ``configs/walking.yaml``, ``controller.yaml``, ``planner.yaml``);
         ``robot``: the simulated robot (default ``configs/robot.yaml``), checked against the
         library's; ``library``: a library or its file (default the shipped one), or a 2-D library
-        over step durations (a :class:`~crunner_gym.primitives.grid.TimingGrid` or its folder of
-        ``ssp_*.npz``: a :class:`~crunner_gym.primitives.grid.TimedPrimitiveSource`); ``generator``:
+        over step durations (a :class:`~crunner_gym.primitives.grid.LibraryGrid` or its folder of
+        ``ssp_*.npz``), served by a :class:`~crunner_gym.primitives.source.PrimitiveSource`; ``generator``:
         a learned generator or its folder (default: interpolation between the library's
-        entries), with a 2-D library a fitted 2-D one (``predict(k_m, ssp_s)``; default the
-        grid's interpolation); ``source``: any step length -> primitive callable instead of library and
+        entries), over k for a library of one duration, over (k, ssp) (or any ``predict(k_m, ssp_s)``)
+        for a 2-D library (default the grid's interpolation); ``source``: any step length -> primitive callable instead of library and
         generator (e.g. a test's stand-in); ``terrain``: unmodelled terrain (the see-saw);
         ``realism``: the plant's and the sensors' non-idealities (a profile of
         ``configs/realism.yaml``, a mapping of the fields to change from the ideal robot, or a
@@ -59,19 +61,9 @@ class WalkingSystem:
         if source is not None and (library is not None or generator is not None):
             raise ValueError("give either a primitive source or a library/generator, not both")
         self.library = None
-        if source is None and (isinstance(library, TimingGrid) or (isinstance(library, (str, Path))
-                                                                   and Path(library).is_dir())):
-            if generator is not None and (isinstance(generator, (str, Path, Generator))
-                                          or not callable(getattr(generator, "predict", None))):
-                raise ValueError("a 2-D (timing) library takes a fitted 2-D generator, an object with "
-                                 f"predict(k_m, ssp_s), got {type(generator).__name__}")
-            grid = library if isinstance(library, TimingGrid) else TimingGrid.from_folder(library)
-            source = TimedPrimitiveSource(grid, predictor=generator)
-            self.library = grid.nominal
-        elif source is None:
-            self.library = library if isinstance(library, PrimitiveLibrary) else (
-                PrimitiveLibrary() if library is None else PrimitiveLibrary(library))
-            source = PrimitiveSource(self.library, generator)
+        if source is None:
+            source = PrimitiveSource(PRIMITIVE_LIBRARY if library is None else library, generator)
+            self.library = source.library
         self.source = source
         self.terrain = terrain
         self.realism = resolve_realism(realism)

@@ -16,7 +16,7 @@ from crunner_gym.config import from_mapping
 from crunner_gym.gait.pattern import RIGHT, PatternGenerator, time_warp
 from crunner_gym.planning.mpc import FootstepMpc, StepTiming, load_planner_config
 from crunner_gym.planning.planners import Touchdown, make_planner
-from crunner_gym.primitives.grid import TimedPrimitiveSource, TimingGrid, TimingGridError, feasible_region
+from crunner_gym.primitives.grid import LibraryGrid, LibraryGridError, feasible_region
 from crunner_gym.paths import PRIMITIVE_LIBRARY
 from crunner_gym.primitives.library import PrimitiveLibrary, read_library, write_library
 from crunner_gym.primitives.ocp_config import OcpConfig, with_ssp
@@ -41,11 +41,11 @@ def grid_folder(tmp_path_factory):
 
 
 def test_grid_region_and_source(grid_folder):
-    grid = TimingGrid.from_folder(grid_folder)
-    region = grid.region
+    grid = LibraryGrid.from_folder(grid_folder)
+    region = grid.region()
     assert region.ssp_s == (0.45, 0.6) and region.nominal_ssp_s == 0.6
     assert region.dsp_ratio == pytest.approx(1 / 3) and region.duration_s(0.45) == pytest.approx(0.6)
-    src = TimedPrimitiveSource(grid)
+    src = PrimitiveSource(grid)
     one_d = PrimitiveSource(PrimitiveLibrary(PRIMITIVE_LIBRARY))
     # at the nominal duration exactly the 1-D source's primitive
     assert np.array_equal(src(0.137).controls, one_d(0.137).controls)
@@ -55,18 +55,19 @@ def test_grid_region_and_source(grid_folder):
     assert p.t_ssp_s == pytest.approx(0.501) and round(p.duration_s / 1e-3) == pytest.approx(p.duration_s / 1e-3)
     x = src.interpolator.predict(0.137, 0.501)
     w = (0.501 - 0.45) / 0.15
-    x_lo, x_hi = (s.generator.predict(0.137) for s in src.interpolator.sources)
+    x_lo, x_hi = (g.predict(0.137) for g in src.interpolator.generators)
     assert np.allclose(x, (1 - w) * x_lo + w * x_hi)
     assert src(0.137, 0.5) is p                                            # cached
     assert feasible_region(one_d).ssp_s == (0.6,)
+    assert feasible_region(one_d) == LibraryGrid.load(PRIMITIVE_LIBRARY).region()   # a library is a grid of one
 
 
 def test_grid_rejects_libraries_that_do_not_fit(tmp_path):
     with pytest.raises(Exception, match="no ssp_"):
-        TimingGrid.from_folder(tmp_path)
+        LibraryGrid.from_folder(tmp_path)
     lib = PrimitiveLibrary(PRIMITIVE_LIBRARY)
-    with pytest.raises(TimingGridError, match="same single support"):
-        TimingGrid([lib, lib])
+    with pytest.raises(LibraryGridError, match="same single support"):
+        LibraryGrid([lib, lib])
 
 
 def test_time_warp_ends():
@@ -83,7 +84,7 @@ def test_time_warp_ends():
 def test_blend_across_durations_is_c2(grid_folder):
     """A walk 0.6 -> 0.45 -> 0.6 s single support: the reference's derivatives agree with its
     numerical ones, across the switches as well as inside the steps."""
-    src = TimedPrimitiveSource(TimingGrid.from_folder(grid_folder))
+    src = PrimitiveSource(grid_folder)
     pg = PatternGenerator(src)
     pg.start(0.0, 0.1, RIGHT, 0.0)
     pg.request(0.15, 0.45)
@@ -107,7 +108,7 @@ def test_blend_across_durations_is_c2(grid_folder):
 
 def test_timing_planner_keeps_the_nominal_timing_undisturbed_and_shortens_pushed_steps(grid_folder):
     robot = load_robot()
-    src = TimedPrimitiveSource(TimingGrid.from_folder(grid_folder))
+    src = PrimitiveSource(grid_folder)
     planner = make_planner("mpc-timing", load_planner_config(), robot.total_mass_kg, robot.foot, feasible_region(src))
     assert planner.candidates_ssp_s == (0.45, 0.501, 0.6)
     ref = dict(ref_com_x_m=-0.04, ref_com_vx_mps=0.15, ref_com_height_m=0.85, ref_stance_x_m=-0.14,
@@ -170,7 +171,7 @@ def test_timing_planner_replans_at_lift_off_and_recovers_without_a_feasible_qp(g
     toe) gives the capture-point step: the longest the candidates allow, counted as a failure;
     one only the whole foot admits is solved by the recovery QP."""
     robot = load_robot()
-    region = feasible_region(TimedPrimitiveSource(TimingGrid.from_folder(grid_folder)))
+    region = feasible_region(PrimitiveSource(grid_folder))
     planner = make_planner("mpc-timing", load_planner_config(), robot.total_mass_kg, robot.foot, region)
     assert planner.replans_at_liftoff and not make_planner("mpc", load_planner_config(), robot.total_mass_kg,
                                                            robot.foot).replans_at_liftoff

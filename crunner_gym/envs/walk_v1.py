@@ -33,7 +33,7 @@ Arguments
     ========================= ========================================= ======================
     ``step_planner``          as v0, or "mpc-timing"                    "mpc-timing"
     ``library``               as v0, or a 2-D library (folder of        ``optimization/data/
-                              ``ssp_*.npz``, a TimingGrid)              timing`` if it has
+                              ``ssp_*.npz``, a LibraryGrid)              timing`` if it has
                                                                         files, else the
                                                                         shipped 1-D library
     ``max_timing_residual_s`` single-support residual at action 1, > 0  0.1

@@ -56,9 +56,10 @@ def _timing_bench(args, robot, ms) -> dict:
     from crunner_gym.planning.mpc import load_planner_config
     from crunner_gym.planning.planners import Touchdown, make_planner
     from crunner_gym.planning.touchdowns import sample_touchdown_states
-    from crunner_gym.primitives.grid import TimedPrimitiveSource, TimingGrid, feasible_region
+    from crunner_gym.primitives.grid import feasible_region
+    from crunner_gym.primitives.source import PrimitiveSource
 
-    region = feasible_region(TimedPrimitiveSource(TimingGrid.from_folder(args.library)))
+    region = feasible_region(PrimitiveSource(args.library))
     planner = make_planner("mpc-timing", load_planner_config(), robot.total_mass_kg, robot.foot, region)
     T_nom = region.duration_s(region.nominal_ssp_s)
     for state in sample_touchdown_states(args.n, args.seed):

@@ -12,7 +12,7 @@ reference's and the robot's CoM are computed once per tick), the QP data, the ca
 planner, the gains of a new contact state and the touchdown logic stay in Python (rare).
 
 Step timing (issue [recovery]): with a primitive source over durations
-(:class:`~crunner_gym.primitives.grid.TimedPrimitiveSource`) the planner's
+(:class:`~crunner_gym.primitives.source.PrimitiveSource`) the planner's
 :class:`~crunner_gym.planning.planners.StepTask` carries the next step's single support, plus
 an external timing residual (the v1 envs' action), clipped into the source's durations; with
 a source of one duration every step has that duration, as before.
