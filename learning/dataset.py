@@ -1,7 +1,9 @@
-"""The learning data set from the primitive library (paper sec. IV, ref. [4]).
+"""The learning data set from a primitive library over one or more durations (paper sec. IV, ref. [4]).
 
-Input: the step length k [m] of each library entry (the only task parameter
-here; the paper's ref. [4] allows more). Output: the entry's free OCP
+Input: the step length k [m] of each library entry, and over a library of several
+single-support durations (a folder of files, :class:`crunner_gym.primitives.grid.LibraryGrid`)
+its duration ssp [s]: every duration's parameterization has the same free parameters on the
+same knots per phase, so one generator covers them (:mod:`crunner_gym.primitives.generators`). Output: the entry's free OCP
 parameters x (``library.data["x"]``, 72 numbers: base and swing-foot B-spline
 control points [m, rad] and the load-sharing weight alpha of eq. (9)). They
 are the parameters *after* the cyclic projection of
@@ -43,28 +45,91 @@ feasible into one that is not (linear interpolation across the jump violates
 a contact row of eq. (6) by 29 % at its midpoint, ``crunner learn --evaluate``).
 :func:`crunner_gym.primitives.library.find_breaks` locates such jumps and the
 generators fit one model per piece between them
-(:meth:`crunner_gym.primitives.generators.Generator.fit`).
+(:meth:`crunner_gym.primitives.generators.Generator.fit`). Over durations the breaks of each
+file are joined into curves k_j(ssp) where every file has as many
+(:func:`~crunner_gym.primitives.generators.break_curves`); otherwise the fit is over one branch
+and :attr:`PrimitiveDataset.breaks_note` says why. Over durations the PCA keeps every component
+(:meth:`PrimitiveDataset.n_components`): the 1-D rule kept 59 of the 64 the 65 entries of the
+first 2-D library spanned, and the truncation alone moved the grid entries by 3.3e-4 of a
+parameter's spread.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+
+from crunner_gym.primitives.generators import break_curves, choose_n_components
+from crunner_gym.primitives.grid import LibraryGrid
+from crunner_gym.primitives.library import PrimitiveLibrary
+from optimization.library import make_ocp, timing_mapping
 
 
 @dataclass(frozen=True)
 class PrimitiveDataset:
-    """Step lengths k [m] (M,) and free parameters x (M, n_free) of a primitive library, with
-    its branch breaks [m] and fingerprint (:class:`crunner_gym.primitives.library.PrimitiveLibrary`)."""
+    """The entries of a library over one or more durations: k [m], ssp [s], x, cost per entry
+    (sorted by ssp, then k), the durations, the branch breaks (n_breaks, n_durations) [m], the
+    grid of libraries and its fingerprint (:attr:`LibraryGrid.fingerprint`)."""
 
     step_length_m: np.ndarray
+    ssp_s: np.ndarray
     x: np.ndarray
+    cost: np.ndarray
+    durations_s: np.ndarray
     breaks_m: np.ndarray
+    breaks_note: str
+    grid: LibraryGrid
     fingerprint: str
 
     @classmethod
-    def from_library(cls, library) -> "PrimitiveDataset":
-        """From a :class:`crunner_gym.primitives.library.PrimitiveLibrary` (sorted by k)."""
-        return cls(library.step_lengths, np.array(library.data["x"], dtype=float), library.breaks_m,
-                   library.fingerprint)
+    def from_library(cls, library: PrimitiveLibrary | LibraryGrid | str | Path) -> "PrimitiveDataset":
+        """From a library, a grid, a library file or a folder of them (:meth:`LibraryGrid.load`)."""
+        grid = LibraryGrid.load(library)
+        libs = grid.libraries
+        durations = np.array([round(float(lib.ocp_config.timing.ssp_s), 6) for lib in libs])
+        breaks, note = libs[0].breaks_m[:, None], ""
+        if len(libs) > 1:
+            try:
+                breaks = break_curves(durations, [lib.breaks_m for lib in libs])
+            except ValueError as exc:
+                breaks, note = np.zeros((0, len(durations))), f"one branch: {exc}"
+        return cls(np.concatenate([lib.step_lengths for lib in libs]),
+                   np.concatenate([np.full(len(lib.step_lengths), d) for d, lib in zip(durations, libs)]),
+                   np.concatenate([lib.data["x"] for lib in libs]).astype(float),
+                   np.concatenate([lib.data["cost"] for lib in libs]).astype(float),
+                   durations, breaks, note, grid, grid.fingerprint)
+
+    @property
+    def over_durations(self) -> bool:
+        """More than one duration: the generators' inputs are (k, ssp), else k alone."""
+        return len(self.durations_s) > 1
+
+    def fit_kwargs(self, keep: np.ndarray | slice = slice(None)) -> dict:
+        """The arguments of :meth:`Generator.fit` for the entries ``keep``: k, x, the breaks and
+        (over durations) the durations."""
+        return {"k_m": self.step_length_m[keep], "P": self.x[keep], "breaks_m": self.breaks_m,
+                "ssp_s": self.ssp_s[keep] if self.over_durations else None}
+
+    def ssp_or_none(self, ssp_s):
+        """``ssp_s`` over durations, None over k alone (a generator's second input)."""
+        return ssp_s if self.over_durations else None
+
+    def n_components(self) -> int:
+        """The generators' PCA components (module docstring): over k alone the fewest explaining
+        :data:`~crunner_gym.primitives.generators.pca.MIN_EXPLAINED` of the variance, over
+        durations all of them."""
+        return int(self.x.shape[1]) if self.over_durations else choose_n_components(self.x)
+
+    def ocp_mapping(self, ssp_s: float) -> dict:
+        """The OCP YAML mapping of a step of duration ``ssp_s`` [s] (any, not only the files'):
+        the first file's, time-scaled (:func:`optimization.library.timing_mapping`)."""
+        return timing_mapping(self.grid.libraries[0].meta["ocp"], ssp_s)
+
+    def robot_mapping(self) -> dict:
+        return self.grid.libraries[0].meta["robot"]
+
+    def ocp(self, ssp_s: float):
+        """The (unsolved) OCP of duration ``ssp_s``: its parameterization and fine-grid check."""
+        return make_ocp(self.robot_mapping(), self.ocp_mapping(ssp_s))

@@ -1,18 +1,23 @@
-"""Held-out evaluation of the learned primitive generators (paper sec. IV, ref. [4]).
+"""Held-out evaluation of the learned primitive generators, per library (paper sec. IV, ref. [4]).
 
-Held-out set: the midpoints between neighbouring library step lengths (and, for a
-library of fewer than 21 entries, quarter points in its widest intervals, so that
-there are at least 20: :func:`heldout_step_lengths`), which no generator sees in training. Each is re-optimized with the walking OCP
-(:class:`optimization.ocp.WalkingOCP`), warm-started from either library
-neighbour; the feasible solution of lower cost is the reference optimum. The
-optima are cached in ``learning/data/heldout.npz`` together with the
-fingerprint of the library they belong to (:mod:`learning.dataset`). Where the
-OCP had to re-solve with a wider margin (its ``backoff`` retries; the cache
-keeps the backoff of each optimum), the reference is conservative and a
-prediction that satisfies the true bounds can cost less than it: a negative
-cost increase.
+Held-out set, the points between the library's entries that no generator sees in training
+(:func:`heldout_targets`): over one duration the midpoints between neighbouring step lengths
+(and, for a library of fewer than 21 entries, quarter points in its widest intervals, so that
+there are at least 20: :func:`heldout_step_lengths`), each warm-started from either library
+neighbour; over durations the pairs between the grid points in both directions
+(:func:`heldout_pairs`: the midpoint durations times step-length midpoints), warm-started from
+the ``linear`` baseline's prediction. Each is re-optimized with the walking OCP of its duration
+(:class:`optimization.ocp.WalkingOCP`, the library's own time-scaled,
+:meth:`learning.dataset.PrimitiveDataset.ocp`); the feasible solution of lower cost is the
+reference optimum, and a backward target (-k, ssp) whose forward mirror is a target too is the
+time reversal of that optimum (exact by the OCP's symmetry, ``solve_time_s`` 0). The optima are
+cached with the fingerprint of the library they belong to: ``learning/data/heldout.npz`` (the
+1-D library) and ``learning/data/heldout_timing.npz`` (the 2-D one). Where the OCP had to
+re-solve with a wider margin (its ``backoff`` retries; the cache keeps the backoff of each
+optimum), the reference is conservative and a prediction that satisfies the true bounds can
+cost less than it: a negative cost increase.
 
-Metrics, per model, over the held-out step lengths (the OCP's fine check grid,
+Metrics, per model, over the held-out targets (:func:`evaluate`; the OCP's fine check grid,
 ``check_refinement`` times the solve grid):
 
 * ``param_rmse``: RMS of x_pred - x_opt over all free parameters (mixed units:
@@ -21,12 +26,13 @@ Metrics, per model, over the held-out step lengths (the OCP's fine check grid,
 * ``cost_increase_pct``: worst 100 (Gamma_pred / Gamma_opt - 1), Gamma of
   eq. (5) as :meth:`WalkingOCP.check` evaluates it;
 * ``max_violation_pct``: worst violation of any constraint relative to its
-  limit (:func:`violation_fractions`);
-* ``predict_ms``: median wall time of one ``predict(k)``; ``size_bytes``: the
+  limit (:func:`violation_fractions`; every group of the OCP, the pitch band too);
+* ``predict_ms``: median wall time of one ``predict``; ``size_bytes``: the
   saved model folder.
 
-:func:`leave_one_out` is the model selection on the library alone (no held-out
-set): each interior entry predicted from the others.
+Model selection on the library alone (no held-out set): :func:`leave_one_out` (each interior
+entry of one duration predicted from the others) and :func:`leave_duration_out` (an interior
+duration's entries predicted from the other durations).
 """
 
 from __future__ import annotations
@@ -40,20 +46,37 @@ import numpy as np
 
 from crunner_gym.errors import InputError
 from crunner_gym.io import read_npz, write_npz
+from crunner_gym.paths import HELDOUT, HELDOUT_TIMING
+from crunner_gym.primitives.primitive import Primitive
 from crunner_gym.sweep import Job, Runner, SweepOptions, job_id
 from learning.dataset import PrimitiveDataset
-from optimization.library import SOLVER_MEMORY_BYTES, make_ocp
-from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
+from optimization.library import SOLVER_MEMORY_BYTES, SolverCache, _solve_timed
+from optimization.ocp import GROUPS, WalkingOCP
 
-DATA_DIR = Path(__file__).resolve().parent / "data"
-HELDOUT_PATH = DATA_DIR / "heldout.npz"
-HELDOUT_FORMAT = "crunner-heldout-primitives-1"
-HELDOUT_ARRAYS = ("step_length_m", "x", "cost", "max_violation", "backoff", "solve_time_s", "warm_start")
+
+@dataclasses.dataclass(frozen=True)
+class CacheFormat:
+    """A held-out cache file: its format name, the metadata key of the library's fingerprint,
+    its arrays and the shipped file."""
+
+    name: str
+    fingerprint_key: str
+    arrays: tuple
+    shipped: Path
+
+
+# over one duration (the 1-D library) and over durations (the 2-D library)
+CACHES = {False: CacheFormat("crunner-heldout-primitives-1", "library_fingerprint",
+                             ("step_length_m", "x", "cost", "max_violation", "backoff", "solve_time_s", "warm_start"),
+                             HELDOUT),
+          True: CacheFormat("crunner-heldout-timing-1", "timing_fingerprint",
+                            ("step_length_m", "ssp_s", "x", "cost", "max_violation", "backoff", "solve_time_s"),
+                            HELDOUT_TIMING)}
 UNLOADED_FRACTION = 0.01   # contact rows: the normal force is floored at 1 % of the weight
 
 
 class StaleHeldOutError(InputError):
-    """The held-out cache is missing, unreadable or belongs to another library."""
+    """The held-out cache is missing, unreadable, of another kind or belongs to another library."""
 
 
 def violation_fractions(ocp: WalkingOCP, controls: np.ndarray, t: np.ndarray | None = None) -> dict:
@@ -112,140 +135,207 @@ def heldout_step_lengths(library_step_lengths_m: np.ndarray) -> np.ndarray:
     return np.concatenate(points) if points else np.zeros(0)
 
 
-def _solve_heldout_job(ocp: WalkingOCP, params: dict) -> dict:
-    """Worker (a sweep job, the OCP its worker state): one held-out target from one warm start."""
-    t0 = time.perf_counter()
-    try:
-        sol = ocp.solve(params["target_m"], np.asarray(params["x0"], float))
-    except InfeasibleStepError as exc:
-        return {"feasible": False, "message": str(exc)}
-    return {"feasible": True, "step_length_m": sol.step_length_m, "x": sol.x, "cost": sol.cost,
-            "max_violation": sol.max_violation, "backoff": sol.backoff, "solve_time_s": time.perf_counter() - t0}
+def heldout_pairs(data: PrimitiveDataset, spacing_m: float = 0.05, per_duration: int = 6) -> np.ndarray:
+    """(k [m], ssp [s]) pairs between the grid points of a library over durations: at each
+    midpoint duration, the step-length midpoints ((i + 1/2) spacing) inside the range both
+    neighbouring files cover, thinned evenly to at most ``per_duration``; (n, 2)."""
+    out = []
+    d = data.durations_s
+    for d0, d1 in zip(d[:-1], d[1:]):
+        lo = max(data.step_length_m[data.ssp_s == d0].min(), data.step_length_m[data.ssp_s == d1].min())
+        hi = min(data.step_length_m[data.ssp_s == d0].max(), data.step_length_m[data.ssp_s == d1].max())
+        ks = (np.arange(np.ceil(lo / spacing_m - 0.5), np.floor(hi / spacing_m - 0.5) + 1) + 0.5) * spacing_m
+        if len(ks) > per_duration:
+            ks = ks[np.unique(np.round(np.linspace(0, len(ks) - 1, per_duration)).astype(int))]
+        out += [(round(float(k), 9), round(0.5 * (d0 + d1), 9)) for k in ks]
+    return np.array(out, float).reshape(-1, 2)
 
 
-def solve_heldout(library, progress: bool = True, sweep: SweepOptions | None = None,
+def heldout_targets(data: PrimitiveDataset, warm_start=None) -> list[tuple[float, float, np.ndarray, float]]:
+    """The held-out targets with their warm starts, (k [m], ssp [s], x0, warm-start k [m] or
+    NaN), sorted by duration, then k: over one duration each midpoint of
+    :func:`heldout_step_lengths` from both library neighbours; over durations each pair of
+    :func:`heldout_pairs` from ``warm_start.predict(k, ssp)`` (a fitted generator over (k, ssp))."""
+    if not data.over_durations:
+        ks, X, ssp = data.step_length_m, data.x, float(data.durations_s[0])
+        targets = heldout_step_lengths(ks)
+        below = np.searchsorted(ks, targets) - 1          # the library neighbours of each target
+        return [(float(k), ssp, np.asarray(X[j], float), float(ks[j])) for i, k in zip(below, targets)
+                for j in (i, i + 1)]
+    if warm_start is None:
+        raise ValueError("held-out pairs over durations need a warm_start generator over (k, ssp)")
+    pairs = sorted({(round(float(k), 9), round(float(s), 9)) for k, s in heldout_pairs(data)},
+                   key=lambda p: (p[1], p[0]))
+    return [(k, s, np.asarray(warm_start.predict(k, s), float), float("nan")) for k, s in pairs]
+
+
+def solve_heldout(data: PrimitiveDataset, warm_start=None, progress: bool = True, sweep: SweepOptions | None = None,
                   results: str | Path | None = None) -> dict:
-    """Re-optimize every held-out step length, warm-started from each library neighbour; the
-    feasible optimum of lower cost (the lower neighbour's on a tie). Arrays: step_length_m, x,
-    cost, max_violation, backoff (fraction of the bounds of the last solve,
-    :class:`~optimization.ocp.StepSolution`), solve_time_s, warm_start (library k [m] of the
-    winning start); unsolved points skipped, and "failed": the jobs that raised twice.
+    """Re-optimize every held-out target (:func:`heldout_targets`) with the OCP of its duration;
+    per target the feasible optimum of lower cost (the first warm start's on a tie); a backward
+    target (-k, ssp) whose forward mirror is a target too is that optimum reversed in time
+    (:meth:`optimization.ocp.WalkingOCP.time_reversed`, exact like the library's backward
+    entries; ``solve_time_s`` 0). Arrays of the feasible ones (step_length_m, ssp_s, x, cost,
+    max_violation, backoff of the last solve, solve_time_s (IPOPT, all attempts), warm_start),
+    the infeasible job ids and "failed": the jobs that raised twice.
 
-    The solves are a sweep (:mod:`crunner_gym.sweep`), one job per target and warm start, on
-    ``sweep``'s backend (default: one process per CPU), each worker building the OCP once;
+    The solves are a sweep (:mod:`crunner_gym.sweep`), one job per target and warm start, the
+    jobs of one duration in a row (a worker builds each duration's solver once,
+    :class:`optimization.library.SolverCache`), on ``sweep``'s backend (default: 2 processes);
     ``results``: the sweep's results file (``sweep.resume`` takes finished solves from it)."""
-    ks, X = library.step_lengths, library.data["x"]
-    targets = heldout_step_lengths(ks)
-    options = sweep or SweepOptions()
+    options = sweep or SweepOptions(workers=2)
     if options.progress != progress:
         options = dataclasses.replace(options, progress=progress)
-    below = np.searchsorted(ks, targets) - 1          # the library neighbours of each target
-    jobs = [Job(job_id(target_m=float(k), warm_start_m=float(ks[j])), _solve_heldout_job,
-                {"target_m": float(k), "warm_start_m": float(ks[j]), "x0": np.asarray(X[j], float)})
-            for i, k in zip(below, targets) for j in (i, i + 1)]
-    with Runner(options, state=functools.partial(make_ocp, library.meta["robot"], library.meta["ocp"]),
-                results=results, context={"library_fingerprint": library.fingerprint},
-                desc="held-out optima", unit="solve", ray_options={"memory": SOLVER_MEMORY_BYTES}) as runner:
+    targets = heldout_targets(data, warm_start)
+    keys = {(k, s) for k, s, _, _ in targets}
+    mirrored = {(k, s) for k, s in keys if k < 0 and (-k, s) in keys}
+    jobs = [Job(job_id(ssp=s, k=k, warm_start=n), _solve_timed, {"ssp_s": s, "k": k, "x0": x0, "warm_start_m": w})
+            for n, (k, s, x0, w) in enumerate(targets) if (k, s) not in mirrored]
+    with Runner(options, state=functools.partial(SolverCache, data.robot_mapping(), data.grid.libraries[0].meta["ocp"]),
+                results=results, context={"fingerprint": data.fingerprint}, desc="held-out optima", unit="solve",
+                ray_options={"memory": SOLVER_MEMORY_BYTES}) as runner:
         outcome = runner.run(jobs)
-    rows = []
-    for t, i in enumerate(below):
-        best = None
-        for side in (0, 1):         # the jobs of target t: warm starts ks[i], ks[i + 1]
-            r = outcome.results.get(jobs[2 * t + side].id)
-            if r is not None and r["feasible"] and (best is None or r["cost"] < best[0]["cost"]):
-                best = (r, float(ks[i + side]))
-        if best is not None:
-            rows.append(best)
+    solved: dict = {}
+    for job in jobs:             # the targets' order: the first warm start wins a tie
+        r = outcome.results.get(job.id)
+        key = (job.params["k"], job.params["ssp_s"])
+        if r is not None and r["status"] == "ok" and (key not in solved or r["solution"]["cost"] < solved[key][0]["cost"]):
+            solved[key] = (r["solution"], job.params["warm_start_m"])
+    for k, s in sorted(mirrored):             # the time reversal of the optimum at -k (exact, as in the library)
+        if (-k, s) in solved:
+            ocp, (fwd, w) = data.ocp(s), solved[(-k, s)]
+            x = ocp.time_reversed(np.asarray(fwd["controls"], float), -k)
+            margins, figs = ocp.check(ocp.par.full(x, k))
+            solved[(k, s)] = ({**fwd, "step_length_m": k, "x": x, "cost": figs["cost"], "solve_time_s": 0.0,
+                               "max_violation": max(0.0, -min(margins.values()))}, -w)
+    rows = [solved[key] for key in sorted(solved, key=lambda p: (p[1], p[0]))]
     if not rows:
-        raise RuntimeError(f"no held-out step length in {targets} m could be re-optimized")
+        raise RuntimeError(f"no held-out target of {sorted(keys)} could be re-optimized")
     return {"step_length_m": np.array([r["step_length_m"] for r, _ in rows]),
+            "ssp_s": np.array([s for (_, s) in sorted(solved, key=lambda p: (p[1], p[0]))]),
             "x": np.array([r["x"] for r, _ in rows]).reshape(len(rows), -1),
             "cost": np.array([r["cost"] for r, _ in rows]),
             "max_violation": np.array([r["max_violation"] for r, _ in rows]),
             "backoff": np.array([r["backoff"] for r, _ in rows]),
             "solve_time_s": np.array([r["solve_time_s"] for r, _ in rows]),
             "warm_start": np.array([w for _, w in rows]),
+            "infeasible": [job.id for job in jobs if job.id in outcome.results
+                           and outcome.results[job.id]["status"] != "ok"],
             "failed": outcome.failed}
 
 
-def save_heldout(arrays: dict, library, path: str | Path = HELDOUT_PATH) -> Path:
-    meta = {"format": HELDOUT_FORMAT, "library_fingerprint": library.fingerprint,
+def save_heldout(arrays: dict, data: PrimitiveDataset, path: str | Path | None = None) -> Path:
+    """Write held-out optima of ``data``'s library in its cache format (:data:`CACHES`; default
+    the shipped file)."""
+    fmt = CACHES[data.over_durations]
+    meta = {"format": fmt.name, fmt.fingerprint_key: data.fingerprint,
             "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "units": {"step_length_m": "m", "cost": "N^2 m^2 s", "solve_time_s": "s", "warm_start": "m"}}
-    return write_npz(path, {k: arrays[k] for k in HELDOUT_ARRAYS}, meta)
+            "units": {"step_length_m": "m", "ssp_s": "s", "cost": "N^2 m^2 s", "solve_time_s": "s",
+                      "warm_start": "m"}}
+    return write_npz(path or fmt.shipped, {k: arrays[k] for k in fmt.arrays}, meta)
 
 
-def load_heldout(library, path: str | Path = HELDOUT_PATH) -> dict:
-    """The cached held-out optima; :class:`StaleHeldOutError` if they are not this library's."""
-    path = Path(path)
-    meta, data = read_npz(path, StaleHeldOutError, "held-out cache (rerun with --recompute-heldout)")
+def load_heldout(data: PrimitiveDataset, path: str | Path | None = None) -> dict:
+    """The cached held-out optima of ``data``'s library (default the shipped file);
+    :class:`StaleHeldOutError` if they are missing, of the other kind of library or not this
+    library's. Over one duration ``ssp_s`` is the library's."""
+    fmt = CACHES[data.over_durations]
+    path = Path(path or fmt.shipped)
+    meta, arrays = read_npz(path, StaleHeldOutError, "held-out cache (rerun with --recompute-heldout)")
     meta = meta or {}
-    missing = [a for a in HELDOUT_ARRAYS if a not in data]
-    if missing:
-        raise StaleHeldOutError(f"{path} lacks {missing}; rerun with --recompute-heldout")
-    fp = library.fingerprint
-    if meta.get("format") != HELDOUT_FORMAT or meta.get("library_fingerprint") != fp:
-        raise StaleHeldOutError(f"{path} was computed for library {meta.get('library_fingerprint')}, "
-                                f"not {library.path} ({fp}); rerun with --recompute-heldout")
-    return data
+    missing = [a for a in fmt.arrays if a not in arrays]
+    if missing or meta.get("format") != fmt.name:
+        raise StaleHeldOutError(f"{path}: not a held-out cache of this kind of library ({fmt.name}; lacks "
+                                f"{missing}); rerun with --recompute-heldout")
+    if meta.get(fmt.fingerprint_key) != data.fingerprint:
+        raise StaleHeldOutError(f"{path} was computed for library {meta.get(fmt.fingerprint_key)}, not this one "
+                                f"({data.fingerprint}); rerun with --recompute-heldout")
+    return {"ssp_s": np.full(len(arrays["cost"]), float(data.durations_s[0])), **arrays}
 
 
-def leave_one_out(make_generator, library, ocp: WalkingOCP) -> dict:
-    """Model selection on the library alone: every entry but the two ends predicted by
-    ``make_generator()`` fitted on the others (with the library's breaks,
-    :func:`optimization.library.find_breaks`; an entry whose removal would leave a piece with
-    one point is skipped), re-checked on the fine grid: cost increase over the entry's own
-    optimum [%] and the worst violation relative to its limit [%] (:func:`violation_fractions`)."""
-    data = PrimitiveDataset.from_library(library)
-    k, X, cost = data.step_length_m, data.x, library.data["cost"]
-    rows = []
-    for i in range(1, len(k) - 1):
-        keep = np.arange(len(k)) != i
-        gen = make_generator()
-        try:
-            gen.fit(k[keep], X[keep], data.breaks_m)
-        except ValueError:          # a piece of one entry
-            continue
-        prim = library.primitive_from_parameters(k[i], gen.predict(k[i]))
-        _, figs = ocp.check(prim.controls)
-        rows.append((k[i], 100.0 * (figs["cost"] / cost[i] - 1.0),
-                     100.0 * max(violation_fractions(ocp, prim.controls).values())))
-    if not rows:
-        raise ValueError(f"leave-one-out: no interior entry of the {len(k)} can be left out "
-                         f"(every piece between the breaks {data.breaks_m.tolist()} m needs two more)")
-    ks, dc, viol = (np.array(c) for c in zip(*rows))
-    return {"cost_increase_pct": float(dc.max()), "max_violation_pct": float(viol.max()),
-            "cost_increase_pct_median": float(np.median(dc)),
-            "per_step": {"step_length_m": ks, "cost_increase_pct": dc, "max_violation_pct": viol}}
-
-
-def evaluate(generator, library, heldout: dict, ocp: WalkingOCP, model_folder: str | Path,
-             repeats: int = 50) -> dict:
+def evaluate(generator, data: PrimitiveDataset, heldout: dict, model_folder: str | Path, repeats: int = 50) -> dict:
     """The metrics of the module docstring for one fitted generator (saved in ``model_folder``)
-    on the held-out optima; also the mean cost increase and the per-step and per-group figures."""
-    t = ocp.t_check
-    ks, X_opt, cost_opt = heldout["step_length_m"], heldout["x"], heldout["cost"]
+    on the held-out optima, with the OCP of each target's duration on its fine grid; also the
+    mean cost increase, the worst violation per constraint group and the per-target figures
+    (``per_step`` over one duration, ``per_pair`` over durations)."""
+    ks, ss = heldout["step_length_m"], heldout["ssp_s"]
+    mid = len(ks) // 2
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        generator.predict(float(ks[len(ks) // 2]))
+        generator.predict(float(ks[mid]), data.ssp_or_none(float(ss[mid])))
         times.append(time.perf_counter() - t0)
-    X_pred = generator.predict(ks).reshape(len(ks), -1)
-    dq, cost_pct, viol = [], [], []
-    for k, x_pred, x_opt, c_opt in zip(ks, X_pred, X_opt, cost_opt):
-        pred, opt = library.primitive_from_parameters(k, x_pred), library.primitive_from_parameters(k, x_opt)
-        dq.append(pred.evaluate(t)["q"] - opt.evaluate(t)["q"])
+    X_pred = generator.predict(ks, data.ssp_or_none(ss)).reshape(len(ks), -1)
+    robot = data.grid.nominal.robot
+    ocps, dq, cost_pct, viol = {}, [], [], []
+    for k, s, x_pred, x_opt, c_opt in zip(ks, ss, X_pred, heldout["x"], heldout["cost"]):
+        ocp = ocps.setdefault(float(s), data.ocp(float(s)))
+        pred, opt = (Primitive(float(k), ocp.par.full(x, float(k)), ocp.par, robot, {}) for x in (x_pred, x_opt))
+        dq.append(pred.evaluate(ocp.t_check)["q"] - opt.evaluate(ocp.t_check)["q"])
         _, figs = ocp.check(pred.controls)
         cost_pct.append(100.0 * (figs["cost"] / c_opt - 1.0))
         viol.append(violation_fractions(ocp, pred.controls))
     worst = {g: 100.0 * max(v[g] for v in viol) for g in viol[0]}
-    return {"param_rmse": float(np.sqrt(np.mean((X_pred - X_opt) ** 2))),
+    per = {"step_length_m": ks, **({"ssp_s": ss} if data.over_durations else {}), "cost_increase_pct": cost_pct,
+           "max_violation_pct": [100.0 * max(v.values()) for v in viol]}
+    return {"param_rmse": float(np.sqrt(np.mean((X_pred - heldout["x"]) ** 2))),
             "joint_rmse_rad": float(np.sqrt(np.mean(np.square(dq)))),
             "cost_increase_pct": float(max(cost_pct)),
             "max_violation_pct": float(max(worst.values())),
             "predict_ms": 1e3 * float(np.median(times)),
             "size_bytes": generator.size_bytes(model_folder),
             "cost_increase_pct_mean": float(np.mean(cost_pct)),
-            "per_step": {"step_length_m": ks, "cost_increase_pct": cost_pct,
-                         "max_violation_pct": [100.0 * max(v.values()) for v in viol]},
+            ("per_pair" if data.over_durations else "per_step"): per,
             "violation_pct_by_group": worst}
+
+
+def leave_one_out(make_generator, data: PrimitiveDataset) -> dict:
+    """Model selection on a library of one duration alone: every entry but the two ends
+    predicted by ``make_generator()`` fitted on the others (with the library's breaks,
+    :func:`optimization.library.find_breaks`; an entry whose removal would leave a piece with
+    one point is skipped), re-checked on the fine grid: cost increase over the entry's own
+    optimum [%] and the worst violation relative to its limit [%] (:func:`violation_fractions`)."""
+    if data.over_durations:
+        raise InputError("leave-one-out is over one duration's entries; over durations use leave_duration_out")
+    k, X, cost = data.step_length_m, data.x, data.cost
+    ocp = data.ocp(float(data.durations_s[0]))
+    rows = []
+    for i in range(1, len(k) - 1):
+        keep = np.arange(len(k)) != i
+        gen = make_generator()
+        try:
+            gen.fit(**data.fit_kwargs(keep))
+        except ValueError:          # a piece of one entry
+            continue
+        controls = ocp.par.full(gen.predict(k[i]), float(k[i]))
+        _, figs = ocp.check(controls)
+        rows.append((k[i], 100.0 * (figs["cost"] / cost[i] - 1.0),
+                     100.0 * max(violation_fractions(ocp, controls).values())))
+    if not rows:
+        raise ValueError(f"leave-one-out: no interior entry of the {len(k)} can be left out "
+                         f"(every piece between the breaks {data.breaks_m[:, 0].tolist()} m needs two more)")
+    ks, dc, viol = (np.array(c) for c in zip(*rows))
+    return {"cost_increase_pct": float(dc.max()), "max_violation_pct": float(viol.max()),
+            "cost_increase_pct_median": float(np.median(dc)),
+            "per_step": {"step_length_m": ks, "cost_increase_pct": dc, "max_violation_pct": viol}}
+
+
+def leave_duration_out(make_generator, data: PrimitiveDataset, ssp_s: float, folder: str | Path) -> dict:
+    """Model selection with no new solve: the entries of the duration ``ssp_s`` (an interior one)
+    predicted by ``make_generator()`` fitted on the other durations (its neighbours then 2 grid
+    steps apart: a harder test than the held-out midpoints), re-checked with that duration's OCP
+    (:func:`evaluate`, the entries' own optima as the reference), within the range the
+    neighbouring durations cover. The model is saved to ``folder`` (for its size)."""
+    s = float(ssp_s)
+    if not data.durations_s[0] < s < data.durations_s[-1] or s not in data.durations_s:
+        raise InputError(f"leave-one-duration-out needs an interior duration of {data.durations_s.tolist()}, got {s}")
+    keep = data.ssp_s != s
+    fit = {**data.fit_kwargs(keep),
+           "breaks_m": np.delete(data.breaks_m, int(np.flatnonzero(data.durations_s == s)[0]), axis=1)}
+    gen = make_generator().fit(**fit)
+    out = data.ssp_s == s
+    lo, hi = gen.k_range(s)
+    rows = out & (data.step_length_m >= lo - 1e-9) & (data.step_length_m <= hi + 1e-9)
+    heldout = {"step_length_m": data.step_length_m[rows], "ssp_s": data.ssp_s[rows], "x": data.x[rows],
+               "cost": data.cost[rows]}
+    return evaluate(gen, data, heldout, gen.save(folder), repeats=5)

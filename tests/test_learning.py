@@ -13,7 +13,8 @@ import pytest
 from crunner_gym.cli import main
 from crunner_gym.primitives.generators import choose_n_components
 from learning.dataset import PrimitiveDataset
-from learning.evaluation import DATA_DIR, MIN_HELDOUT, heldout_step_lengths, load_heldout
+from crunner_gym.paths import GENERATORS as DATA_DIR
+from learning.evaluation import MIN_HELDOUT, heldout_step_lengths, load_heldout
 from crunner_gym.primitives.generators import OutOfRangeError, load_generator
 from crunner_gym.primitives.source import PrimitiveSource
 
@@ -37,7 +38,7 @@ def test_shipped_generator_reproduces_the_library_within_its_tolerance(kind, dat
     assert gen.info["library_fingerprint"] == data.fingerprint, "trained on another library: run `crunner learn`"
     assert gen.n_components == choose_n_components(data.x)
     np.testing.assert_array_equal(gen.X_train[:, 0], data.step_length_m)
-    np.testing.assert_array_equal(gen.breaks_m[:, 0], data.breaks_m)      # one model per branch of the optima
+    np.testing.assert_array_equal(gen.breaks_m, data.breaks_m)      # one model per branch of the optima
     err = np.abs(gen.predict(data.step_length_m) - data.x) / data.x.std(axis=0)
     assert err.max() <= gen.train_tol_std, f"{kind}: {err.max():.2e} std"
 
@@ -97,8 +98,8 @@ def test_learn_retrains_the_shipped_generators(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_evaluate_on_the_cached_heldout_set_prints_the_contract(lib, capsys):
-    heldout = load_heldout(lib)
+def test_evaluate_on_the_cached_heldout_set_prints_the_contract(lib, data, capsys):
+    heldout = load_heldout(data)
     assert not np.isin(np.round(heldout["step_length_m"], 9), np.round(lib.step_lengths, 9)).any()
     assert main(["learn", "--evaluate", "--no-progress", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
@@ -117,15 +118,13 @@ def test_evaluate_on_the_cached_heldout_set_prints_the_contract(lib, capsys):
 
 
 @pytest.mark.slow
-def test_leave_one_out_of_the_library_by_interpolation(lib):
+def test_leave_one_out_of_the_library_by_interpolation(lib, data):
     """Model selection without a held-out set: the interior entries, each predicted by linear
     interpolation (between the library's breaks) from the others."""
     from learning.evaluation import leave_one_out
     from learning.generators import make_generator
-    from optimization.ocp import WalkingOCP
 
-    ocp = WalkingOCP(lib.robot_params, lib.ocp_config)
-    res = leave_one_out(lambda: make_generator("linear", n_components=choose_n_components(lib.data["x"])), lib, ocp)
+    res = leave_one_out(lambda: make_generator("linear", n_components=data.n_components()), data)
     ks = res["per_step"]["step_length_m"]
     assert lib.step_lengths[0] not in ks and lib.step_lengths[-1] not in ks and len(ks) >= len(lib.step_lengths) - 4
     assert abs(res["cost_increase_pct_median"]) < 0.5           # a left-out optimum is nearly recovered

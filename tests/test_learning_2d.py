@@ -10,8 +10,9 @@ import pytest
 from crunner_gym.primitives.generators import KINDS, CorruptModelError, OutOfRangeError, break_curves, load_generator
 from crunner_gym.primitives.ocp_config import parameterization, with_ssp
 from learning.generators import make_generator
-from learning.timing import HELDOUT_TIMING_PATH, MODELS_DIR, TimingDataset, evaluate_timing, heldout_pairs, \
-    load_heldout_timing
+from crunner_gym.paths import HELDOUT_TIMING as HELDOUT_TIMING_PATH, TIMING_GENERATORS as MODELS_DIR, TIMING_LIBRARY
+from learning.dataset import PrimitiveDataset
+from learning.evaluation import evaluate, heldout_pairs, load_heldout
 
 DURATIONS = (0.4, 0.5, 0.6)
 
@@ -78,7 +79,7 @@ def test_domain_and_corrupt_folders_are_named_errors(tmp_path):
 # ---- the shipped models -----------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def data():
-    return TimingDataset.from_folder()
+    return PrimitiveDataset.from_library(TIMING_LIBRARY)
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -92,12 +93,12 @@ def test_shipped_timing_generators_reproduce_the_library_at_its_grid_points(kind
     err = np.abs(gen.predict(data.step_length_m, data.ssp_s) - data.x) / scale
     assert err.max() <= (gen.train_tol_std if kind != "nn" else 0.2)
     # the parameters are the duration's own: the same cyclic projection at every duration
-    cfg = data.libraries[0.6].ocp_config
-    np.testing.assert_allclose(parameterization(with_ssp(cfg, 0.45)).S, data.libraries[0.6].par.S, atol=1e-10)
+    cfg = data.grid.nominal.ocp_config
+    np.testing.assert_allclose(parameterization(with_ssp(cfg, 0.45)).S, data.grid.nominal.par.S, atol=1e-10)
 
 
 def test_shipped_heldout_pairs_lie_between_the_grid_points(data):
-    heldout = load_heldout_timing(data, HELDOUT_TIMING_PATH)
+    heldout = load_heldout(data, HELDOUT_TIMING_PATH)
     assert len(heldout["cost"]) >= 20
     assert not np.any(np.isin(np.round(heldout["ssp_s"], 6), data.durations_s))
     assert np.all(np.abs(heldout["step_length_m"] / 0.05 - np.round(heldout["step_length_m"] / 0.05)) > 0.4)
@@ -111,8 +112,8 @@ def test_shipped_2d_generators_on_the_cached_heldout_pairs_give_the_documented_f
     violation <= 5 %) is NOT met over (k, ssp); the figures the README reports, worst cost
     increase / worst violation: linear +3.59 % / 50.8 %, GP +3.16 % / 196.9 % (the worst
     violations a contact row next to the frontier: 0.375 m at 0.675 s)."""
-    heldout = load_heldout_timing(data, HELDOUT_TIMING_PATH)
-    got = {kind: evaluate_timing(load_generator(MODELS_DIR / kind), data, heldout, MODELS_DIR / kind, repeats=1)
+    heldout = load_heldout(data, HELDOUT_TIMING_PATH)
+    got = {kind: evaluate(load_generator(MODELS_DIR / kind), data, heldout, MODELS_DIR / kind, repeats=1)
            for kind in ("linear", "gp")}
     assert got["linear"]["cost_increase_pct"] == pytest.approx(3.59, abs=0.05)
     assert got["linear"]["max_violation_pct"] == pytest.approx(50.8, abs=0.1)
