@@ -1,8 +1,9 @@
-"""Generation of the primitive library over step length (paper sec. IV, VIII).
+"""Generation of the primitive library over step length, over one or more durations (paper sec. IV, VIII).
 
-The file format is :mod:`crunner_gym.primitives.library`'s.
+The file format is :mod:`crunner_gym.primitives.library`'s; a library over durations is a
+folder of such files (:class:`crunner_gym.primitives.grid.LibraryGrid`).
 
-:func:`generate` solves the grid by continuation: in contiguous chunks, one per
+:func:`generate` makes either. Over one duration it solves the grid by continuation: in contiguous chunks, one per
 worker process, each warm-starting every step from its neighbour below; or, with
 ``bidirectional=True``, in two whole sweeps at once (one ascending, one
 descending) keeping the cheaper solution at every step length, so an entry is
@@ -10,7 +11,9 @@ not stuck on a locally optimal branch that only continuation from one side
 reaches (the metadata's ``sweep`` names the winner per entry); optionally it
 then refines the intervals where the optima jump to another branch
 (:func:`find_breaks`). It writes the file atomically (temp file in the same
-folder, then ``os.replace``) and only when at least one step solved.
+folder, then ``os.replace``) and only when at least one step solved. Over durations it walks
+each duration's step lengths outward from k = 0 (:class:`Walk`), the k = 0 roots a
+continuation in the duration, and writes ``frontier.json`` beside the files.
 """
 
 from __future__ import annotations
@@ -118,10 +121,32 @@ def make_ocp(robot_map: dict, ocp_map: dict) -> WalkingOCP:
     return WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, ocp_map, "ocp"))
 
 
-def generate(step_lengths, path: str | Path = PRIMITIVE_LIBRARY, workers: int = 1, progress: bool = True,
-             robot_yaml: str | Path = DEFAULT_ROBOT_YAML, ocp_yaml: str | Path | None = None,
+def generate(step_lengths, path: str | Path = PRIMITIVE_LIBRARY, durations_s=None, workers: int | None = None,
+             progress: bool = True, robot_yaml: str | Path = DEFAULT_ROBOT_YAML, ocp_yaml: str | Path | None = None,
              ocp_overrides: dict | None = None, bidirectional: bool = False, refine_breaks: int = 0,
-             ray: str | None = None, resume: bool = False) -> dict:
+             ray: str | None = None, resume: bool = False, write_only: bool = False) -> dict:
+    """The primitive library: over one duration (``durations_s`` None: the OCP YAML's) the
+    optima on the grid ``step_lengths`` [m] written to the file ``path``
+    (:func:`_generate_grid`); over the single-support durations ``durations_s`` [s] one file
+    per duration in the folder ``path``, each duration's step lengths walked outward from 0 by
+    ``step_lengths``, a :class:`Walk` (:func:`_generate_walks`). ``workers`` defaults to 1 over
+    one duration, 2 over durations; ``bidirectional`` and ``refine_breaks`` are the grid's,
+    ``write_only`` the walks'. Returns what the one called returns."""
+    over_durations = durations_s is not None
+    if over_durations != isinstance(step_lengths, Walk) or (over_durations and (bidirectional or refine_breaks)) \
+            or (write_only and not over_durations):
+        raise InputError("the library over durations_s takes step_lengths as a Walk (and write_only), one over "
+                         "one duration a grid of step lengths (and bidirectional, refine_breaks)")
+    if over_durations:
+        return _generate_walks(durations_s, path, step_lengths, 2 if workers is None else workers, progress,
+                               robot_yaml, ocp_yaml, ocp_overrides, ray, resume, write_only)
+    return _generate_grid(step_lengths, path, 1 if workers is None else workers, progress, robot_yaml, ocp_yaml,
+                          ocp_overrides, bidirectional, refine_breaks, ray, resume)
+
+
+def _generate_grid(step_lengths, path: str | Path, workers: int, progress: bool, robot_yaml: str | Path,
+                   ocp_yaml: str | Path | None, ocp_overrides: dict | None, bidirectional: bool, refine_breaks: int,
+                   ray: str | None, resume: bool) -> dict:
     """Solve the OCP for every step length [m] (k < 0: backward steps) and write the library of
     the feasible ones.
 
@@ -212,7 +237,7 @@ def _write_entries(path: Path, ocp, robot_map: dict, ocp_map: dict, results: dic
     return meta, write_library(path, meta, arrays)
 
 
-# ---- the 2-D library: step length x single-support duration (issue [recovery] item 1) -------
+# ---- the library over step length x single-support duration --------------------------------
 TIMING_FORMAT = "crunner-timing-frontier"
 TIMING_VERSION = 1
 
@@ -348,12 +373,10 @@ def root_jobs(durations_s: list, walk: Walk, base_ssp_s: float, where: dict) -> 
     return [first]
 
 
-def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), workers: int = 2,
-                    progress: bool = True, robot_yaml: str | Path = DEFAULT_ROBOT_YAML,
-                    ocp_yaml: str | Path | None = None, ocp_overrides: dict | None = None,
-                    ray: str | None = None, resume: bool = False, write_only: bool = False) -> dict:
-    """The 2-D library over step length x single-support duration (issue [recovery] item 1):
-    per duration in ``durations_s`` [s] an ordinary library file :func:`timing_file` of the OCP
+def _generate_walks(durations_s, folder: str | Path, walk: Walk, workers: int, progress: bool,
+                    robot_yaml: str | Path, ocp_yaml: str | Path | None, ocp_overrides: dict | None,
+                    ray: str | None, resume: bool, write_only: bool) -> dict:
+    """The library over step length x single-support duration: per duration in ``durations_s`` [s] an ordinary library file :func:`timing_file` of the OCP
     :func:`timing_mapping` (the whole step time-scaled by ssp / 0.6, so every primitive has
     the same parameters and knots per phase), its step lengths walked by :class:`Walk` (k < 0:
     backward steps), then ``frontier.json`` beside them (:func:`frontier`).

@@ -11,15 +11,15 @@ import pytest
 
 import optimization.library as library
 from crunner_gym.cli import main as cli_main
-from crunner_gym.config import PACKAGE_ROOT, from_mapping, load_yaml
+from crunner_gym.config import from_mapping, load_yaml
+from crunner_gym.paths import TIMING_LIBRARY
 from crunner_gym.errors import InputError
-from crunner_gym.experiments.optimize import ocp_overrides
-from crunner_gym.experiments.optimize_timing import DEFAULT_DURATIONS_S, SHIPPED_GAIT, plot_frontier
+from crunner_gym.experiments.optimize import DEFAULT_DURATIONS_S, SHIPPED_GAIT, ocp_overrides, plot_frontier
 from crunner_gym.primitives.library import PrimitiveLibrary, read_library
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_ssp
 from optimization.ocp import GROUPS, InfeasibleStepError, StepSolution, WalkingOCP, constraint_bounds
 
-TIMING = PACKAGE_ROOT / "optimization" / "data" / "timing"
+TIMING = TIMING_LIBRARY
 SHIPPED_DURATIONS_S = (0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8)     # 0.4 s: no feasible step, not even k = 0
 
 
@@ -63,10 +63,10 @@ def test_walk_goes_outward_from_zero_bisects_the_frontier_and_resumes(tmp_path, 
     folder = tmp_path / "timing"
     monkeypatch.setenv("STAND_IN_INTERRUPT_AT", "0.6 -0.1")
     with pytest.raises(KeyboardInterrupt):
-        library.generate_timing([0.6, 0.4], folder, WALK, workers=1, progress=False)
+        library.generate(WALK, folder, durations_s=[0.6, 0.4], workers=1, progress=False)
     monkeypatch.delenv("STAND_IN_INTERRUPT_AT")
     first = stand_in.read_text().split("\n")[:-1]
-    out = library.generate_timing([0.6, 0.4], folder, WALK, workers=1, progress=False, resume=True)
+    out = library.generate(WALK, folder, durations_s=[0.6, 0.4], workers=1, progress=False, resume=True)
     solves = [tuple(map(float, line.split())) for line in stand_in.read_text().split("\n")[:-1]]
     # the configuration's 0.6 s first, then the 0.4 s root from it; one duration after the other
     # (its solver built once), forward chain, then backward
@@ -101,15 +101,15 @@ def test_write_only_writes_the_files_of_an_unfinished_run(tmp_path, stand_in, mo
     folder = tmp_path / "timing"
     monkeypatch.setenv("STAND_IN_INTERRUPT_AT", "0.6 0.3")
     with pytest.raises(KeyboardInterrupt):
-        library.generate_timing([0.6, 0.4], folder, WALK, workers=1, progress=False)
+        library.generate(WALK, folder, durations_s=[0.6, 0.4], workers=1, progress=False)
     solves = len(stand_in.read_text().split())
-    out = library.generate_timing([0.6, 0.4], folder, WALK, workers=1, progress=False, write_only=True)
+    out = library.generate(WALK, folder, durations_s=[0.6, 0.4], workers=1, progress=False, write_only=True)
     assert len(stand_in.read_text().split()) == solves and out["written"] == [str(library.timing_file(folder, 0.6))]
     row = out["frontier"]["durations"]["0.60"]
     assert row["walk_complete"] is False and row["solved_m"] == [0.0, 0.1, 0.2]
     assert (folder / "timing.sweep.json").exists()
     with pytest.raises(InputError, match="no results file"):
-        library.generate_timing([0.6], tmp_path / "none", WALK, workers=1, progress=False, write_only=True)
+        library.generate(WALK, tmp_path / "none", durations_s=[0.6], workers=1, progress=False, write_only=True)
 
 
 @pytest.mark.parametrize("ssp", SHIPPED_DURATIONS_S)
@@ -135,9 +135,9 @@ def test_negative_step_lengths_are_validated_not_refused(tmp_path, stand_in):
     with pytest.raises(InputError, match="finite"):
         library.generate([float("nan")], tmp_path / "bad.npz", workers=1, progress=False)
     with pytest.raises(InputError, match="durations"):
-        library.generate_timing([-0.4], tmp_path / "t", WALK, workers=1, progress=False)
+        library.generate(WALK, tmp_path / "t", durations_s=[-0.4], workers=1, progress=False)
     with pytest.raises(InputError, match="differ at 0.01 s"):
-        library.generate_timing([0.4, 0.401], tmp_path / "t", WALK, workers=1, progress=False)
+        library.generate(WALK, tmp_path / "t", durations_s=[0.4, 0.401], workers=1, progress=False)
     with pytest.raises(InputError, match="min_step <= 0"):
         library.Walk(min_step_m=0.1)
 
@@ -145,7 +145,7 @@ def test_negative_step_lengths_are_validated_not_refused(tmp_path, stand_in):
 def test_a_solve_stopped_by_the_wall_time_cap_is_a_failed_job_not_an_infeasible_step(tmp_path, stand_in,
                                                                                       monkeypatch):
     monkeypatch.setenv("STAND_IN_WALL_TIME_AT", "0.6 0.2")
-    out = library.generate_timing([0.6], tmp_path / "t", WALK, workers=1, progress=False)
+    out = library.generate(WALK, tmp_path / "t", durations_s=[0.6], workers=1, progress=False)
     assert [f["id"] for f in out["failed"]] == ["ssp=0.6,chain=up,k=0.2"] and out["failed"][0]["attempts"] == 2
     row = out["frontier"]["durations"]["0.60"]
     assert row["k_max_m"] == 0.1 and 0.2 in row["infeasible_m"]          # not solved: beyond the frontier
@@ -160,8 +160,8 @@ def test_a_solve_stopped_by_the_wall_time_cap_is_a_failed_job_not_an_infeasible_
     (["--min-step", "0.1"], "min_step <= 0"),
     (["--ocp-set", "shaping.pitch_max_rad"], "KEY=VALUE"),
 ])
-def test_optimize_timing_command_names_bad_arguments(argv, message, tmp_path, capsys):
-    assert cli_main(["optimize-timing", "--json", "--output-dir", str(tmp_path), *argv]) == 2
+def test_optimize_over_durations_names_bad_arguments(argv, message, tmp_path, capsys):
+    assert cli_main(["optimize", "--json", "--output", str(tmp_path), "--durations", "0.6", *argv]) == 2
     assert message in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
 
@@ -229,3 +229,15 @@ def test_a_solved_backward_step_is_the_time_reversal_of_the_forward_one():
     sol = WalkingOCP(lib.robot_params, lib.ocp_config).solve(-0.1, lib.data["x"][j])
     assert sol.max_violation <= lib.ocp_config.grid.check_tol
     assert abs(sol.cost - lib.data["cost"][i]) <= 1e-6 * lib.data["cost"][i]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--refine", "1"], "--refine is an option of the library over --durations"),
+    (["--write-only"], "--write-only is an option of the library over --durations"),
+    (["--durations", "--refine-breaks", "1"], "--refine-breaks is an option of the library over one duration"),
+    (["--durations", "--one-way"], "--one-way is an option of the library over one duration"),
+])
+def test_optimize_refuses_the_other_librarys_options(argv, message, tmp_path, capsys):
+    assert cli_main(["optimize", "--json", "--output", str(tmp_path / "x"), *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
