@@ -15,11 +15,11 @@ CONFIG_DIR = PACKAGE_ROOT / "configs"                          # configs/*.yaml
 
 OPTIMIZATION_DATA = PACKAGE_ROOT / "optimization" / "data"
 PRIMITIVE_LIBRARY = OPTIMIZATION_DATA / "primitives.npz"        # the library over step length (one duration)
-TIMING_LIBRARY = OPTIMIZATION_DATA / "timing"                   # the library over (k, ssp): ssp_*.npz
+PRIMITIVE_LIBRARY_2D = OPTIMIZATION_DATA / "timing"             # the library over (k, ssp): ssp_*.npz
 
 LEARNING_DATA = PACKAGE_ROOT / "learning" / "data"
 GENERATORS = LEARNING_DATA                                      # <kind>/ : generators over k (gp, nn)
-TIMING_GENERATORS = LEARNING_DATA / "timing"                    # <kind>/ : generators over (k, ssp) (linear, gp, nn)
+GENERATORS_2D = LEARNING_DATA / "timing"                        # <kind>/ : generators over (k, ssp) (linear, gp, nn)
 HELDOUT = LEARNING_DATA / "heldout.npz"                         # held-out optima of PRIMITIVE_LIBRARY
-HELDOUT_TIMING = LEARNING_DATA / "heldout_timing.npz"           # held-out optima of TIMING_LIBRARY
+HELDOUT_2D = LEARNING_DATA / "heldout_timing.npz"               # held-out optima of PRIMITIVE_LIBRARY_2D
 POLICY = LEARNING_DATA / "residual"                             # the shipped residual policy

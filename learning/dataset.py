@@ -64,7 +64,7 @@ import numpy as np
 from crunner_gym.primitives.generators import break_curves, choose_n_components
 from crunner_gym.primitives.grid import LibraryGrid
 from crunner_gym.primitives.library import PrimitiveLibrary
-from optimization.library import make_ocp, timing_mapping
+from optimization.library import make_ocp, duration_mapping
 
 
 @dataclass(frozen=True)
@@ -124,8 +124,8 @@ class PrimitiveDataset:
 
     def ocp_mapping(self, ssp_s: float) -> dict:
         """The OCP YAML mapping of a step of duration ``ssp_s`` [s] (any, not only the files'):
-        the first file's, time-scaled (:func:`optimization.library.timing_mapping`)."""
-        return timing_mapping(self.grid.libraries[0].meta["ocp"], ssp_s)
+        the first file's, time-scaled (:func:`optimization.library.duration_mapping`)."""
+        return duration_mapping(self.grid.libraries[0].meta["ocp"], ssp_s)
 
     def robot_mapping(self) -> dict:
         return self.grid.libraries[0].meta["robot"]

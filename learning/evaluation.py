@@ -46,7 +46,7 @@ import numpy as np
 
 from crunner_gym.errors import InputError
 from crunner_gym.io import read_npz, write_npz
-from crunner_gym.paths import HELDOUT, HELDOUT_TIMING
+from crunner_gym.paths import HELDOUT, HELDOUT_2D
 from crunner_gym.primitives.primitive import Primitive
 from crunner_gym.sweep import Job, Runner, SweepOptions, job_id
 from learning.dataset import PrimitiveDataset
@@ -71,7 +71,7 @@ CACHES = {False: CacheFormat("crunner-heldout-primitives-1", "library_fingerprin
                              HELDOUT),
           True: CacheFormat("crunner-heldout-timing-1", "timing_fingerprint",
                             ("step_length_m", "ssp_s", "x", "cost", "max_violation", "backoff", "solve_time_s"),
-                            HELDOUT_TIMING)}
+                            HELDOUT_2D)}
 UNLOADED_FRACTION = 0.01   # contact rows: the normal force is floored at 1 % of the weight
 
 
@@ -117,7 +117,7 @@ def violation_fractions(ocp: WalkingOCP, controls: np.ndarray, t: np.ndarray | N
     return fractions
 
 
-MIN_HELDOUT = 20    # the [learning] acceptance: at least 20 re-optimized held-out steps
+MIN_HELDOUT = 20    # the acceptance: at least 20 re-optimized held-out steps
 
 
 def heldout_step_lengths(library_step_lengths_m: np.ndarray) -> np.ndarray:

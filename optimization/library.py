@@ -238,16 +238,16 @@ def _write_entries(path: Path, ocp, robot_map: dict, ocp_map: dict, results: dic
 
 
 # ---- the library over step length x single-support duration --------------------------------
-TIMING_FORMAT = "crunner-timing-frontier"
-TIMING_VERSION = 1
+FRONTIER_FORMAT = "crunner-timing-frontier"
+FRONTIER_VERSION = 1
 
 
-def timing_file(folder: str | Path, ssp_s: float) -> Path:
+def duration_file(folder: str | Path, ssp_s: float) -> Path:
     """The library of single-support duration ``ssp_s`` [s] in a timing folder: ``ssp_0.40.npz``."""
     return Path(folder) / f"ssp_{ssp_s:.2f}.npz"
 
 
-def timing_mapping(ocp_map: dict, ssp_s: float) -> dict:
+def duration_mapping(ocp_map: dict, ssp_s: float) -> dict:
     """The OCP YAML mapping ``ocp_map`` for single-support duration ``ssp_s`` [s]: the timing,
     knot interval and solve grid of :func:`~crunner_gym.primitives.ocp_config.with_ssp` (the
     whole step time-scaled, double support included: dsp = ssp / 3 with the default 0.6 / 0.2),
@@ -272,7 +272,7 @@ class SolverCache:
         if self.ssp_s != ssp_s:
             self._ocp = None
             gc.collect()
-            self._ocp = make_ocp(self.robot_map, timing_mapping(self.ocp_map, ssp_s))
+            self._ocp = make_ocp(self.robot_map, duration_mapping(self.ocp_map, ssp_s))
             self.ssp_s = ssp_s
         return self._ocp
 
@@ -376,8 +376,8 @@ def root_jobs(durations_s: list, walk: Walk, base_ssp_s: float, where: dict) -> 
 def _generate_walks(durations_s, folder: str | Path, walk: Walk, workers: int, progress: bool,
                     robot_yaml: str | Path, ocp_yaml: str | Path | None, ocp_overrides: dict | None,
                     ray: str | None, resume: bool, write_only: bool) -> dict:
-    """The library over step length x single-support duration: per duration in ``durations_s`` [s] an ordinary library file :func:`timing_file` of the OCP
-    :func:`timing_mapping` (the whole step time-scaled by ssp / 0.6, so every primitive has
+    """The library over step length x single-support duration: per duration in ``durations_s`` [s] an ordinary library file :func:`duration_file` of the OCP
+    :func:`duration_mapping` (the whole step time-scaled by ssp / 0.6, so every primitive has
     the same parameters and knots per phase), its step lengths walked by :class:`Walk` (k < 0:
     backward steps), then ``frontier.json`` beside them (:func:`frontier`).
 
@@ -396,13 +396,13 @@ def _generate_walks(durations_s, folder: str | Path, walk: Walk, workers: int, p
     if not durations or not all(np.isfinite(d) and d > 0 for d in durations):
         raise InputError(f"durations must be a non-empty list of positive single-support times [s], "
                          f"got {list(durations_s)}")
-    names = [timing_file(folder, d).name for d in durations]
+    names = [duration_file(folder, d).name for d in durations]
     if len(set(names)) != len(names):
         raise InputError(f"durations {durations} do not differ at 0.01 s: their files would coincide")
     robot_map = load_yaml(robot_yaml)
     ocp_map = {**load_yaml(ocp_yaml or DEFAULT_OCP_YAML), **(ocp_overrides or {})}
     for d in durations:                          # validates every duration's OCP before any work
-        from_mapping(OcpConfig, timing_mapping(ocp_map, d), "ocp")
+        from_mapping(OcpConfig, duration_mapping(ocp_map, d), "ocp")
     folder = Path(folder)
     where: dict = {}
     jobs = root_jobs(durations, walk, float(ocp_map["timing"]["ssp_s"]), where)
@@ -431,14 +431,14 @@ def _generate_walks(durations_s, folder: str | Path, walk: Walk, workers: int, p
     written, times, messages = [], {}, {}
     for d in durations:
         solved, infeasible = per[d]
-        mapping = timing_mapping(ocp_map, d)
+        mapping = duration_mapping(ocp_map, d)
         ocp = WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, mapping, "ocp"))
         if walk.reverse_backward:
             add_reversed(ocp, walk, solved, infeasible)
         messages[f"{d:.2f}"] = {f"{k:.4f}": m for k, m in sorted(infeasible.items())}
         if solved:
             extra = {"walk_complete": d not in {where[i][0] for i in unfinished}}
-            written.append(str(_write_entries(timing_file(folder, d), ocp, robot_map, mapping, solved, infeasible,
+            written.append(str(_write_entries(duration_file(folder, d), ocp, robot_map, mapping, solved, infeasible,
                                               extra)[1]))
             times[f"{d:.2f}"] = [solved[k][1]["solve_time_s"] for k in sorted(solved) if solved[k][0] != "reversed"]
     front = write_frontier(folder, {f"{d:.2f}": per[d][1].get(0.0, "not solved") for d in durations
@@ -506,7 +506,7 @@ def frontier(folder: str | Path) -> dict:
                              "k_max_m": max(ks), "k_min_m": min(ks),
                              "walk_complete": bool(meta.get("walk_complete", True)),
                              "infeasible_m": sorted(float(k) for k in meta.get("infeasible", {}))}
-    return {"format": TIMING_FORMAT, "version": TIMING_VERSION, "durations": out}
+    return {"format": FRONTIER_FORMAT, "version": FRONTIER_VERSION, "durations": out}
 
 
 def write_frontier(folder: str | Path, no_feasible_step: dict | None = None) -> dict:

@@ -361,7 +361,7 @@ class WalkingOCP:
                                       ca.repmat(b, 1, N - n_ssp))
         R, C2 = ca.horzcat(R1, R2), ca.horzcat(C1, C2)
         R = self._center_rows(R, t)
-        lo, hi = self._solve_bounds(1.0)
+        lo, hi = self.solve_bounds(1.0)
         idx = np.flatnonzero((np.isfinite(lo) | np.isfinite(hi)).T.ravel())       # column-major, as vec(R)
         g = ca.vec(R)[idx.tolist()]
         w = np.full(N, t[1] - t[0])
@@ -390,7 +390,7 @@ class WalkingOCP:
                 rows[i] = rows[i] - ca.mtimes(rows[i], w)
         return ca.vertcat(*rows)
 
-    def _solve_bounds(self, backoff: float) -> tuple[np.ndarray, np.ndarray]:
+    def solve_bounds(self, backoff: float) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) of every constraint row on the solve grid, bounds scaled by ``backoff``."""
         bounds = constraint_bounds(Bounds.build(self.params, self.cfg, backoff), self.cfg, self.t_solve)
         return (np.vstack([bounds[g][0] for g in self.groups]), np.vstack([bounds[g][1] for g in self.groups]))
@@ -417,7 +417,7 @@ class WalkingOCP:
         mg, tol = self.cfg.margins, self.cfg.grid.check_tol
         backoff, iterations, elapsed = mg.solve_backoff, 0, 0.0
         for attempt in range(mg.backoff_retries + 1):
-            lo, hi = self._solve_bounds(backoff)
+            lo, hi = self.solve_bounds(backoff)
             t0 = time.perf_counter()
             res = solver(x0=x, p=[k, backoff], lbg=lo.T.ravel()[idx], ubg=hi.T.ravel()[idx])
             elapsed += time.perf_counter() - t0

@@ -53,7 +53,7 @@ def test_the_paper_ocp_has_exactly_the_paper_constraints(leaning, library):
 
     ocp = WalkingOCP(leaning.robot_params, leaning.ocp_config)
     assert ocp.groups == GROUPS
-    lo, hi = ocp._solve_bounds(1.0)
+    lo, hi = ocp.solve_bounds(1.0)
     assert lo.shape == (36, len(ocp.t_solve))     # 6 + 6 + 6 + 6 + 5 + 5 + 2 rows per grid point
     b = ocp.true_bounds
     assert np.isinf([b.pitch_max_rad, b.com_z_half_range_m, b.f_z_total_max_N]).all()

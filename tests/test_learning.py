@@ -111,7 +111,7 @@ def test_evaluate_on_the_cached_heldout_set_prints_the_contract(lib, data, capsy
                             r["max_violation_pct"]]).all()
         assert r["size_bytes"] > 0 and r["predict_ms"] > 0
     np.testing.assert_allclose(res["heldout_step_length_m"], heldout["step_length_m"])
-    # the README's claim, the [learning] acceptance: on the >= 20 re-optimized held-out steps the GP's
+    # the README's claim, the acceptance: on the >= 20 re-optimized held-out steps the GP's
     # worst cost increase is <= 2 % and its worst constraint violation <= 5 % of a limit
     assert len(heldout["step_length_m"]) >= 20
     assert res["gp"]["cost_increase_pct"] <= 2.0 and res["gp"]["max_violation_pct"] <= 5.0

@@ -123,12 +123,12 @@ class _Library:
     def two_d(cls, args, models):
         from pathlib import Path
 
-        from crunner_gym.paths import HELDOUT_TIMING, TIMING_LIBRARY
+        from crunner_gym.paths import HELDOUT_2D, PRIMITIVE_LIBRARY_2D
         from crunner_gym.primitives.generators import KINDS
 
         heldout = Path(args.heldout_timing) if args.heldout_timing else (
-            Path("out/learn/heldout_timing.npz") if args.recompute_heldout_timing else HELDOUT_TIMING)
-        return cls(args.timing_dir or TIMING_LIBRARY, "timing_dir", models / "timing", KINDS, heldout,
+            Path("out/learn/heldout_timing.npz") if args.recompute_heldout_timing else HELDOUT_2D)
+        return cls(args.timing_dir or PRIMITIVE_LIBRARY_2D, "timing_dir", models / "timing", KINDS, heldout,
                    args.recompute_heldout_timing, "--recompute-heldout-timing")
 
     @property

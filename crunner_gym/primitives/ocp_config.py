@@ -98,7 +98,7 @@ class IpoptConfig:
 
 @dataclass(frozen=True)
 class Shaping:
-    """Optional shaping of the gait beyond the paper's OCP (issue [fidelity] items 3-4).
+    """Optional shaping of the gait beyond the paper's OCP.
 
     Every default is off and reproduces the paper's OCP exactly (eq. (5)-(13)): a bound of 0
     is the documented sentinel for "no bound", a weight of 0 for "no term". Libraries written
@@ -166,7 +166,7 @@ def with_ssp(cfg: OcpConfig, ssp_s: float) -> OcpConfig:
     """``cfg`` for a step of single-support duration ``ssp_s`` [s], time-scaled as a whole: the
     double support, the knot interval and the solve grid scale by ``ssp_s / cfg.timing.ssp_s``,
     so every step has the same knots per phase, the same number of parameters and the same
-    grid points (issue [recovery]: primitives over step length x duration; a primitive is then
+    grid points (the primitives over step length x duration: a primitive is then
     a function of the phase t / duration). ``with_ssp(cfg, cfg.timing.ssp_s) == cfg``."""
     ssp_s = float(ssp_s)
     if not (math.isfinite(ssp_s) and ssp_s > 0.0):

@@ -1,4 +1,4 @@
-"""The generators over step length x step duration (issue [recovery] item 2): the NumPy
+"""The generators over step length x step duration: the NumPy
 prediction equal to the fitted scikit-learn / torch models, save and load, the domain, the
 shipped models at the library's grid points and on the cached 2-D held-out pairs."""
 
@@ -10,7 +10,7 @@ import pytest
 from crunner_gym.primitives.generators import KINDS, CorruptModelError, OutOfRangeError, break_curves, load_generator
 from crunner_gym.primitives.ocp_config import parameterization, with_ssp
 from learning.generators import make_generator
-from crunner_gym.paths import HELDOUT_TIMING as HELDOUT_TIMING_PATH, TIMING_GENERATORS as MODELS_DIR, TIMING_LIBRARY
+from crunner_gym.paths import GENERATORS_2D, HELDOUT_2D, PRIMITIVE_LIBRARY_2D
 from learning.dataset import PrimitiveDataset
 from learning.evaluation import evaluate, heldout_pairs, load_heldout
 
@@ -79,7 +79,7 @@ def test_domain_and_corrupt_folders_are_named_errors(tmp_path):
 # ---- the shipped models -----------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def data():
-    return PrimitiveDataset.from_library(TIMING_LIBRARY)
+    return PrimitiveDataset.from_library(PRIMITIVE_LIBRARY_2D)
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -87,7 +87,7 @@ def test_shipped_timing_generators_reproduce_the_library_at_its_grid_points(kind
     """The linear baseline and the GP to their tolerance. The NN does not (README): on the 116
     entries of the 0.05 s grid its worst training error is 0.155 std of a parameter (3000
     epochs; 12000 gave 0.064), against its 0.01; the 65 entries of the first grid it fitted."""
-    gen = load_generator(MODELS_DIR / kind)
+    gen = load_generator(GENERATORS_2D / kind)
     assert gen.info["timing_fingerprint"] == data.fingerprint
     scale = np.where(data.x.std(axis=0) > 1e-12, data.x.std(axis=0), 1.0)
     err = np.abs(gen.predict(data.step_length_m, data.ssp_s) - data.x) / scale
@@ -98,7 +98,7 @@ def test_shipped_timing_generators_reproduce_the_library_at_its_grid_points(kind
 
 
 def test_shipped_heldout_pairs_lie_between_the_grid_points(data):
-    heldout = load_heldout(data, HELDOUT_TIMING_PATH)
+    heldout = load_heldout(data, HELDOUT_2D)
     assert len(heldout["cost"]) >= 20
     assert not np.any(np.isin(np.round(heldout["ssp_s"], 6), data.durations_s))
     assert np.all(np.abs(heldout["step_length_m"] / 0.05 - np.round(heldout["step_length_m"] / 0.05)) > 0.4)
@@ -112,8 +112,8 @@ def test_shipped_2d_generators_on_the_cached_heldout_pairs_give_the_documented_f
     violation <= 5 %) is NOT met over (k, ssp); the figures the README reports, worst cost
     increase / worst violation: linear +3.59 % / 50.8 %, GP +3.16 % / 196.9 % (the worst
     violations a contact row next to the frontier: 0.375 m at 0.675 s)."""
-    heldout = load_heldout(data, HELDOUT_TIMING_PATH)
-    got = {kind: evaluate(load_generator(MODELS_DIR / kind), data, heldout, MODELS_DIR / kind, repeats=1)
+    heldout = load_heldout(data, HELDOUT_2D)
+    got = {kind: evaluate(load_generator(GENERATORS_2D / kind), data, heldout, GENERATORS_2D / kind, repeats=1)
            for kind in ("linear", "gp")}
     assert got["linear"]["cost_increase_pct"] == pytest.approx(3.59, abs=0.05)
     assert got["linear"]["max_violation_pct"] == pytest.approx(50.8, abs=0.1)

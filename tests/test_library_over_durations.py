@@ -1,4 +1,4 @@
-"""The 2-D primitive library over step length x step duration (issue [recovery] item 1):
+"""The primitive library over step length x step duration (a folder of one file per duration):
 the walk over step lengths (stand-in solver), backward steps, the shipped timing folder and
 its frontier, the command's errors."""
 
@@ -12,14 +12,14 @@ import pytest
 import optimization.library as library
 from crunner_gym.cli import main as cli_main
 from crunner_gym.config import from_mapping, load_yaml
-from crunner_gym.paths import TIMING_LIBRARY
+from crunner_gym.paths import PRIMITIVE_LIBRARY_2D
 from crunner_gym.errors import InputError
 from crunner_gym.experiments.optimize import DEFAULT_DURATIONS_S, SHIPPED_GAIT, ocp_overrides, plot_frontier
 from crunner_gym.primitives.library import PrimitiveLibrary, read_library
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_ssp
 from optimization.ocp import GROUPS, InfeasibleStepError, StepSolution, WalkingOCP, constraint_bounds
 
-TIMING = TIMING_LIBRARY
+TIMING = PRIMITIVE_LIBRARY_2D
 SHIPPED_DURATIONS_S = (0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8)     # 0.4 s: no feasible step, not even k = 0
 
 
@@ -85,7 +85,7 @@ def test_walk_goes_outward_from_zero_bisects_the_frontier_and_resumes(tmp_path, 
     assert (rows["0.60"]["k_max_m"], rows["0.60"]["k_min_m"], rows["0.60"]["infeasible_m"]) == (0.5, -0.15, [-0.2])
     base = from_mapping(OcpConfig, load_yaml(DEFAULT_OCP_YAML), "ocp")
     for ssp in (0.4, 0.6):
-        meta, data = read_library(library.timing_file(folder, ssp))
+        meta, data = read_library(library.duration_file(folder, ssp))
         assert from_mapping(OcpConfig, meta["ocp"], "ocp") == with_ssp(base, ssp)
         ks = data["step_length_m"]
         assert np.all(np.diff(ks) > 0) and ks[0] == -0.15
@@ -104,7 +104,7 @@ def test_write_only_writes_the_files_of_an_unfinished_run(tmp_path, stand_in, mo
         library.generate(WALK, folder, durations_s=[0.6, 0.4], workers=1, progress=False)
     solves = len(stand_in.read_text().split())
     out = library.generate(WALK, folder, durations_s=[0.6, 0.4], workers=1, progress=False, write_only=True)
-    assert len(stand_in.read_text().split()) == solves and out["written"] == [str(library.timing_file(folder, 0.6))]
+    assert len(stand_in.read_text().split()) == solves and out["written"] == [str(library.duration_file(folder, 0.6))]
     row = out["frontier"]["durations"]["0.60"]
     assert row["walk_complete"] is False and row["solved_m"] == [0.0, 0.1, 0.2]
     assert (folder / "timing.sweep.json").exists()
@@ -201,7 +201,7 @@ def test_shipped_backward_steps_are_the_time_reversed_forward_optima(ssp):
     """Every backward entry is the time reversal of the forward entry at -k (the same states
     backwards: joint angles at ssp - t), of the same cost, and holds every constraint on the
     fine grid, the swing clearance over the window included."""
-    lib = PrimitiveLibrary(library.timing_file(TIMING, ssp))
+    lib = PrimitiveLibrary(library.duration_file(TIMING, ssp))
     ocp = WalkingOCP(lib.robot_params, lib.ocp_config)
     ks, cost = lib.step_lengths, lib.data["cost"]
     assert lib.meta["sweep"][f"{ks[0]:.5f}"] == "reversed"
@@ -223,7 +223,7 @@ def test_a_solved_backward_step_is_the_time_reversal_of_the_forward_one():
     """One solve: k = -0.1 m at 0.6 s by IPOPT, warm-started from the -0.05 m entry (the
     backward continuation), lands on the shipped (time-reversed) entry: the same cost to 1e-6
     (the sweep's own backward solves of -0.05 ... -0.15 m matched their reversals to 5e-7 in x)."""
-    lib = PrimitiveLibrary(library.timing_file(TIMING, 0.6))
+    lib = PrimitiveLibrary(library.duration_file(TIMING, 0.6))
     ks = lib.step_lengths
     i, j = (int(np.flatnonzero(np.isclose(ks, k))[0]) for k in (-0.1, -0.05))
     sol = WalkingOCP(lib.robot_params, lib.ocp_config).solve(-0.1, lib.data["x"][j])

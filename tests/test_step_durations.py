@@ -1,4 +1,4 @@
-"""Steps of several durations (issue [recovery] items 3-6): the 2-D library's source, the time-warped
+"""Steps of several durations: the source of a library over durations, the time-warped
 eq. (14) blend, the timing-adapting planner, the v1 env.
 
 The 2-D library here is a stand-in: the shipped entries re-timed (each library file the shipped
