@@ -2,14 +2,15 @@
 
 The runtime (:mod:`crunner_gym.primitives.generators`) predicts in NumPy from stored arrays;
 here the models are fitted and exported to those arrays. :func:`make_generator` gives a
-generator that can be fitted, over step length alone or over (k, ssp): ``linear`` is the runtime's own class, ``gp`` and ``nn`` are
-subclasses of the runtime's (:class:`SklearnGpGenerator`, :class:`TorchNnGenerator`) whose
-``fit`` trains the scikit-learn / torch model of each piece, keeps it in ``fitted_models`` and
-exports it (:func:`export_gp`, :func:`export_nn`); ``predict`` is the runtime's NumPy one, and
-``predict_fitted`` predicts through the scikit-learn / torch models themselves (the check that
-the export is exact). ``save`` writes the runtime format, which :func:`~crunner_gym.primitives.generators.load_generator` reads
-without scikit-learn or torch. The model selection (kernel, architecture) is in the class
-docstrings.
+generator that can be fitted, over step length alone or over (k, ssp): ``linear`` is the
+runtime's own class, ``gp`` and ``nn`` are subclasses of the runtime's
+(:class:`SklearnGpGenerator`, :class:`TorchNnGenerator`) whose ``fit`` trains the scikit-learn /
+torch model of each piece, keeps it in ``fitted_models`` and exports it (:func:`export_gp`,
+:func:`export_nn`); ``predict`` is the runtime's NumPy one, and ``predict_fitted`` predicts
+through the scikit-learn / torch models themselves (the check that the export is exact).
+``save`` writes the runtime format, which
+:func:`~crunner_gym.primitives.generators.load_generator` reads without scikit-learn or torch.
+The model selection (kernel, architecture) is in the class docstrings.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 
 from crunner_gym.primitives.generators import KINDS
 from crunner_gym.primitives.generators.base import Generator, eval_trend, fit_trend
-from crunner_gym.primitives.generators.gp import UNIT, GpGenerator, GpPiece
+from crunner_gym.primitives.generators.gp import GpGenerator, GpPiece
 from crunner_gym.primitives.generators.linear import LinearGenerator
 from crunner_gym.primitives.generators.nn import NnGenerator, NnPiece
 
