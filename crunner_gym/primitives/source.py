@@ -56,6 +56,24 @@ def _check_trained_on(generator: Generator, n_params: int, fingerprint: str, wha
                          f"{what} ({fingerprint}); retrain it with `crunner learn`")
 
 
+class _Cache:
+    """The last ``size`` primitives by key (least recently used dropped first)."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self._items: OrderedDict = OrderedDict()
+
+    def get(self, key, make):
+        """The primitive of ``key``, made by ``make()`` when it is not cached."""
+        if key in self._items:
+            self._items.move_to_end(key)
+            return self._items[key]
+        prim = self._items[key] = make()
+        if len(self._items) > self.size:
+            self._items.popitem(last=False)
+        return prim
+
+
 class _DurationSource:
     """The steps of one library (one duration): k -> primitive through a generator over k."""
 
@@ -68,24 +86,17 @@ class _DurationSource:
         _check_trained_on(generator, library.par.n_free, library.fingerprint, str(library.path))
         self.generator = generator
         self.k_range = generator.k_range()
-        self.resolution_m, self.cache_size = resolution_m, cache_size
+        self.resolution_m = resolution_m
         self.clamped = 0          # requests outside the trained range, answered at its edge
-        self._cache: OrderedDict = OrderedDict()
+        self._cache = _Cache(cache_size)
 
     def __call__(self, k_m: float):
         lo, hi = self.k_range
         if not lo <= k_m <= hi:
             self.clamped += 1
         k = float(np.clip(np.round(k_m / self.resolution_m) * self.resolution_m, lo, hi))
-        key = round(k / self.resolution_m)
-        if key in self._cache:
-            self._cache.move_to_end(key)
-            return self._cache[key]
-        prim = self.library.primitive_from_parameters(k, self.generator.predict(k))
-        self._cache[key] = prim
-        if len(self._cache) > self.cache_size:
-            self._cache.popitem(last=False)
-        return prim
+        return self._cache.get(round(k / self.resolution_m),
+                               lambda: self.library.primitive_from_parameters(k, self.generator.predict(k)))
 
 
 class GridInterpolator:
@@ -144,15 +155,15 @@ class PrimitiveSource:
         if isinstance(generator, Generator) and not one:
             _check_trained_on(generator, grid.nominal.par.n_free, grid.fingerprint, "grid")
         self.grid, self.library = grid, grid.nominal
-        self.resolution_m, self.cache_size = float(resolution_m), int(cache_size)
-        self.sources = [_DurationSource(lib, generator if one else None, self.resolution_m, self.cache_size)
+        self.resolution_m = float(resolution_m)
+        self.sources = [_DurationSource(lib, generator if one else None, self.resolution_m, int(cache_size))
                         for lib in grid.libraries]
         self.region = grid.region([s.k_range for s in self.sources])
         self.interpolator = GridInterpolator(grid, self.sources)
         self.predictor = self.interpolator if one or generator is None else generator
         self._nominal = self.sources[grid.libraries.index(grid.nominal)]
         self._extra_clamps = 0
-        self._cache: OrderedDict = OrderedDict()
+        self._cache = _Cache(int(cache_size))
 
     @property
     def generator(self) -> Generator:
@@ -183,19 +194,16 @@ class PrimitiveSource:
         lo, hi = self.region.k_range(ssp_q)
         self._extra_clamps += int(not lo <= k_m <= hi)
         k = float(np.clip(np.round(k_m / self.resolution_m) * self.resolution_m, lo, hi))
-        key = (round(k / self.resolution_m), round(ssp_q / SSP_RESOLUTION_S))
-        if key in self._cache:
-            self._cache.move_to_end(key)
-            return self._cache[key]
-        i, _, _ = self.interpolator.bracket(ssp_q)
+        return self._cache.get((round(k / self.resolution_m), round(ssp_q / SSP_RESOLUTION_S)),
+                               lambda: self._between_durations(k, ssp_q))
+
+    def _between_durations(self, k_m: float, ssp_s: float) -> Primitive:
+        """The predictor's step (k, ssp) with the parameterization of ``with_ssp(cfg_i, ssp)``."""
+        i, _, _ = self.interpolator.bracket(ssp_s)
         lib = self.grid.libraries[i]
-        par = parameterization(with_ssp(lib.ocp_config, ssp_q))
-        x = np.asarray(self.predictor.predict(k, ssp_q), dtype=float)
-        prim = Primitive(k, par.full(x, k), par, lib.robot, {})
-        self._cache[key] = prim
-        if len(self._cache) > self.cache_size:
-            self._cache.popitem(last=False)
-        return prim
+        par = parameterization(with_ssp(lib.ocp_config, ssp_s))
+        x = np.asarray(self.predictor.predict(k_m, ssp_s), dtype=float)
+        return Primitive(k_m, par.full(x, k_m), par, lib.robot, {})
 
 
 class LibraryEntries:

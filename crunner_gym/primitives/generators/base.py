@@ -188,7 +188,7 @@ class Generator(ABC):
         piece, s = self._piece_of(self.X_train), self._ssp_of(self.X_train)
         counts = [[int(np.sum((piece == i) & (s == v))) for v in self._grid_s] for i in range(len(self.breaks_m) + 1)]
         if min(min(c) for c in counts) < 2:
-            raise ValueError(f"every piece between the breaks {self.breaks_m[:, 0].tolist()} m needs two training "
+            raise ValueError(f"every piece between the breaks {self.breaks_m.tolist()} m needs two training "
                              f"points at every duration, got {counts}")
 
     def _piece_data(self) -> list[tuple[np.ndarray, np.ndarray]]:
