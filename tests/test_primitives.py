@@ -300,3 +300,14 @@ def test_optimize_refuses_workers_without_one_way_and_negative_refinement():
         cli_main(["optimize", "--workers", "2", "--json"])
     with pytest.raises(SystemExit, match="--refine-breaks >= 0"):
         cli_main(["optimize", "--refine-breaks", "-1", "--json"])
+
+
+def test_the_shipped_data_is_where_crunner_gym_paths_says():
+    from crunner_gym import paths
+
+    assert paths.PRIMITIVE_LIBRARY.is_file() and len(list(paths.PRIMITIVE_LIBRARY_2D.glob("ssp_*.npz"))) >= 2
+    for folder in (paths.GENERATORS / "gp", paths.GENERATORS / "nn",
+                   *(paths.GENERATORS_2D / kind for kind in ("linear", "gp", "nn"))):
+        assert (folder / "meta.json").is_file() and (folder / "arrays.npz").is_file(), folder
+    assert paths.HELDOUT.is_file() and paths.HELDOUT_2D.is_file() and paths.POLICY.is_dir()
+    assert (paths.CONFIG_DIR / "ocp.yaml").is_file()
