@@ -142,3 +142,45 @@ def test_heldout_step_lengths_are_midpoints_and_at_least_twenty(lib):
     assert np.bincount(inside, minlength=len(ks))[1:].min() >= 1     # every interval keeps a point
     np.testing.assert_allclose(heldout_step_lengths([0.0, 0.1]), [0.025, 0.075])
 
+
+
+class _HeldOutStandIn:
+    """The OCP with its solve replaced: every step feasible, x = x0 + k, cost 1 + k^2 except
+    from a warm start below 0.2 m (cost 9), solve time 0.5 s."""
+
+    def __init__(self, n_full):
+        self.n_full = n_full
+
+    def solve(self, k, x0=None):
+        from optimization.ocp import StepSolution
+
+        cost = 9.0 if float(np.asarray(x0)[-1]) < 0.2 else 1.0 + k * k
+        return StepSolution(k, np.asarray(x0) + k, np.zeros(self.n_full), cost, 3, 0.5, "Solve_Succeeded", 0.0,
+                            {}, {}, 1.0)
+
+
+def test_heldout_solve_keeps_the_cheaper_warm_start_and_writes_a_loadable_cache(lib, data, tmp_path, monkeypatch):
+    """Over one duration: each held-out step length from both library neighbours, the cheaper
+    optimum kept (the lower neighbour's on a tie), in the cache format that loads back."""
+    import optimization.library as optimization_library
+    from crunner_gym.sweep import SweepOptions
+    from learning.evaluation import heldout_targets, save_heldout, solve_heldout
+
+    # the last parameter stands for the warm start's step length (visible in the stand-in's cost)
+    x = np.c_[data.x[:, :-1], data.step_length_m]
+    data = type(data)(**{**data.__dict__, "x": x})
+    monkeypatch.setattr(optimization_library, "make_ocp", lambda r, o: _HeldOutStandIn(lib.par.n_full))
+    targets = heldout_targets(data)
+    assert len(targets) == 2 * len(heldout_step_lengths(data.step_length_m))
+    out = solve_heldout(data, progress=False, sweep=SweepOptions(workers=1, progress=False))
+    assert not out["failed"] and not out["infeasible"]
+    np.testing.assert_allclose(out["step_length_m"], heldout_step_lengths(data.step_length_m))
+    below = data.step_length_m[np.searchsorted(data.step_length_m, out["step_length_m"]) - 1]
+    above = data.step_length_m[np.searchsorted(data.step_length_m, out["step_length_m"])]
+    # the upper neighbour where only it starts at 0.2 m or more (cheaper); on a tie the lower one's
+    upper_wins = (below < 0.2) & (above >= 0.2)
+    assert upper_wins.any() and not upper_wins.all()
+    np.testing.assert_allclose(out["warm_start"], np.where(upper_wins, above, below))
+    np.testing.assert_allclose(out["x"][:, -1], out["warm_start"] + out["step_length_m"])
+    path = save_heldout(out, data, tmp_path / "heldout.npz")
+    np.testing.assert_array_equal(load_heldout(data, path)["cost"], out["cost"])
