@@ -132,3 +132,41 @@ def test_learn_names_bad_2d_arguments(argv, message, capsys):
 
     assert main(["learn", "--json", *argv]) == 2
     assert message in capsys.readouterr().err
+
+
+class _StandIn:
+    """The OCP with its solve replaced: every step feasible, x the warm start, controls the full
+    vector of that (so the time reversal applies), cost 1 + k^2."""
+
+    def __init__(self, real):
+        self.real = real
+
+    def solve(self, k, x0=None):
+        from optimization.ocp import StepSolution
+
+        controls = self.real.par.full(np.asarray(x0), k)
+        return StepSolution(k, np.asarray(x0), controls, 1.0 + k * k, 3, 0.5, "Solve_Succeeded", 0.0, {}, {}, 1.0)
+
+
+def test_heldout_pairs_solve_once_per_pair_and_mirror_the_backward_ones(data, monkeypatch):
+    """Over durations: one job per pair warm-started from the baseline's prediction; a backward
+    pair whose forward mirror is a pair too is that optimum reversed in time (no solve)."""
+    import optimization.library as optimization_library
+    from crunner_gym.sweep import SweepOptions
+    from learning.evaluation import solve_heldout
+
+    real = optimization_library.make_ocp
+    monkeypatch.setattr(optimization_library, "make_ocp", lambda r, o: _StandIn(real(r, o)))
+    pairs = {tuple(p) for p in np.round(heldout_pairs(data), 9)}
+    mirrored = {(k, s) for k, s in pairs if k < 0 and (-k, s) in pairs}
+    assert mirrored
+    linear = load_generator(GENERATORS_2D / "linear")
+    out = solve_heldout(data, linear, progress=False, sweep=SweepOptions(workers=1, progress=False))
+    got = set(zip(np.round(out["step_length_m"], 9), np.round(out["ssp_s"], 9)))
+    assert got == pairs and not out["failed"]
+    for k, s, x, t in zip(out["step_length_m"], out["ssp_s"], out["x"], out["solve_time_s"]):
+        if (round(k, 9), round(s, 9)) in mirrored:
+            assert t == 0.0                                     # reversed, not solved
+        else:
+            np.testing.assert_array_equal(x, linear.predict(k, s))  # the stand-in keeps the warm start
+    assert np.all(np.diff(out["ssp_s"]) >= 0)
