@@ -1,8 +1,9 @@
-"""Generation of the primitive library over step length (paper sec. IV, VIII).
+"""Generation of the primitive library over step length, over one or more durations (paper sec. IV, VIII).
 
-The file format is :mod:`crunner_gym.primitives.library`'s.
+The file format is :mod:`crunner_gym.primitives.library`'s; a library over durations is a
+folder of such files (:class:`crunner_gym.primitives.grid.LibraryGrid`).
 
-:func:`generate` solves the grid by continuation: in contiguous chunks, one per
+:func:`generate` makes either. Over one duration it solves the grid by continuation: in contiguous chunks, one per
 worker process, each warm-starting every step from its neighbour below; or, with
 ``bidirectional=True``, in two whole sweeps at once (one ascending, one
 descending) keeping the cheaper solution at every step length, so an entry is
@@ -10,7 +11,9 @@ not stuck on a locally optimal branch that only continuation from one side
 reaches (the metadata's ``sweep`` names the winner per entry); optionally it
 then refines the intervals where the optima jump to another branch
 (:func:`find_breaks`). It writes the file atomically (temp file in the same
-folder, then ``os.replace``) and only when at least one step solved.
+folder, then ``os.replace``) and only when at least one step solved. Over durations it walks
+each duration's step lengths outward from k = 0 (:class:`Walk`), the k = 0 roots a
+continuation in the duration, and writes ``frontier.json`` beside the files.
 """
 
 from __future__ import annotations
@@ -29,7 +32,8 @@ import numpy as np
 from crunner_gym.config import from_mapping, load_yaml
 from crunner_gym.errors import InputError
 from crunner_gym.io import write_text_atomic
-from crunner_gym.primitives.library import (DEFAULT_LIBRARY, FORMAT, FORMAT_VERSION, find_breaks, read_library,
+from crunner_gym.paths import PRIMITIVE_LIBRARY
+from crunner_gym.primitives.library import (FORMAT, FORMAT_VERSION, find_breaks, read_library,
                                             write_library)
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, with_ssp
 from crunner_gym.robot.params import DEFAULT_ROBOT_YAML, RobotParams
@@ -117,10 +121,32 @@ def make_ocp(robot_map: dict, ocp_map: dict) -> WalkingOCP:
     return WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, ocp_map, "ocp"))
 
 
-def generate(step_lengths, path: str | Path = DEFAULT_LIBRARY, workers: int = 1, progress: bool = True,
-             robot_yaml: str | Path = DEFAULT_ROBOT_YAML, ocp_yaml: str | Path | None = None,
+def generate(step_lengths, path: str | Path = PRIMITIVE_LIBRARY, durations_s=None, workers: int | None = None,
+             progress: bool = True, robot_yaml: str | Path = DEFAULT_ROBOT_YAML, ocp_yaml: str | Path | None = None,
              ocp_overrides: dict | None = None, bidirectional: bool = False, refine_breaks: int = 0,
-             ray: str | None = None, resume: bool = False) -> dict:
+             ray: str | None = None, resume: bool = False, write_only: bool = False) -> dict:
+    """The primitive library: over one duration (``durations_s`` None: the OCP YAML's) the
+    optima on the grid ``step_lengths`` [m] written to the file ``path``
+    (:func:`_generate_grid`); over the single-support durations ``durations_s`` [s] one file
+    per duration in the folder ``path``, each duration's step lengths walked outward from 0 by
+    ``step_lengths``, a :class:`Walk` (:func:`_generate_walks`). ``workers`` defaults to 1 over
+    one duration, 2 over durations; ``bidirectional`` and ``refine_breaks`` are the grid's,
+    ``write_only`` the walks'. Returns what the one called returns."""
+    over_durations = durations_s is not None
+    if over_durations != isinstance(step_lengths, Walk) or (over_durations and (bidirectional or refine_breaks)) \
+            or (write_only and not over_durations):
+        raise InputError("the library over durations_s takes step_lengths as a Walk (and write_only), one over "
+                         "one duration a grid of step lengths (and bidirectional, refine_breaks)")
+    if over_durations:
+        return _generate_walks(durations_s, path, step_lengths, 2 if workers is None else workers, progress,
+                               robot_yaml, ocp_yaml, ocp_overrides, ray, resume, write_only)
+    return _generate_grid(step_lengths, path, 1 if workers is None else workers, progress, robot_yaml, ocp_yaml,
+                          ocp_overrides, bidirectional, refine_breaks, ray, resume)
+
+
+def _generate_grid(step_lengths, path: str | Path, workers: int, progress: bool, robot_yaml: str | Path,
+                   ocp_yaml: str | Path | None, ocp_overrides: dict | None, bidirectional: bool, refine_breaks: int,
+                   ray: str | None, resume: bool) -> dict:
     """Solve the OCP for every step length [m] (k < 0: backward steps) and write the library of
     the feasible ones.
 
@@ -211,17 +237,17 @@ def _write_entries(path: Path, ocp, robot_map: dict, ocp_map: dict, results: dic
     return meta, write_library(path, meta, arrays)
 
 
-# ---- the 2-D library: step length x single-support duration (issue [recovery] item 1) -------
-TIMING_FORMAT = "crunner-timing-frontier"
-TIMING_VERSION = 1
+# ---- the library over step length x single-support duration --------------------------------
+FRONTIER_FORMAT = "crunner-timing-frontier"
+FRONTIER_VERSION = 1
 
 
-def timing_file(folder: str | Path, ssp_s: float) -> Path:
+def duration_file(folder: str | Path, ssp_s: float) -> Path:
     """The library of single-support duration ``ssp_s`` [s] in a timing folder: ``ssp_0.40.npz``."""
     return Path(folder) / f"ssp_{ssp_s:.2f}.npz"
 
 
-def timing_mapping(ocp_map: dict, ssp_s: float) -> dict:
+def duration_mapping(ocp_map: dict, ssp_s: float) -> dict:
     """The OCP YAML mapping ``ocp_map`` for single-support duration ``ssp_s`` [s]: the timing,
     knot interval and solve grid of :func:`~crunner_gym.primitives.ocp_config.with_ssp` (the
     whole step time-scaled, double support included: dsp = ssp / 3 with the default 0.6 / 0.2),
@@ -246,7 +272,7 @@ class SolverCache:
         if self.ssp_s != ssp_s:
             self._ocp = None
             gc.collect()
-            self._ocp = make_ocp(self.robot_map, timing_mapping(self.ocp_map, ssp_s))
+            self._ocp = make_ocp(self.robot_map, duration_mapping(self.ocp_map, ssp_s))
             self.ssp_s = ssp_s
         return self._ocp
 
@@ -347,13 +373,11 @@ def root_jobs(durations_s: list, walk: Walk, base_ssp_s: float, where: dict) -> 
     return [first]
 
 
-def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), workers: int = 2,
-                    progress: bool = True, robot_yaml: str | Path = DEFAULT_ROBOT_YAML,
-                    ocp_yaml: str | Path | None = None, ocp_overrides: dict | None = None,
-                    ray: str | None = None, resume: bool = False, write_only: bool = False) -> dict:
-    """The 2-D library over step length x single-support duration (issue [recovery] item 1):
-    per duration in ``durations_s`` [s] an ordinary library file :func:`timing_file` of the OCP
-    :func:`timing_mapping` (the whole step time-scaled by ssp / 0.6, so every primitive has
+def _generate_walks(durations_s, folder: str | Path, walk: Walk, workers: int, progress: bool,
+                    robot_yaml: str | Path, ocp_yaml: str | Path | None, ocp_overrides: dict | None,
+                    ray: str | None, resume: bool, write_only: bool) -> dict:
+    """The library over step length x single-support duration: per duration in ``durations_s`` [s] an ordinary library file :func:`duration_file` of the OCP
+    :func:`duration_mapping` (the whole step time-scaled by ssp / 0.6, so every primitive has
     the same parameters and knots per phase), its step lengths walked by :class:`Walk` (k < 0:
     backward steps), then ``frontier.json`` beside them (:func:`frontier`).
 
@@ -372,13 +396,13 @@ def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), worker
     if not durations or not all(np.isfinite(d) and d > 0 for d in durations):
         raise InputError(f"durations must be a non-empty list of positive single-support times [s], "
                          f"got {list(durations_s)}")
-    names = [timing_file(folder, d).name for d in durations]
+    names = [duration_file(folder, d).name for d in durations]
     if len(set(names)) != len(names):
         raise InputError(f"durations {durations} do not differ at 0.01 s: their files would coincide")
     robot_map = load_yaml(robot_yaml)
     ocp_map = {**load_yaml(ocp_yaml or DEFAULT_OCP_YAML), **(ocp_overrides or {})}
     for d in durations:                          # validates every duration's OCP before any work
-        from_mapping(OcpConfig, timing_mapping(ocp_map, d), "ocp")
+        from_mapping(OcpConfig, duration_mapping(ocp_map, d), "ocp")
     folder = Path(folder)
     where: dict = {}
     jobs = root_jobs(durations, walk, float(ocp_map["timing"]["ssp_s"]), where)
@@ -407,14 +431,14 @@ def generate_timing(durations_s, folder: str | Path, walk: Walk = Walk(), worker
     written, times, messages = [], {}, {}
     for d in durations:
         solved, infeasible = per[d]
-        mapping = timing_mapping(ocp_map, d)
+        mapping = duration_mapping(ocp_map, d)
         ocp = WalkingOCP(from_mapping(RobotParams, robot_map, "robot"), from_mapping(OcpConfig, mapping, "ocp"))
         if walk.reverse_backward:
             add_reversed(ocp, walk, solved, infeasible)
         messages[f"{d:.2f}"] = {f"{k:.4f}": m for k, m in sorted(infeasible.items())}
         if solved:
             extra = {"walk_complete": d not in {where[i][0] for i in unfinished}}
-            written.append(str(_write_entries(timing_file(folder, d), ocp, robot_map, mapping, solved, infeasible,
+            written.append(str(_write_entries(duration_file(folder, d), ocp, robot_map, mapping, solved, infeasible,
                                               extra)[1]))
             times[f"{d:.2f}"] = [solved[k][1]["solve_time_s"] for k in sorted(solved) if solved[k][0] != "reversed"]
     front = write_frontier(folder, {f"{d:.2f}": per[d][1].get(0.0, "not solved") for d in durations
@@ -482,7 +506,7 @@ def frontier(folder: str | Path) -> dict:
                              "k_max_m": max(ks), "k_min_m": min(ks),
                              "walk_complete": bool(meta.get("walk_complete", True)),
                              "infeasible_m": sorted(float(k) for k in meta.get("infeasible", {}))}
-    return {"format": TIMING_FORMAT, "version": TIMING_VERSION, "durations": out}
+    return {"format": FRONTIER_FORMAT, "version": FRONTIER_VERSION, "durations": out}
 
 
 def write_frontier(folder: str | Path, no_feasible_step: dict | None = None) -> dict:

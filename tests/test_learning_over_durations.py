@@ -1,4 +1,4 @@
-"""The generators over step length x step duration (issue [recovery] item 2): the NumPy
+"""The generators over step length x step duration: the NumPy
 prediction equal to the fitted scikit-learn / torch models, save and load, the domain, the
 shipped models at the library's grid points and on the cached 2-D held-out pairs."""
 
@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from crunner_gym.primitives.generators import (TIMING_KINDS, CorruptModelError, OutOfRangeError, TimingGenerator,
-                                               break_curves)
+from crunner_gym.primitives.generators import KINDS, CorruptModelError, OutOfRangeError, break_curves, load_generator
 from crunner_gym.primitives.ocp_config import parameterization, with_ssp
-from learning.generators import make_timing_generator
-from learning.timing import HELDOUT_TIMING_PATH, MODELS_DIR, TimingDataset, evaluate_timing, heldout_pairs, \
-    load_heldout_timing
+from learning.generators import make_generator
+from crunner_gym.paths import GENERATORS_2D, HELDOUT_2D, PRIMITIVE_LIBRARY_2D
+from learning.dataset import PrimitiveDataset
+from learning.evaluation import evaluate, heldout_pairs, load_heldout
 
 DURATIONS = (0.4, 0.5, 0.6)
 
@@ -31,14 +31,14 @@ def _synthetic(breaks=False):
 FAST = {"linear": {}, "gp": {}, "nn": {"epochs": 200, "hidden": 32}}
 
 
-@pytest.mark.parametrize("kind", TIMING_KINDS)
+@pytest.mark.parametrize("kind", KINDS)
 def test_numpy_prediction_is_the_fitted_model_and_survives_save_and_load(kind, tmp_path):
     K, S, P, curves = _synthetic(breaks=True)
-    gen = make_timing_generator(kind, n_components=4, seed=0, **FAST[kind]).fit(K, S, P, curves)
+    gen = make_generator(kind, n_components=4, seed=0, **FAST[kind]).fit(K, P, curves, ssp_s=S)
     k, s = np.array([-0.175, 0.025, 0.125, 0.275]), np.array([0.45, 0.55, 0.42, 0.6])
     if kind != "linear":
         np.testing.assert_allclose(gen.predict(k, s), gen.predict_fitted(k, s), rtol=0, atol=1e-10)
-    loaded = TimingGenerator.load(gen.save(tmp_path / kind, info={"note": "x"}))
+    loaded = load_generator(gen.save(tmp_path / kind, info={"note": "x"}))
     np.testing.assert_array_equal(loaded.predict(k, s), gen.predict(k, s))
     assert loaded.info == {"note": "x"} and loaded.kind == kind
     scale = P.std(axis=0)
@@ -50,7 +50,7 @@ def test_branches_follow_the_break_curves():
     """Across the jump the baseline keeps each branch's own values: a point just above the curve
     at 0.45 s is predicted from the upper branch (+1), just below from the lower."""
     K, S, P, curves = _synthetic(breaks=True)
-    gen = make_timing_generator("linear", n_components=4).fit(K, S, P, curves)
+    gen = make_generator("linear", n_components=4).fit(K, P, curves, ssp_s=S)
     s = 0.45
     k_break = 0.125 + 0.1 * (s - 0.4)
     below, above = gen.predict(k_break - 0.01, s)[0], gen.predict(k_break + 0.01, s)[0]
@@ -61,7 +61,7 @@ def test_branches_follow_the_break_curves():
 
 def test_domain_and_corrupt_folders_are_named_errors(tmp_path):
     K, S, P, _ = _synthetic()
-    gen = make_timing_generator("linear", n_components=4).fit(K[S < 0.55], S[S < 0.55], P[S < 0.55])
+    gen = make_generator("linear", n_components=4).fit(K[S < 0.55], P[S < 0.55], ssp_s=S[S < 0.55])
     with pytest.raises(OutOfRangeError, match="duration"):
         gen.predict(0.0, 0.55)
     with pytest.raises(OutOfRangeError, match="step length"):
@@ -71,34 +71,34 @@ def test_domain_and_corrupt_folders_are_named_errors(tmp_path):
     meta = json.loads((folder / "meta.json").read_text())
     (folder / "meta.json").write_text(json.dumps({**meta, "format_version": 99}))
     with pytest.raises(CorruptModelError, match="unknown kind/version"):
-        TimingGenerator.load(folder)
+        load_generator(folder)
     with pytest.raises(CorruptModelError, match="cannot read"):
-        TimingGenerator.load(tmp_path / "missing")
+        load_generator(tmp_path / "missing")
 
 
 # ---- the shipped models -----------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def data():
-    return TimingDataset.from_folder()
+    return PrimitiveDataset.from_library(PRIMITIVE_LIBRARY_2D)
 
 
-@pytest.mark.parametrize("kind", TIMING_KINDS)
+@pytest.mark.parametrize("kind", KINDS)
 def test_shipped_timing_generators_reproduce_the_library_at_its_grid_points(kind, data):
     """The linear baseline and the GP to their tolerance. The NN does not (README): on the 116
     entries of the 0.05 s grid its worst training error is 0.155 std of a parameter (3000
     epochs; 12000 gave 0.064), against its 0.01; the 65 entries of the first grid it fitted."""
-    gen = TimingGenerator.load(MODELS_DIR / kind)
+    gen = load_generator(GENERATORS_2D / kind)
     assert gen.info["timing_fingerprint"] == data.fingerprint
     scale = np.where(data.x.std(axis=0) > 1e-12, data.x.std(axis=0), 1.0)
     err = np.abs(gen.predict(data.step_length_m, data.ssp_s) - data.x) / scale
     assert err.max() <= (gen.train_tol_std if kind != "nn" else 0.2)
     # the parameters are the duration's own: the same cyclic projection at every duration
-    cfg = data.libraries[0.6].ocp_config
-    np.testing.assert_allclose(parameterization(with_ssp(cfg, 0.45)).S, data.libraries[0.6].par.S, atol=1e-10)
+    cfg = data.grid.nominal.ocp_config
+    np.testing.assert_allclose(parameterization(with_ssp(cfg, 0.45)).S, data.grid.nominal.par.S, atol=1e-10)
 
 
 def test_shipped_heldout_pairs_lie_between_the_grid_points(data):
-    heldout = load_heldout_timing(data, HELDOUT_TIMING_PATH)
+    heldout = load_heldout(data, HELDOUT_2D)
     assert len(heldout["cost"]) >= 20
     assert not np.any(np.isin(np.round(heldout["ssp_s"], 6), data.durations_s))
     assert np.all(np.abs(heldout["step_length_m"] / 0.05 - np.round(heldout["step_length_m"] / 0.05)) > 0.4)
@@ -112,8 +112,8 @@ def test_shipped_2d_generators_on_the_cached_heldout_pairs_give_the_documented_f
     violation <= 5 %) is NOT met over (k, ssp); the figures the README reports, worst cost
     increase / worst violation: linear +3.59 % / 50.8 %, GP +3.16 % / 196.9 % (the worst
     violations a contact row next to the frontier: 0.375 m at 0.675 s)."""
-    heldout = load_heldout_timing(data, HELDOUT_TIMING_PATH)
-    got = {kind: evaluate_timing(TimingGenerator.load(MODELS_DIR / kind), data, heldout, MODELS_DIR / kind, repeats=1)
+    heldout = load_heldout(data, HELDOUT_2D)
+    got = {kind: evaluate(load_generator(GENERATORS_2D / kind), data, heldout, GENERATORS_2D / kind, repeats=1)
            for kind in ("linear", "gp")}
     assert got["linear"]["cost_increase_pct"] == pytest.approx(3.59, abs=0.05)
     assert got["linear"]["max_violation_pct"] == pytest.approx(50.8, abs=0.1)
@@ -132,3 +132,41 @@ def test_learn_names_bad_2d_arguments(argv, message, capsys):
 
     assert main(["learn", "--json", *argv]) == 2
     assert message in capsys.readouterr().err
+
+
+class _StandIn:
+    """The OCP with its solve replaced: every step feasible, x the warm start, controls the full
+    vector of that (so the time reversal applies), cost 1 + k^2."""
+
+    def __init__(self, real):
+        self.real = real
+
+    def solve(self, k, x0=None):
+        from optimization.ocp import StepSolution
+
+        controls = self.real.par.full(np.asarray(x0), k)
+        return StepSolution(k, np.asarray(x0), controls, 1.0 + k * k, 3, 0.5, "Solve_Succeeded", 0.0, {}, {}, 1.0)
+
+
+def test_heldout_pairs_solve_once_per_pair_and_mirror_the_backward_ones(data, monkeypatch):
+    """Over durations: one job per pair warm-started from the baseline's prediction; a backward
+    pair whose forward mirror is a pair too is that optimum reversed in time (no solve)."""
+    import optimization.library as optimization_library
+    from crunner_gym.sweep import SweepOptions
+    from learning.evaluation import solve_heldout
+
+    real = optimization_library.make_ocp
+    monkeypatch.setattr(optimization_library, "make_ocp", lambda r, o: _StandIn(real(r, o)))
+    pairs = {tuple(p) for p in np.round(heldout_pairs(data), 9)}
+    mirrored = {(k, s) for k, s in pairs if k < 0 and (-k, s) in pairs}
+    assert mirrored
+    linear = load_generator(GENERATORS_2D / "linear")
+    out = solve_heldout(data, linear, progress=False, sweep=SweepOptions(workers=1, progress=False))
+    got = set(zip(np.round(out["step_length_m"], 9), np.round(out["ssp_s"], 9)))
+    assert got == pairs and not out["failed"]
+    for k, s, x, t in zip(out["step_length_m"], out["ssp_s"], out["x"], out["solve_time_s"]):
+        if (round(k, 9), round(s, 9)) in mirrored:
+            assert t == 0.0                                     # reversed, not solved
+        else:
+            np.testing.assert_array_equal(x, linear.predict(k, s))  # the stand-in keeps the warm start
+    assert np.all(np.diff(out["ssp_s"]) >= 0)
