@@ -51,8 +51,8 @@ from crunner_gym.envs.task import default_timing_library
 from crunner_gym.errors import InputError
 from crunner_gym.gait.walker import DEFAULT_WALKING_YAML, load_walking
 from crunner_gym.planning.capturability import capture_bound, region_capture_bound
-from crunner_gym.primitives.grid import TimedPrimitiveSource, feasible_region
-from crunner_gym.primitives.library import DEFAULT_LIBRARY
+from crunner_gym.paths import PRIMITIVE_LIBRARY
+from crunner_gym.primitives.grid import feasible_region
 from crunner_gym.pushes import Push
 from crunner_gym.robot.realism import load_realism
 from crunner_gym.sweep import Job, Outcome, Runner, SweepOptions, job_id, report
@@ -165,7 +165,7 @@ class PushProtocol:
         """The library file or folder a controller walks: the 2-D one (``timing_library``, the
         shipped folder where it has files, else the 1-D one) or the 1-D one (``library``, the
         shipped file)."""
-        one_d = self.library if self.library is not None else str(DEFAULT_LIBRARY)
+        one_d = self.library if self.library is not None else str(PRIMITIVE_LIBRARY)
         if not two_d:
             return one_d
         return self.timing_library or default_timing_library() or one_d
@@ -223,7 +223,7 @@ def _walks_2d(env_id: str, kwargs: dict) -> bool:
     """Whether ``env_id`` made with ``kwargs`` walks a 2-D library by default."""
     env = gym.make(env_id, **kwargs)
     try:
-        return isinstance(env.unwrapped.system.source, TimedPrimitiveSource)
+        return len(env.unwrapped.system.source.grid.libraries) > 1
     finally:
         env.close()
 

@@ -19,7 +19,7 @@ from typing import Any, TypeVar
 import yaml
 
 from crunner_gym.errors import InputError
-from crunner_gym.paths import CONFIG_DIR, PACKAGE_ROOT  # noqa: F401  (the configs' folder; PACKAGE_ROOT for importers)
+from crunner_gym.paths import CONFIG_DIR  # noqa: F401  (importers of the configs folder take it from here too)
 
 
 T = TypeVar("T")

@@ -22,9 +22,10 @@ from stable_baselines3.sac.policies import SACPolicy
 
 import crunner_gym  # noqa: F401  (registers the ids)
 from crunner_gym.errors import InputError
+from crunner_gym.paths import POLICY
 from learning.hyperparams import check_algo, env_kwargs_from_mapping
 
-SHIPPED_POLICY = Path(__file__).parent / "data" / "residual" / "policy.zip"
+SHIPPED_POLICY = POLICY / "policy.zip"
 NORMALIZATION = "vecnormalize.pkl"
 
 

@@ -8,7 +8,7 @@ import pytest
 from crunner_gym.benchmark import (CONTROLLERS, PolicySpec, PushProtocol, capturability_bounds, push_recovery,
                                    trial_env)
 from crunner_gym.errors import InputError
-from crunner_gym.primitives.library import DEFAULT_LIBRARY
+from crunner_gym.paths import PRIMITIVE_LIBRARY
 from crunner_gym.sweep import SweepOptions
 
 INLINE = SweepOptions(workers=1, progress=False)
@@ -27,7 +27,7 @@ def test_protocol_grid_and_defaults():
     p = PushProtocol(impulse_max_Ns=10, impulse_step_Ns=5, phases=[0.5], trials=1)
     assert p.impulses_Ns == [-10.0, -5.0, 0.0, 5.0, 10.0] and p.phases == (0.5,)
     assert list(p.magnitudes_Ns) == [0.0, 5.0, 10.0]
-    assert p.walked_library(False) == str(DEFAULT_LIBRARY)
+    assert p.walked_library(False) == str(PRIMITIVE_LIBRARY)
     assert PushProtocol(library="x.npz", timing_library="grid").walked_library(True) == "grid"
     assert PushProtocol(library="x.npz").walked_library(False) == "x.npz"
     assert PushProtocol().impulses_Ns[0] == -60.0 and PushProtocol().trials == 2
@@ -67,7 +67,7 @@ def test_which_env_and_library_each_controller_walks():
     # a policy's env: the library kind its env walks, its acting keywords, the protocol's own replaced
     tick = PolicySpec("CRunnerPush-v2", zero_policy, {"max_residual_m": 0.05, "episode_s": 8.0, "pushes": {}})
     env_id, kw = trial_env("heuristic+rl", PushProtocol(), tick)
-    assert env_id == "CRunnerPush-v2" and kw["library"] == str(DEFAULT_LIBRARY) and kw["step_planner"] == "heuristic"
+    assert env_id == "CRunnerPush-v2" and kw["library"] == str(PRIMITIVE_LIBRARY) and kw["step_planner"] == "heuristic"
     assert kw["max_residual_m"] == 0.05 and "episode_s" not in kw and kw["pushes"] is None
     step = PolicySpec("CRunnerFootstepPush-v0", zero_policy)
     env_id, kw = trial_env("mpc+rl", PushProtocol(timing_library="2d"), step)
@@ -102,7 +102,7 @@ def test_capturability_bounds_name_the_library_and_grow_with_n():
     b = capturability_bounds(None, 0.175)
     assert set(b["impulse_Ns"]) == {"1", "2", "3", "inf"} and b["step_time_min_s"] > 0
     assert b["impulse_Ns"]["inf"]["forward"] >= b["impulse_Ns"]["1"]["forward"] > 0
-    assert b == capturability_bounds(str(DEFAULT_LIBRARY), 0.175)
+    assert b == capturability_bounds(str(PRIMITIVE_LIBRARY), 0.175)
 
 
 @pytest.mark.slow
@@ -118,12 +118,12 @@ def test_push_recovery_reports_rates_bounds_and_the_library_walked(tmp_path):
             bound = res.capturability[row.library]
             assert 0 < bound["region_impulse_Ns"]["inf"][d] <= bound["impulse_Ns"]["inf"][d]
             assert row.achieved_over_bound[d] == row.largest_90pct_Ns[d] / bound["impulse_Ns"]["inf"][d]
-    assert res.controllers["mpc"].library == str(DEFAULT_LIBRARY)
+    assert res.controllers["mpc"].library == str(PRIMITIVE_LIBRARY)
     assert res.controllers["mpc-timing"].library != res.controllers["mpc"].library
     doc = res.to_json()
     assert doc["success"] is True and doc["failed"] == [] and doc["jobs_run"] == 6 and doc["jobs_reused"] == 0
     assert set(doc["controllers"]["mpc"]["success_rate"]) == {"-5.0", "+0.0", "+5.0"}
-    assert doc["controllers"]["mpc"]["capturability_library"] == str(DEFAULT_LIBRARY)
+    assert doc["controllers"]["mpc"]["capturability_library"] == str(PRIMITIVE_LIBRARY)
     assert None not in doc["capturability"] and "None" not in doc["capturability"]
     assert doc["protocol"]["impulses_Ns"] == [-5.0, 0.0, 5.0] and doc["protocol"]["phases"] == [0.5]
     # resumed: nothing runs again, the same figures

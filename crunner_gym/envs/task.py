@@ -22,7 +22,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from crunner_gym.config import PACKAGE_ROOT, with_overrides
+from crunner_gym.config import with_overrides
 from crunner_gym.control.params import ControllerConfig
 from crunner_gym.envs.arguments import instance, nonnegative, number, positive
 from crunner_gym.envs.randomize import Randomization
@@ -31,6 +31,7 @@ from crunner_gym.gait.pattern import RIGHT
 from crunner_gym.gait.walker import Walker, WalkingConfig, load_walking
 from crunner_gym.planning.mpc import PlannerConfig
 from crunner_gym.primitives.generators import Generator
+from crunner_gym.paths import PRIMITIVE_LIBRARY_2D
 from crunner_gym.primitives.library import PrimitiveLibrary
 from crunner_gym.pushes import Push, PushSchedule, RandomPushes
 from crunner_gym.robot.realism import Realism
@@ -54,12 +55,11 @@ INFO_KEYS = ("reward_progress", "reward_alive", "reward_effort", "reward_fall", 
 REWARD_TERMS = ("reward_progress", "reward_alive", "reward_effort", "reward_fall")
 RESET_OPTIONS = ("pushes",)
 TERRAINS = ("flat", "seesaw")
-TIMING_LIBRARY = PACKAGE_ROOT / "optimization" / "data" / "timing"
 
 
 def default_timing_library() -> str | None:
     """The 2-D library folder where it holds libraries, else None (the shipped 1-D library)."""
-    return str(TIMING_LIBRARY) if any(TIMING_LIBRARY.glob("ssp_*.npz")) else None
+    return str(PRIMITIVE_LIBRARY_2D) if any(PRIMITIVE_LIBRARY_2D.glob("ssp_*.npz")) else None
 
 
 def check_residuals(residuals: Any) -> tuple[str, ...]:

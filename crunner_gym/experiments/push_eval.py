@@ -52,6 +52,7 @@ from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML
 from crunner_gym.envs import ALL_ENV_IDS
 from crunner_gym.errors import InputError
 from crunner_gym.gait.walker import DEFAULT_WALKING_YAML
+from crunner_gym.paths import POLICY
 from crunner_gym.sweep import add_arguments as add_sweep_arguments
 from crunner_gym.sweep import options_from_args
 
@@ -134,7 +135,7 @@ def run(args: argparse.Namespace) -> dict:
     protocol = protocol_from_args(args)
     controllers, skipped, policy = list(args.controllers), {}, None
     rl = [c for c in controllers if c.endswith(RL) and c in CONTROLLERS]
-    path = Path(args.policy or SHIPPED_POLICY)
+    path = Path(args.policy or POLICY / "policy.zip")
     if rl and not path.exists():
         skipped = {c: f"no policy at {path}" for c in rl}
         controllers = [c for c in controllers if c not in skipped]
