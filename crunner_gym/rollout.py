@@ -154,9 +154,7 @@ class Progress:
     def close(self) -> None:
         """Ends the bar at 100 %: at the total, or at the time run when the run stopped early."""
         t = self.sim.time
+        self.bar.total = t
         self.bar.update(t - self._shown)
         self._shown = t
-        if self.bar.n < self.bar.total:
-            self.bar.total = self.bar.n
-        self.bar.refresh()
         self.bar.close()

@@ -33,7 +33,7 @@ multiplied by ``backoff_growth``, up to ``backoff_retries`` times, then raise
 IPOPT through casadi ``nlpsol`` (``expand=True``, exact Hessian); the step
 length and the backoff are NLP parameters, so one solver (built once, about a
 minute and 4 GB) serves the whole library. ``actuation: rigid`` solves the same
-OCP for the equivalent rigid robot (issue item 6, :mod:`crunner_gym.primitives.step`).
+OCP for the equivalent rigid robot (:mod:`crunner_gym.primitives.step`).
 """
 
 from __future__ import annotations

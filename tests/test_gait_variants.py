@@ -1,4 +1,4 @@
-"""The optional gait shaping of the walking OCP (issue [fidelity] items 3-4) and ``crunner
+"""The optional gait shaping of the walking OCP and ``crunner
 gait-variants``: the shipped library is the default OCP of configs/ocp.yaml (the +-10 deg pitch
 band and the link-torque margin); with the block off it is the paper's OCP, which the leaning
 library made before the block (``variants/leaning_full.npz``) loads as; a trunk pitch band is

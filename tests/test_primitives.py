@@ -22,7 +22,7 @@ from optimization.library import generate
 from optimization.ocp import GROUPS, InfeasibleStepError, WalkingOCP
 
 
-RIGID_LIBRARY = PRIMITIVE_LIBRARY.with_name("primitives_rigid.npz")   # the rigid comparison, issue item 6
+RIGID_LIBRARY = PRIMITIVE_LIBRARY.with_name("primitives_rigid.npz")   # the rigid comparison (crunner rigid-compare)
 
 
 @pytest.fixture(scope="module")

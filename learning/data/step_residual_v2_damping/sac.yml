@@ -1,5 +1,5 @@
 # SAC on CRunnerStepPush-v2 with the landing and timing residuals scaled to 1e-6 m / 1e-6 s:
-# the decision is the CoM damping ratio alone (the issue [rl] experiment of 2026-12-22)
+# the decision is the CoM damping ratio alone (the experiment of 2026-12-22)
 CRunnerStepPush-v2:
   n_envs: 2
   n_timesteps: 100000

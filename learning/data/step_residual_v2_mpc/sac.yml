@@ -1,5 +1,5 @@
 # SAC on CRunnerStepPush-v2 walked by the MPC (not mpc-timing): the landing residual and the CoM
-# damping, the timing residual scaled to 1e-6 s (the issue [rl] experiment of 2026-12-22). Why:
+# damping, the timing residual scaled to 1e-6 s (the experiment of 2026-12-22). Why:
 # at a constant damping of 0.7 the walker with no planner holds +20 N s forward in 16 of 16
 # pushes, the MPC in 8 of 16 (push-eval, 4 trials): a residual that damps and undoes the MPC's
 # re-targeting after a large forward push could hold 10 N s more than the MPC alone.

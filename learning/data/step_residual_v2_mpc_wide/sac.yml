@@ -1,7 +1,7 @@
 # SAC on CRunnerStepPush-v2 walked by the MPC, as ../step_residual_v2_mpc/sac.yml (the landing
 # residual and the CoM damping, the timing residual scaled to 1e-6 s), but with pushes of 3 - 28 N s,
 # not 12 - 28: that run failed push-eval's small pushes (mpc+rl 5 / 0 N s against the MPC's
-# 10 / 20), which its training never saw (the issue [rl] experiment of 2026-12-22).
+# 10 / 20), which its training never saw (the experiment of 2026-12-22).
 CRunnerStepPush-v2:
   n_envs: 2
   n_timesteps: 100000
