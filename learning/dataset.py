@@ -7,7 +7,7 @@ same knots per phase, so one generator covers them (:mod:`crunner_gym.primitives
 parameters x (``library.data["x"]``, 72 numbers: base and swing-foot B-spline
 control points [m, rad] and the load-sharing weight alpha of eq. (9)). They
 are the parameters *after* the cyclic projection of
-:class:`crunner_gym.primitives.step.StepParameterization`: the full control vector is
+:class:`crunner_gym.primitives.parameterization.StepParameterization`: the full control vector is
 S x + k shift + const, so any prediction x(k) is a cyclic, impact-invariant
 step (eq. (8), (12), (13) hold by construction) and only the optimality and
 the inequality constraints (eq. (6), (7)) are left to the learning error.

@@ -1,7 +1,7 @@
 """The walking OCP of the cyclic primitives (paper sec. III-IV, eq. (5)-(13)).
 
 For a step length k [m], minimise Gamma = int_0^T tau_m' tau_m dt (eq. (5)) over
-the free spline parameters of :class:`crunner_gym.primitives.step.StepParameterization`
+the free spline parameters of :class:`crunner_gym.primitives.parameterization.StepParameterization`
 subject to, on the solve grid:
 
 * eq. (6) on every foot in contact (right foot all step, left foot in double
@@ -33,7 +33,7 @@ multiplied by ``backoff_growth``, up to ``backoff_retries`` times, then raise
 IPOPT through casadi ``nlpsol`` (``expand=True``, exact Hessian); the step
 length and the backoff are NLP parameters, so one solver (built once, about a
 minute and 4 GB) serves the whole library. ``actuation: rigid`` solves the same
-OCP for the equivalent rigid robot (:mod:`crunner_gym.primitives.step`).
+OCP for the equivalent rigid robot (:mod:`crunner_gym.primitives.parameterization`).
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ from crunner_gym.primitives.dynamics import com
 from crunner_gym.robot.params import GRAVITY_M_S2, RobotParams, load_robot
 from crunner_gym.primitives.jet import Jet
 from crunner_gym.primitives.ocp_config import OcpConfig, load_ocp_config, parameterization
-from crunner_gym.primitives.step import SeaBiped, StepParameterization, walking_step
+from crunner_gym.primitives.parameterization import SeaBiped, StepParameterization, walking_step
 
 
 # ---- errors and results -------------------------------------------------------------------
@@ -226,7 +226,7 @@ class WalkingOCP:
 
     # -- evaluation with NumPy --------------------------------------------------------------
     def evaluate(self, controls: np.ndarray, t: np.ndarray) -> dict:
-        """The step (see :func:`crunner_gym.primitives.step.walking_step`) at times ``t`` [s], NumPy."""
+        """The step (see :func:`crunner_gym.primitives.parameterization.walking_step`) at times ``t`` [s], NumPy."""
         return walking_step(self.robot, *self.par.jets(controls, t))
 
     def constrained(self, controls: np.ndarray, t: np.ndarray) -> tuple[dict, dict, dict]:

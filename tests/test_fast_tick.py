@@ -1,6 +1,6 @@
 """The compiled tick (crunner_gym.fast) against the NumPy/SciPy/Pinocchio formulation it replaced
 (tests/oracle_tick.py), tick by tick while walking, and the compiled tabulation against the Jet
-arithmetic of crunner_gym.primitives.step.walking_step."""
+arithmetic of crunner_gym.primitives.parameterization.walking_step."""
 
 import numpy as np
 import pytest
@@ -134,7 +134,7 @@ def test_blend_weight_is_scipys_bspline_bit_for_bit():
 
 def _jet_evaluation(prim, t):
     """Primitive.evaluate as it was: the Jet arithmetic of walking_step on NumPy arrays."""
-    from crunner_gym.primitives.step import walking_step
+    from crunner_gym.primitives.parameterization import walking_step
 
     out = walking_step(prim.robot, *prim.par.jets(prim.controls, t))
     y = np.array([[v.deriv(k) for v in out["y"]] for k in range(3)], dtype=float).transpose(0, 2, 1)

@@ -214,7 +214,7 @@ def test_resolving_a_shipped_primitive_reproduces_it(lib, ocp):
 def test_single_support_closed_form_equals_least_squares_at_alpha_one():
     """walking_step(alpha=None), used by the OCP in single support, against eq. (9) with alpha = 1."""
     from crunner_gym.primitives.jet import Jet
-    from crunner_gym.primitives.step import walking_step
+    from crunner_gym.primitives.parameterization import walking_step
     ocp = WalkingOCP()
     t = np.linspace(0.0, ocp.cfg.timing.ssp_s, 25)
     x = ocp.initial_guess(0.2)

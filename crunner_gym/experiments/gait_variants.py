@@ -50,7 +50,7 @@ def entry_figures(primitive, dt_s: float = 0.001) -> dict:
     import numpy as np
 
     from crunner_gym.primitives.dynamics import com
-    from crunner_gym.primitives.step import walking_step
+    from crunner_gym.primitives.parameterization import walking_step
     from crunner_gym.robot.params import GRAVITY_M_S2
 
     T = primitive.duration_s

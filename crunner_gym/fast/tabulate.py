@@ -1,4 +1,4 @@
-"""A primitive's samples compiled: :func:`crunner_gym.primitives.step.walking_step` per sample time.
+"""A primitive's samples compiled: :func:`crunner_gym.primitives.parameterization.walking_step` per sample time.
 
 The same formulas as the Jet arithmetic of :mod:`crunner_gym.primitives.jet` (leg inverse
 kinematics, planar kinematics, the inverse dynamics O of eq. (2), the minimum-norm load sharing

@@ -42,7 +42,7 @@ from crunner_gym.io import read_npz, write_npz
 from crunner_gym.paths import PRIMITIVE_LIBRARY
 from crunner_gym.primitives.ocp_config import OcpConfig, parameterization
 from crunner_gym.primitives.primitive import Primitive
-from crunner_gym.primitives.step import SeaBiped
+from crunner_gym.primitives.parameterization import SeaBiped
 from crunner_gym.robot.params import RobotParams
 
 

@@ -1,7 +1,7 @@
 """Configuration of the walking OCP (``configs/ocp.yaml``) and the step parameterization it implies.
 
 The offline side (:mod:`optimization.ocp`) solves with it; the runtime needs it to turn a
-library entry's stored controls back into a step (:mod:`crunner_gym.primitives.step`): every
+library entry's stored controls back into a step (:mod:`crunner_gym.primitives.parameterization`): every
 library stores the mapping it was made with, validated into :class:`OcpConfig`.
 """
 
@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Literal
 
 from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
-from crunner_gym.primitives.step import StepParameterization
+from crunner_gym.primitives.parameterization import StepParameterization
 
 DEFAULT_OCP_YAML = CONFIG_DIR / "ocp.yaml"
 

@@ -1,7 +1,7 @@
 """Evaluate shipped walking primitives with NumPy only (no casadi): the online side's view.
 
 A primitive is one cyclic step of duration T = t_ssp + t_dsp for a step length
-k (:mod:`crunner_gym.primitives.step`): single support on the right foot, then double
+k (:mod:`crunner_gym.primitives.parameterization`): single support on the right foot, then double
 support, ending at right-foot lift-off. Frame: the right sole point below the
 ankle at the origin, flat. The next step is the same primitive with the legs
 swapped (q_r <-> q_l, wrenches swapped) and shifted by k in x.
@@ -11,7 +11,7 @@ x, z, pitch and q), q, dq, ddq, tau (link torque, eq. (2)/(9)), dtau, ddtau, the
 (motor side, eq. (3)), tau_m (motor torque, eq. (10)) and the per-foot wrench
 W = [f_x, f_z, tau_y] (right, left; floor on foot, world axes, moment about +y at
 the sole point below the ankle). Exact: the same formulas as the OCP
-(:func:`crunner_gym.primitives.step.walking_step`, Taylor arithmetic in time,
+(:func:`crunner_gym.primitives.parameterization.walking_step`, Taylor arithmetic in time,
 :mod:`crunner_gym.primitives.jet`), compiled per sample (:mod:`crunner_gym.fast.tabulate`).
 
 :meth:`Primitive.sample` serves :class:`crunner_gym.primitives.StepPrimitive`
@@ -28,7 +28,7 @@ from crunner_gym.fast import tabulate
 from crunner_gym.fast.planar import pack_model
 from crunner_gym.fast.tick import R_DDTAU, R_DDY, R_DTAU, R_DY, R_TAU, R_W, R_Y
 from crunner_gym.primitives.reference import Reference
-from crunner_gym.primitives.step import SeaBiped, StepParameterization
+from crunner_gym.primitives.parameterization import SeaBiped, StepParameterization
 
 
 def pack(s: dict, i: int = 0) -> np.ndarray:
@@ -79,7 +79,7 @@ class Primitive:
     def evaluate(self, t) -> dict:
         """All quantities at times ``t`` [s] (scalar or array within [0, T]); arrays (len(t), ...).
 
-        :func:`crunner_gym.primitives.step.walking_step`'s formulas per sample time, compiled
+        :func:`crunner_gym.primitives.parameterization.walking_step`'s formulas per sample time, compiled
         (:func:`crunner_gym.fast.tabulate.samples`)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         if t.ndim != 1 or not np.all(np.isfinite(t)) or t.min() < 0.0 or t.max() > self.duration_s + 1e-12:

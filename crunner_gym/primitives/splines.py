@@ -1,11 +1,11 @@
 """Clamped B-splines on uniform knots: basis matrices with exact time derivatives.
 
-The walking step of :mod:`crunner_gym.primitives.step` is parameterised by B-splines
+The walking step of :mod:`crunner_gym.primitives.parameterization` is parameterised by B-splines
 (paper sec. IV: "B-Splines for parameterizing y(t) and alpha(t)"). A spline of
 degree d on n uniform intervals has n + d control points; its value and first
 j derivatives at an end depend only on the j + 1 control points at that end,
 which is what the cyclic projector and the fixed foot poses tie (see
-:class:`crunner_gym.primitives.step.StepParameterization`). NumPy/SciPy only, so that a
+:class:`crunner_gym.primitives.parameterization.StepParameterization`). NumPy/SciPy only, so that a
 primitive can be evaluated without casadi.
 """
 
