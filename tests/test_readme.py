@@ -23,11 +23,30 @@ def test_quickstart_has_two_commands_and_ci_runs_the_test_one():
     assert commands[1] in ci
 
 
+def _example(heading: str) -> str:
+    text = (ROOT / "README.md").read_text()
+    section = re.search(rf"^## {heading}\n(.*?)(?=^## )", text, re.S | re.M).group(1)
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_the_gymnasium_example_runs():
+    """The README's gym.make example, as written."""
+    scope = {}
+    exec(compile(_example("Gymnasium"), "README.md", "exec"), scope)
+    assert scope["com_velocity"].shape == (2,) and scope["env"].action_space.shape == (1,)
+
+
 @pytest.mark.slow
 def test_the_walking_system_example_runs(capsys):
     """The README's example of the walking system without Gymnasium, as written."""
-    text = (ROOT / "README.md").read_text()
-    section = re.search(r"^## Architecture\n(.*?)(?=^## )", text, re.S | re.M).group(1)
-    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
-    exec(compile(code, "README.md", "exec"), {})
+    exec(compile(_example("The walking system without Gymnasium"), "README.md", "exec"), {})
     assert "fell: False" in capsys.readouterr().out
+
+
+def test_readme_is_a_users_document():
+    """Under 250 lines, every registered id in its env table."""
+    import crunner_gym.envs
+
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) < 250
+    assert all(f"| `{env_id}` |" in text for env_id in crunner_gym.envs.ALL_ENV_IDS)

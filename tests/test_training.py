@@ -179,6 +179,18 @@ def test_shipped_policies_load_and_act_on_their_ids(path, env_id, action_size):
     env.close()
 
 
+@pytest.mark.parametrize("path, env_id", [(SHIPPED_POLICY, "CRunnerFootstepPush-v0"), (TICK_POLICY, "CRunnerPush-v2")])
+def test_push_eval_takes_the_shipped_policies_on_their_keywords(path, env_id):
+    """push-eval's policy of a shipped folder acts on its env with its training residuals."""
+    from crunner_gym.experiments.push_eval import policy_spec
+
+    spec = policy_spec(path)
+    assert spec.env_id == env_id
+    trained = policy_env_kwargs(path).get("residuals")            # None: the id's own residuals
+    assert (spec.acting_kwargs.get("residuals") is None) == (trained is None)
+    assert trained is None or tuple(spec.acting_kwargs["residuals"]) == tuple(trained)
+
+
 def test_train_defaults_are_the_shipped_policys_recipe():
     """``crunner train`` with no arguments: the algorithm, env id, keywords, steps and seed of the
     shipped policy's train.json."""

@@ -124,10 +124,10 @@ def policy_spec(path: str | Path, env_id: str | None = None) -> PolicySpec:
     if env_id not in gym.registry:
         raise InputError(f"the policy's env {env_id} is not a registered env id (a policy of an older id: "
                          f"give --policy-env, one of {', '.join(ALL_ENV_IDS)})")
-    check_policy_env(load_policy(path), env_id)             # a foreign policy: named before any trial
+    env_kwargs = jsonable_env_kwargs(policy_env_kwargs(path)) if trained_env else {}
+    check_policy_env(load_policy(path), env_id, env_kwargs)  # a foreign policy: named before any trial
     files = policy_files(path)
-    return PolicySpec(env_id=env_id, factory=functools.partial(policy_actor, files),
-                      env_kwargs=jsonable_env_kwargs(policy_env_kwargs(path)) if trained_env else {},
+    return PolicySpec(env_id=env_id, factory=functools.partial(policy_actor, files), env_kwargs=env_kwargs,
                       name=str(path), digest=hashlib.sha256(files["policy.zip"]).hexdigest()[:16])
 
 
