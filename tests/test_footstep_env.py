@@ -130,9 +130,9 @@ def test_a_touchdown_with_the_com_below_the_landed_sole_keeps_the_nominal_step()
     env = gym.make("CRunnerFootstep-v0")
     env.reset(seed=0)
     walker, t = env.unwrapped.walker, env.unwrapped.sim.time
-    walker._landed = np.array([0.0, env.unwrapped.sim.com()[1] + 0.65])
-    walker._plan(walker.pattern.sample(t), walker.pattern.gait(t), 0.2)
-    assert walker.planner.failures == 1 and walker.pattern.next_k == walker._nominal_next(walker.pattern.current_k)
+    landed = np.array([0.0, env.unwrapped.sim.com()[1] + 0.65])
+    walker.plan(walker.pattern.sample(t), walker.pattern.gait(t), 0.2, landed)
+    assert walker.planner.failures == 1 and walker.pattern.next_k == walker.nominal_next(walker.pattern.current_k)
     assert walker.pattern.next_ssp_s is None
     env.close()
 
@@ -163,12 +163,12 @@ def test_a_zero_damping_is_the_undamped_system_and_the_damping_reaches_the_gains
     assert obs[at] == 1.0 and walker.damping_ratio == 1.0
     obs, *_ = env2.step(np.array([0.0, 0.0, 0.0], dtype=np.float32))
     assert obs[at] == 0.3
-    gains_03 = walker._gains
+    gains_03 = walker.gains
     walker.set_damping_ratio(0.9)
-    assert np.array_equal(walker._gains.K_com, gains_03.K_com)          # the same posture's stiffness
-    assert np.allclose(walker._gains.D_com, 3.0 * gains_03.D_com)       # D linear in xi (eq. (29))
+    assert np.array_equal(walker.gains.K_com, gains_03.K_com)          # the same posture's stiffness
+    assert np.allclose(walker.gains.D_com, 3.0 * gains_03.D_com)       # D linear in xi (eq. (29))
     walker.set_damping_ratio(0.3)                                       # back: the contact state's own gains
-    assert np.array_equal(walker._gains.D_com, gains_03.D_com) and np.array_equal(walker._gains.K_com, gains_03.K_com)
+    assert np.array_equal(walker.gains.D_com, gains_03.D_com) and np.array_equal(walker.gains.K_com, gains_03.K_com)
     for env in (env1, env2):
         env.close()
 

@@ -139,7 +139,7 @@ class Walker:
         self.planner.reset()
         self.pattern.start(self.sim.time, prim.step_length_m, RIGHT, 0.0)
         self._nominal_T = prim.duration_s
-        self.pattern.request(self._nominal_next(prim.step_length_m))
+        self.pattern.request(self.nominal_next(prim.step_length_m))
         self._bound_landing()
         self.residual_m = 0.0
         self.timing_residual_s = 0.0
@@ -193,7 +193,7 @@ class Walker:
         if self.planner.replans_at_liftoff and self._landed is not None and pattern.step_over(t):
             # the step that begins now, decided again from the state at its lift-off (a push in the
             # double support, which the touchdown's decision did not know)
-            self._plan(pattern.sample(t), pattern.gait(t), LIFTOFF_DSP_S)
+            self.plan(pattern.sample(t), pattern.gait(t), LIFTOFF_DSP_S, self._landed)
         if pattern.advance(t, self._landed):
             self._landed = None
             self._bound_landing()
@@ -209,7 +209,7 @@ class Walker:
             self._landed = sim.foot_pose(swing)[:2]
             self._t_touchdown, self._felt = t, False
             cur = pattern.current
-            self._plan(ref, gait, cur.duration_s - cur.t_ssp_s)
+            self.plan(ref, gait, cur.duration_s - cur.t_ssp_s, self._landed)
         if in_dsp and not self._felt:
             # planned down: balance on it once it feels the floor; until then it reaches lower
             # (an unmodelled step down), landing shift kept, the other foot carrying the robot
@@ -246,30 +246,37 @@ class Walker:
         cx, cz, vx, _ = self.inner.balancer.reference_com(ref.y, ref.dy)
         return np.array([cx, cz]), vx
 
-    def _nominal_next(self, k_now: float) -> float:
+    @property
+    def gains(self):
+        """The CoM compliance gains in effect (K_CoM, D_CoM of eq. (18), eq. (25)-(29)); None
+        before the first tick."""
+        return self._gains
+
+    def nominal_next(self, k_now: float) -> float:
+        """The next step length [m] of the target speed, at most ``max_step_change_m`` from ``k_now``."""
         c = self.config
         k_target = c.target_speed_mps * self._nominal_T
         return float(np.clip(k_target, k_now - c.max_step_change_m, k_now + c.max_step_change_m))
 
-    def _plan(self, ref: Reference, gait: GaitPhase, dsp_s: float) -> None:
+    def plan(self, ref: Reference, gait: GaitPhase, dsp_s: float, landed_m: np.ndarray) -> None:
         """The next step task from the planner, given the measured and the planned state with the
-        double support of ``dsp_s`` [s] ahead: at the touchdown (the whole DSP) and, for a planner
+        double support of ``dsp_s`` [s] ahead and the landed sole at ``landed_m`` (x, z) [m]: at the touchdown (the whole DSP) and, for a planner
         that ``replans_at_liftoff``, again at the lift-off (:data:`LIFTOFF_DSP_S`). A state with
         the CoM not above the landed sole (the robot tumbling, before the fall criterion sees
         it) is no state to plan from: the nominal step, counted as a planner failure."""
         sim = self.sim
         com, vcom = sim.com(), sim.com_velocity()
-        if not com[1] > self._landed[1]:
+        if not com[1] > landed_m[1]:
             self.planner.failures += 1
-            self.pattern.request(self._nominal_next(self.pattern.current_k))
+            self.pattern.request(self.nominal_next(self.pattern.current_k))
             return
         c_ref, v_ref = self.reference_com(ref)
         stance_ref = self.pattern.anchor_x_m
         cur = self.pattern.current
         task = self.planner.next_task(Touchdown(
-            com[0], vcom[0], com[1] - self._landed[1], float(sim.foot_pose(gait.stance)[0]), float(self._landed[0]),
+            com[0], vcom[0], com[1] - landed_m[1], float(sim.foot_pose(gait.stance)[0]), float(landed_m[0]),
             c_ref[0], v_ref, c_ref[1] - self.pattern.anchor_z_m, stance_ref, stance_ref + self.pattern.current_k,
-            self.config.target_speed_mps, self._nominal_next(self.pattern.current_k), dsp_s))
+            self.config.target_speed_mps, self.nominal_next(self.pattern.current_k), dsp_s))
         ssp = None
         if self.adapts_timing and (task.ssp_s is not None or self.timing_residual_s != 0.0):
             base = self.region.nominal_ssp_s if task.ssp_s is None else task.ssp_s
