@@ -18,11 +18,16 @@ Walking protocol (:class:`PushProtocol`; ``crunner push-eval`` is its command):
   so each meets a different state of the walk, and resets with seed i;
 - a trial succeeds if the robot has not fallen by the end of the first env step that ends
   :data:`RECOVERY_S` or more after the push (0.1 s steps for the per-tick envs, one gait step
-  for the footstep envs).
+  for the footstep envs);
+- every trial is watched tick by tick from the push's onset (:class:`~crunner_gym.failures.FailureWatch`):
+  the causes of :data:`~crunner_gym.failures.CAUSES` seen, each with its onset after the push,
+  and for a fall its first cause.
 
 The result (:class:`PushRecoveryResult`) holds per controller the success rate at every signed
 impulse and the largest impulse per direction recovered with at least :data:`SUCCESS_RATE_MIN`
-success (every smaller impulse too), and beside it the physical limit
+success (every smaller impulse too), per direction the logistic success curve over every trial
+(:func:`~crunner_gym.success_curve.fit_success`: the impulses at 50 % and 90 % success, a bootstrap
+interval), per signed impulse the count of the falls' first causes, and beside it the physical limit
 (:func:`capturability_bounds`): the N-step capturability bound (N = 1, 2, 3, inf) of a point mass
 at this robot's CoM height, with its feet, the step-length range and the shortest step time of
 the library the controller walks, and the tighter bound over the library's (k, T) region.
@@ -49,12 +54,14 @@ from crunner_gym.config import with_overrides
 from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML, load_controller
 from crunner_gym.envs.task import default_timing_library
 from crunner_gym.errors import InputError
+from crunner_gym.failures import CAUSES, FailureWatch
 from crunner_gym.gait.walker import DEFAULT_WALKING_YAML, load_walking
 from crunner_gym.planning.capturability import capture_bound, region_capture_bound
 from crunner_gym.paths import PRIMITIVE_LIBRARY
 from crunner_gym.primitives.grid import feasible_region
 from crunner_gym.pushes import Push
 from crunner_gym.robot.realism import load_realism
+from crunner_gym.success_curve import fit_success
 from crunner_gym.sweep import Job, Outcome, Runner, SweepOptions, job_id, report
 from crunner_gym.system import WalkingSystem
 
@@ -66,6 +73,8 @@ ZERO_ACTION_ENV = "CRunner-v2"     # the per-tick env a planner alone walks (the
 FIRST_PUSHED_STEP = 5       # trial i pushes during gait step FIRST_PUSHED_STEP + i
 RECOVERY_S = 4.0            # a trial succeeds if not fallen this long after its push [s]
 SUCCESS_RATE_MIN = 0.9      # the largest impulse "recovered": every one up to it at this rate or more
+TRIAL_FORMAT = "recovered+causes"   # what a trial's result holds (a results file of another format: refused on resume)
+DIRECTIONS = ((1.0, "forward"), (-1.0, "backward"))
 CAPTURE_STEPS = (1, 2, 3, math.inf)
 # a policy's training keywords the protocol replaces (those of the trial's gym.make, and the
 # episode's length and randomization: the trial runs RECOVERY_S past its push on the nominal robot)
@@ -301,7 +310,8 @@ class _WorkerPolicy:
 
 def _trial(worker: _WorkerPolicy, job: dict) -> dict:
     """One push trial (a sweep job): {"recovered": not fallen by the end of the first env step
-    that ends :data:`RECOVERY_S` or more after the push}."""
+    that ends :data:`RECOVERY_S` or more after the push, "cause": the fall's first cause (None
+    when recovered), "causes": {cause: onset [s after the push's onset]} of every cause seen}."""
     impulse, i = job["impulse_Ns"], job["trial"]
     policy = worker.get() if job["policy"] else None
     env = gym.make(job["env_id"], **job["env_kwargs"])
@@ -309,6 +319,8 @@ def _trial(worker: _WorkerPolicy, job: dict) -> dict:
     t_push = (FIRST_PUSHED_STEP + i + job["phase"]) * step_s
     pushes = [Push.from_impulse(impulse, job["duration_s"], t_push)] if impulse != 0.0 else []
     obs, _ = env.reset(seed=i, options={"pushes": pushes})
+    watch = FailureWatch(env.unwrapped.task, t_push)
+    env.unwrapped.task.observers.append(watch)
     fell = False
     while env.unwrapped.sim.time < t_push + RECOVERY_S:
         action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype) if policy is None else policy(obs)
@@ -316,7 +328,7 @@ def _trial(worker: _WorkerPolicy, job: dict) -> dict:
         if fell or truncated:
             break
     env.close()
-    return {"recovered": not fell}
+    return {"recovered": not fell, "cause": watch.first_cause if fell else None, "causes": watch.causes}
 
 
 @dataclass(frozen=True)
@@ -324,8 +336,12 @@ class ControllerResult:
     """One controller's figures: ``success_rate`` {signed impulse [N s]: rate over the trials
     that ran, None if none did}, ``largest_90pct_Ns`` {"forward", "backward"}: the largest
     impulse recovered at :data:`SUCCESS_RATE_MIN` or more (every smaller one too), the env and
-    library it walked, and the achieved impulse over the capturability bound (N = inf) of that
-    library, plain and over its (k, T) region (None where the bound is 0)."""
+    library it walked, the achieved impulse over the capturability bound (N = inf) of that
+    library, plain and over its (k, T) region (None where the bound is 0), ``fit`` {"forward",
+    "backward"}: the logistic success curve over the direction's trials (the zero impulse's in
+    both; :func:`~crunner_gym.success_curve.fit_success`), and ``failure_causes`` {signed impulse
+    [N s]: {cause: trials that fell with it first}} over every cause of
+    :data:`~crunner_gym.failures.CAUSES`."""
 
     env_id: str
     library: str
@@ -333,12 +349,15 @@ class ControllerResult:
     largest_90pct_Ns: dict[str, float]
     achieved_over_bound: dict[str, float | None]
     achieved_over_region_bound: dict[str, float | None]
+    fit: dict[str, dict]
+    failure_causes: dict[float, dict[str, int]]
 
     def as_json(self) -> dict:
         return {"success_rate": {impulse_key(i): r for i, r in self.success_rate.items()},
                 "largest_90pct_Ns": self.largest_90pct_Ns, "capturability_library": self.library,
                 "achieved_over_bound": self.achieved_over_bound,
-                "achieved_over_region_bound": self.achieved_over_region_bound, "env_id": self.env_id}
+                "achieved_over_region_bound": self.achieved_over_region_bound, "env_id": self.env_id,
+                "fit": self.fit}
 
 
 @dataclass(frozen=True)
@@ -365,12 +384,17 @@ class PushRecoveryResult:
     def to_json(self) -> dict:
         """The JSON ``crunner push-eval`` prints: ``protocol``, ``controllers`` (per controller
         ``success_rate`` keyed ``"+10.0"`` etc., ``largest_90pct_Ns``, ``capturability_library``,
-        ``achieved_over_bound``, ``achieved_over_region_bound``, ``env_id``), ``capturability`` by
-        library, ``policy_env``, ``policy_env_kwargs``, ``results``, and the sweep's ``failed``,
+        ``achieved_over_bound``, ``achieved_over_region_bound``, ``env_id``, ``fit`` {"forward",
+        "backward"} of :func:`~crunner_gym.success_curve.fit_success`), ``failure_causes``
+        {controller: {signed impulse key: {cause: count}}} with every name of
+        :data:`~crunner_gym.failures.CAUSES` as a key (the falls' first causes),
+        ``capturability`` by library, ``policy_env``, ``policy_env_kwargs``, ``results``, and the sweep's ``failed``,
         ``success`` (every trial ran: none failed twice; not whether the robot recovered),
         ``jobs_reused``, ``jobs_run``."""
         return {"protocol": self.protocol.as_json(),
                 "controllers": {c: row.as_json() for c, row in self.controllers.items()},
+                "failure_causes": {c: {impulse_key(i): counts for i, counts in row.failure_causes.items()}
+                                   for c, row in self.controllers.items()},
                 "capturability": self.capturability, "policy_env": self.policy_env,
                 "policy_env_kwargs": self.policy_env_kwargs, "results": self.results, **report(self.outcome)}
 
@@ -423,25 +447,30 @@ def push_recovery(controllers: Sequence[str], protocol: PushProtocol = PushProto
                "library": protocol.library, "timing_library": protocol.walked_library(True),
                "realism": protocol.realism, "controller": protocol.controller, "walking": protocol.walking,
                "policy": policy.name if rl else None, "policy_env": policy.env_id if rl else None,
-               "policy_env_kwargs": acting, "policy_sha256": policy.digest if rl else None}
+               "policy_env_kwargs": acting, "policy_sha256": policy.digest if rl else None,
+               "trial_format": TRIAL_FORMAT}
     state = functools.partial(_WorkerPolicy, policy.factory if rl else None)
     with Runner(sweep, state=state, results=results, context=context, desc="push trials", unit="trial") as runner:
         outcome = runner.run(jobs)
     rows = {}
     for c in controllers:
-        rates = {}
+        ran = [(j.params["impulse_Ns"], outcome.results[j.id]) for j in jobs
+               if j.params["controller"] == c and j.id in outcome.results]
+        rates, causes = {}, {}
         for imp in impulses:
-            ok = [outcome.results[j.id]["recovered"] for j in jobs
-                  if j.params["controller"] == c and j.params["impulse_Ns"] == imp and j.id in outcome.results]
+            ok = [r["recovered"] for i, r in ran if i == imp]
             rates[imp] = float(np.mean(ok)) if ok else None
-        largest = {d: _largest(rates, protocol.magnitudes_Ns, sign)
-                   for sign, d in ((1.0, "forward"), (-1.0, "backward"))}
+            first = [r["cause"] for i, r in ran if i == imp and not r["recovered"]]
+            causes[imp] = {cause: first.count(cause) for cause in CAUSES}
+        largest = {d: _largest(rates, protocol.magnitudes_Ns, sign) for sign, d in DIRECTIONS}
+        fit = {d: fit_success([abs(i) for i, _ in ran if sign * i >= 0.0],
+                              [r["recovered"] for i, r in ran if sign * i >= 0.0]) for sign, d in DIRECTIONS}
         ratios = {}
         for name, key in (("achieved_over_bound", "impulse_Ns"), ("achieved_over_region_bound", "region_impulse_Ns")):
             limit = bounds[walked[c]][key]["inf"]
             ratios[name] = {d: largest[d] / limit[d] if limit[d] > 0 else None for d in ("forward", "backward")}
         rows[c] = ControllerResult(env_id=envs[c][0], library=walked[c], success_rate=rates,
-                                   largest_90pct_Ns=largest, **ratios)
+                                   largest_90pct_Ns=largest, **ratios, fit=fit, failure_causes=causes)
     return PushRecoveryResult(protocol=protocol, controllers=rows, capturability=bounds,
                               policy_env=policy.env_id if rl else None, policy_env_kwargs=acting, outcome=outcome,
                               results=None if results is None else str(results))

@@ -165,6 +165,7 @@ class WalkingTask:
         self.camera = SideCamera(width, height, self.system.sim.model)
         self.action_space = spaces.Box(-1.0, 1.0, (len(self.residuals),), dtype=np.float32)
         self.last_tick = None         # the last tick's TickInfo (the landing shift of the observation)
+        self.observers: list = []     # callables seeing every tick's TickInfo, the fall's too (kept over resets)
         self.needs_reset = True
 
     # ---- the current episode's parts -----------------------------------------------------------
@@ -260,8 +261,10 @@ class WalkingTask:
                 walker.set_damping_ratio(self.damping_ratio(float(v)))
 
     def tick(self):
-        """One control tick of the loop; returns its TickInfo."""
+        """One control tick of the loop; the :attr:`observers` see its TickInfo; returns it."""
         self.last_tick = self.rollout.tick()
+        for observe in self.observers:
+            observe(self.last_tick)
         return self.last_tick
 
     def progress(self) -> tuple[float, float]:

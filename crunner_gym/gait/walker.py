@@ -180,6 +180,11 @@ class Walker:
         """The source offers more than one step duration."""
         return self.region is not None and len(self.region.ssp_s) > 1
 
+    @property
+    def landing_bounds_m(self) -> tuple[float, float]:
+        """Eq. (17)'s bounds (lo, hi) [m] on the current step's landing shift (the planner's)."""
+        return float(self._landing[L_MIN]), float(self._landing[L_MAX])
+
     def _bound_landing(self) -> None:
         """Eq. (17)'s bounds for the step that began (the planner's, from its length and timing)."""
         cur = self.pattern.current
