@@ -308,27 +308,42 @@ class _WorkerPolicy:
         return self.policy
 
 
-def _trial(worker: _WorkerPolicy, job: dict) -> dict:
-    """One push trial (a sweep job): {"recovered": not fallen by the end of the first env step
-    that ends :data:`RECOVERY_S` or more after the push, "cause": the fall's first cause (None
-    when recovered), "causes": {cause: onset [s after the push's onset]} of every cause seen}."""
-    impulse, i = job["impulse_Ns"], job["trial"]
-    policy = worker.get() if job["policy"] else None
-    env = gym.make(job["env_id"], **job["env_kwargs"])
+def push_trial(env_id: str, env_kwargs: dict, impulse_Ns: float, phase: float, trial: int, duration_s: float,
+               policy: Callable[[np.ndarray], np.ndarray] | None = None, observers: Sequence[Callable] = ()) -> dict:
+    """One trial of the protocol on ``gym.make(env_id, **env_kwargs)`` (:func:`trial_env`'s):
+    a push of ``impulse_Ns`` over ``duration_s`` at gait phase ``phase`` of step
+    :data:`FIRST_PUSHED_STEP` + ``trial``, reset with seed ``trial``, the zero action or
+    ``policy``'s; ``observers``: callables of the env's task (after the reset) that return an
+    observer of its ticks (e.g. a recorder), beside the failure watch. Returns {"recovered": not fallen by the end of the first env
+    step that ends :data:`RECOVERY_S` or more after the push, "cause": the fall's first cause
+    (None when recovered), "causes": {cause: onset [s after the push's onset]} of every cause
+    seen, "push_s": the push's onset [s], "end_s": where the trial ended [s]}."""
+    env = gym.make(env_id, **env_kwargs)
     step_s = env.unwrapped.walker.primitive_for(0.0).duration_s
-    t_push = (FIRST_PUSHED_STEP + i + job["phase"]) * step_s
-    pushes = [Push.from_impulse(impulse, job["duration_s"], t_push)] if impulse != 0.0 else []
-    obs, _ = env.reset(seed=i, options={"pushes": pushes})
-    watch = FailureWatch(env.unwrapped.task, t_push)
-    env.unwrapped.task.observers.append(watch)
+    t_push = (FIRST_PUSHED_STEP + trial + phase) * step_s
+    pushes = [Push.from_impulse(impulse_Ns, duration_s, t_push)] if impulse_Ns != 0.0 else []
+    obs, _ = env.reset(seed=trial, options={"pushes": pushes})
+    task = env.unwrapped.task
+    watch = FailureWatch(task, t_push)
+    task.observers.extend([watch, *(make(task) for make in observers)])
     fell = False
     while env.unwrapped.sim.time < t_push + RECOVERY_S:
         action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype) if policy is None else policy(obs)
         obs, _, fell, truncated, _ = env.step(action)
         if fell or truncated:
             break
+    end_s = env.unwrapped.sim.time
     env.close()
-    return {"recovered": not fell, "cause": watch.first_cause if fell else None, "causes": watch.causes}
+    return {"recovered": not fell, "cause": watch.first_cause if fell else None, "causes": watch.causes,
+            "push_s": t_push, "end_s": end_s}
+
+
+def _trial(worker: _WorkerPolicy, job: dict) -> dict:
+    """One push trial (a sweep job): :func:`push_trial`'s "recovered", "cause" and "causes"."""
+    policy = worker.get() if job["policy"] else None
+    r = push_trial(job["env_id"], job["env_kwargs"], job["impulse_Ns"], job["phase"], job["trial"], job["duration_s"],
+                   policy)
+    return {k: r[k] for k in ("recovered", "cause", "causes")}
 
 
 @dataclass(frozen=True)
@@ -547,4 +562,4 @@ class StandingPushes:
 
 
 __all__ = ["CONTROLLERS", "ControllerResult", "PolicySpec", "PushProtocol", "PushRecoveryResult", "StandingPushes",
-           "capturability_bounds", "impulse_key", "push_recovery", "trial_env"]
+           "capturability_bounds", "impulse_key", "push_recovery", "push_trial", "trial_env"]

@@ -37,6 +37,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "env-bench": ("crunner_gym.experiments.env_bench", "env speed beside Walker2d-v5; --soak: long run with pushes"),
     "seesaw": ("crunner_gym.experiments.seesaw", "experiment 2: walking over the unmodelled see-saw"),
     "push-eval": ("crunner_gym.experiments.push_eval", "push recovery while walking: success rate vs impulse per controller"),
+    "push-trace": ("crunner_gym.experiments.push_trace", "one push-recovery trial drawn: CoM, capture point, CoP, forces, pitch, failure cause"),
     "video": ("crunner_gym.experiments.video", "an mp4 of the robot walking in an env, rendered headless"),
     "walk": ("crunner_gym.experiments.walk", "experiment 1: flat walking, cost of transport, Fig. 5-8"),
     "learn": ("crunner_gym.experiments.learn", "retrain the GP and NN primitive generators, or --evaluate them on held-out steps"),
