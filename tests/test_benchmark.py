@@ -1,12 +1,15 @@
 """Push recovery as a library call (:mod:`crunner_gym.benchmark`): the protocol's checks, which
 env and library each controller walks, a policy's configurations, and small grids of trials."""
 
+import json
+
 import gymnasium
 import numpy as np
 import pytest
 
-from crunner_gym.benchmark import (CONTROLLERS, PolicySpec, PushProtocol, capturability_bounds, push_recovery,
-                                   trial_env)
+from crunner_gym.benchmark import (CONTROLLERS, RECOVERY_S, PolicySpec, PushProtocol, capturability_bounds,
+                                   push_recovery, push_trial, trial_env)
+from crunner_gym.failures import CAUSES
 from crunner_gym.errors import InputError
 from crunner_gym.paths import PRIMITIVE_LIBRARY
 from crunner_gym.sweep import SweepOptions
@@ -126,11 +129,36 @@ def test_push_recovery_reports_rates_bounds_and_the_library_walked(tmp_path):
     assert doc["controllers"]["mpc"]["capturability_library"] == str(PRIMITIVE_LIBRARY)
     assert None not in doc["capturability"] and "None" not in doc["capturability"]
     assert doc["protocol"]["impulses_Ns"] == [-5.0, 0.0, 5.0] and doc["protocol"]["phases"] == [0.5]
+    # the falls' first causes: every cause a key, at every impulse; none here (every trial recovered)
+    assert set(doc["failure_causes"]) == {"mpc", "mpc-timing"}
+    for counts in doc["failure_causes"]["mpc"].values():
+        assert tuple(counts) == CAUSES and sum(counts.values()) == 0
+    assert set(doc["failure_causes"]["mpc"]) == {"-5.0", "+0.0", "+5.0"}
+    fit = doc["controllers"]["mpc"]["fit"]
+    assert set(fit) == {"forward", "backward"} and fit["forward"]["status"] == "all_recovered"
+    assert fit["forward"]["trials"] == 2 and fit["forward"]["impulse_90_Ns"] is None
     # resumed: nothing runs again, the same figures
     again = push_recovery(["mpc", "mpc-timing"], protocol, sweep=SweepOptions(workers=1, progress=False, resume=True),
                           results=tmp_path / "trials.json")
     assert again.outcome.ran == 0 and again.outcome.reused == 6
     assert again.to_json()["controllers"] == doc["controllers"]
+    assert again.to_json()["failure_causes"] == doc["failure_causes"]
+    # a results file of the format before the causes: refused by name on resume
+    saved = json.loads((tmp_path / "trials.json").read_text())
+    del saved["context"]["trial_format"]
+    (tmp_path / "trials.json").write_text(json.dumps(saved))
+    with pytest.raises(InputError, match="trial_format"):
+        push_recovery(["mpc", "mpc-timing"], protocol, sweep=SweepOptions(workers=1, progress=False, resume=True),
+                      results=tmp_path / "trials.json")
+
+
+@pytest.mark.slow
+def test_a_fallen_trial_names_its_first_cause():
+    env_id, kwargs = trial_env("none", PushProtocol())
+    r = push_trial(env_id, kwargs, 30.0, 0.25, 0, 0.1)
+    assert r["recovered"] is False and r["cause"] in CAUSES and r["cause"] != "fall"
+    assert r["causes"][r["cause"]] == min(r["causes"].values()) and "fall" in r["causes"]
+    assert r["end_s"] < r["push_s"] + RECOVERY_S
 
 
 @pytest.mark.slow

@@ -46,8 +46,16 @@ def test_push_eval_contract(capsys, tmp_path):
     assert res["protocol"]["controller_set"] == ["balancer.com_damping_ratio=0.7"]
     assert res["protocol"]["walking_set"] == []
     assert res["protocol"]["controller"]["balancer"]["com_damping_ratio"] == 0.7
-    for key in ("skipped", "policy_env", "policy_env_kwargs", "failed", "jobs_reused", "jobs_run"):
+    for key in ("skipped", "policy_env", "policy_env_kwargs", "failed", "jobs_reused", "jobs_run", "failure_causes"):
         assert key in res
+    assert set(row["fit"]) == {"forward", "backward"}
+
+
+def test_push_trace_draws_one_trial_headless(capsys, tmp_path):
+    res = _run(capsys, "push-trace", "--json", "--controller", "none", "--impulse", "30", "--out", str(tmp_path))
+    assert res["recovered"] is False and res["cause"] in res["causes"] and "fall" in res["causes"]
+    assert res["plot"] == str(tmp_path / "push_trace.png") and (tmp_path / "push_trace.png").stat().st_size > 10_000
+    assert res["push_s"] == pytest.approx(4.2) and res["end_s"] > res["push_s"]
     assert res["success"] is True and res["failed"] == []         # every trial ran
     assert (tmp_path / "push_recovery.png").is_file() and (tmp_path / "trials.json").is_file()
 

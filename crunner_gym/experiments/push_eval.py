@@ -29,7 +29,9 @@ library it walked and achieved / bound) with ``protocol.controller_set`` /
 whether every trial ran (none failed twice; the command then exits 1), not whether the robot
 recovered. Writes a PNG plot of success rate versus impulse into ``--out`` (each controller its
 own marker and line style, the curves offset a little so identical ones stay visible), with the
-capturability bounds.
+capturability bounds, and below it the falls' first causes per impulse and controller (stacked
+bars; the JSON's ``failure_causes``; the JSON's ``fit`` per controller and direction: the
+logistic success curve's impulses at 50 % and 90 %).
 
 The trials are a sweep (:mod:`crunner_gym.sweep`): ``--workers`` local processes (default one
 per CPU), or ``--ray ADDRESS``; every trial goes into ``--out``/trials.json as it finishes,
@@ -153,19 +155,21 @@ def run(args: argparse.Namespace) -> dict:
 
 MARKERS = ("o", "s", "^", "v", "D", "P", "X", "*")
 LINE_STYLES = ("-", "--", "-.", ":")
+HATCHES = ("", "//", "..", "xx", "\\\\", "oo", "--", "++")
 
 
 def _plot(result: PushRecoveryResult, out: Path) -> str:
-    """Success rate versus impulse per controller (each its own marker, line style and a small
-    vertical offset, so identical curves stay visible); dashed: the capturability bounds
-    (N = inf), dotted: the bounds over the library's (k, T) region."""
+    """Top: success rate versus impulse per controller (each its own marker, line style and a
+    small vertical offset, so identical curves stay visible); dashed: the capturability bounds
+    (N = inf), dotted: the bounds over the library's (k, T) region. Bottom: the falls' first
+    causes per impulse (:func:`_plot_causes`)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
     out.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(10, 4))
+    fig, (ax, bars) = plt.subplots(2, 1, figsize=(10, 8), sharex=True)
     impulses = result.protocol.impulses_Ns
     n = len(result.controllers)
     for i, (c, row) in enumerate(result.controllers.items()):
@@ -180,8 +184,8 @@ def _plot(result: PushRecoveryResult, out: Path) -> str:
                        label=f"capturability bound ({name}, T_min {b['step_time_min_s']:.2f} s)" if sign > 0 else None)
             ax.axvline(sign * region[d], color=f"C{7 + i}", ls=":", lw=1,
                        label=f"bound over its (k, T) region ({name})" if sign > 0 else None)
-    ax.set_xlabel("push impulse [N s] (+ forward)")
     ax.set_ylabel("success rate")
+    _plot_causes(bars, result)
     ax.set_ylim(-0.05 - n * PLOT_OFFSET, 1.05 + n * PLOT_OFFSET)
     # beside the curves, not on them
     ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8,
@@ -192,3 +196,32 @@ def _plot(result: PushRecoveryResult, out: Path) -> str:
     plt.close(fig)
     return str(path)
 
+
+
+def _plot_causes(ax, result: PushRecoveryResult) -> None:
+    """Per signed impulse, one bar per controller (side by side, each its hatch) stacking the
+    counts of its falls' first causes (each cause its colour)."""
+    import numpy as np
+
+    from crunner_gym.failures import CAUSES
+
+    impulses = result.protocol.impulses_Ns
+    n = len(result.controllers)
+    width = 0.8 * result.protocol.impulse_step_Ns / n
+    colours = {c: f"C{i % 10}" if i < 10 else ("0.4", "0.7")[i - 10] for i, c in enumerate(CAUSES)}
+    shown = set()
+    for i, (c, row) in enumerate(result.controllers.items()):
+        x = np.asarray(impulses) + (i - 0.5 * (n - 1)) * width
+        bottom = np.zeros(len(impulses))
+        for cause in CAUSES:
+            counts = np.array([row.failure_causes[imp][cause] for imp in impulses], dtype=float)
+            if counts.any():
+                ax.bar(x, counts, width, bottom=bottom, color=colours[cause], hatch=HATCHES[i % len(HATCHES)],
+                       edgecolor="k", lw=0.5, label=cause if cause not in shown else None)
+                shown.add(cause)
+                bottom += counts
+        ax.bar(x, np.zeros(len(impulses)), width, hatch=HATCHES[i % len(HATCHES)], fill=False, label=f"{c} (hatch)")
+    ax.set_xlabel("push impulse [N s] (+ forward)")
+    ax.set_ylabel("falls by first cause [trials]")
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8, title="first cause / controller",
+              title_fontsize=8)
