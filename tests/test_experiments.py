@@ -49,6 +49,8 @@ def test_push_eval_contract(capsys, tmp_path):
     for key in ("skipped", "policy_env", "policy_env_kwargs", "failed", "jobs_reused", "jobs_run", "failure_causes"):
         assert key in res
     assert set(row["fit"]) == {"forward", "backward"}
+    assert res["success"] is True and res["failed"] == []         # every trial ran
+    assert (tmp_path / "push_recovery.png").is_file() and (tmp_path / "trials.json").is_file()
 
 
 def test_push_trace_draws_one_trial_headless(capsys, tmp_path):
@@ -56,8 +58,6 @@ def test_push_trace_draws_one_trial_headless(capsys, tmp_path):
     assert res["recovered"] is False and res["cause"] in res["causes"] and "fall" in res["causes"]
     assert res["plot"] == str(tmp_path / "push_trace.png") and (tmp_path / "push_trace.png").stat().st_size > 10_000
     assert res["push_s"] == pytest.approx(4.2) and res["end_s"] > res["push_s"]
-    assert res["success"] is True and res["failed"] == []         # every trial ran
-    assert (tmp_path / "push_recovery.png").is_file() and (tmp_path / "trials.json").is_file()
 
 
 def test_video_is_written_headless(capsys, tmp_path):
