@@ -2,7 +2,8 @@
 
 :class:`FailureWatch` observes a :class:`~crunner_gym.envs.task.WalkingTask` tick by tick
 (``task.observers``) from ``start_s`` on (a push's onset), reads a few named quantities of the
-sim and the walker (:func:`signals`: no change of the simulation, a few microseconds a tick) and
+sim and the walker (:func:`signals`: no change of the simulation, about 10 us a tick against the
+tick's 110 us; nothing before :data:`PREROLL_S` ahead of ``start_s``) and
 records, for each cause of :data:`CAUSES`, the first time its criterion held, as seconds after
 ``start_s``. The first cause of a fall is the cause with the earliest onset (ties: the order of
 :data:`CAUSES`); ``fall`` (the fall criterion of ``configs/walking.yaml`` itself) when no other
@@ -67,6 +68,7 @@ EARLY_S = 0.1                 # a touchdown this much before the planned one is 
 LATE_S = 0.1                  # no touchdown this long after the planned one is late [s]
 QP_INFEASIBLE_TICKS = 100     # consecutive QP-infeasible ticks [ticks]
 BOUND_TOL_M = 1e-6            # the landing shift this near its bound is at it [m]
+PREROLL_S = 0.2               # a watch reads the ticks from this long before its start on [s] (> QP_INFEASIBLE_TICKS)
 
 _SITE = mujoco.mjtObj.mjOBJ_SITE
 _VELOCITY = np.zeros(6)       # mj_objectVelocity's output, reused
@@ -203,14 +205,18 @@ class FailureDetector:
 
 class FailureWatch(FailureDetector):
     """A :class:`FailureDetector` on a task's ticks: add it to ``task.observers`` (after the
-    reset that starts the episode); it reads :func:`signals` each tick."""
+    reset that starts the episode); it reads :func:`signals` each tick from :data:`PREROLL_S`
+    before ``start_s`` on (the runs that must hold a while can begin before ``start_s``; earlier
+    ticks cost nothing)."""
 
     def __init__(self, task, start_s: float = 0.0):
         super().__init__(start_s)
         self.task = task
+        self._from_s = start_s - PREROLL_S
 
     def __call__(self, info) -> None:
-        self.update(signals(self.task, info))
+        if self.task.sim.data.time >= self._from_s:
+            self.update(signals(self.task, info))
 
 
 __all__ = ["CAUSES", "FailureDetector", "FailureWatch", "TickSignals", "signals"]
