@@ -20,6 +20,7 @@ the push]}, ``push_s``, ``end_s`` and ``plot``.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,7 @@ import numpy as np
 from crunner_gym.benchmark import PLANNER_CONTROLLERS, PushProtocol, push_trial, trial_env
 from crunner_gym.errors import InputError
 from crunner_gym.robot.params import GRAVITY_M_S2
+from crunner_gym.robot.realism import load_realism
 
 DEFAULTS = PushProtocol()
 COP_LOAD_MIN_N = 20.0       # the CoP of a foot is drawn while it carries more than this [N]
@@ -81,12 +83,15 @@ class _Trace:
 def run(args: argparse.Namespace) -> dict:
     if args.controller not in PLANNER_CONTROLLERS:
         raise InputError(f"--controller must be one of {', '.join(PLANNER_CONTROLLERS)}, got {args.controller!r}")
+    if not math.isfinite(args.impulse):
+        raise InputError(f"--impulse must be finite, got {args.impulse}")
     if args.trial < 0:
         raise InputError(f"--trial must be >= 0, got {args.trial}")
-    protocol = PushProtocol(impulse_max_Ns=abs(args.impulse), impulse_step_Ns=max(abs(args.impulse), 1.0),
-                            phases=[args.phase], trials=args.trial + 1, duration_s=args.duration,
+    # the protocol checks the options as push-eval's (phase, duration, speed, libraries, realism)
+    protocol = PushProtocol(phases=[args.phase], trials=args.trial + 1, duration_s=args.duration,
                             speed_mps=args.speed, library=args.library, timing_library=args.timing_library,
                             realism=args.realism)
+    load_realism(protocol.realism)
     env_id, kwargs = trial_env(args.controller, protocol)
     traces: list[_Trace] = []
 
