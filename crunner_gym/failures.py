@@ -156,50 +156,50 @@ class FailureDetector:
     def _held(self, cause: str, now: bool, t_s: float, for_s: float) -> None:
         """``cause`` once ``now`` has held ``for_s`` [s] in a row (onset: where it began)."""
         if not now:
-            self._since.pop(cause, None)
+            if cause in self._since:
+                del self._since[cause]
             return
         since = self._since.setdefault(cause, t_s)
         if t_s - since >= for_s - 1e-9:
             self._record(cause, since)
 
     def update(self, s: TickSignals) -> None:
+        """The detectors at the tick of ``s`` (ticks in time order)."""
+        (t, step, stance, t_in, t_ssp, contact, _, _, speed, edge, base_pitch, limits, qp_ok, shift, (lo, hi),
+         failures, fell) = s
         last, self._last = self._last, s
-        new_step = last is None or s.step_index != last.step_index
-        if new_step:           # the stance foot's runs end with its step
+        if last is None or step != last.step_index:     # the stance foot's runs end with its step
             self._since.pop("stance_lift", None)
             self._since.pop("stance_slip", None)
             self._landed = False
-        if s.fell:
-            self._record("fall", s.time_s)
-        self._qp_run = 0 if s.qp_feasible else self._qp_run + 1
-        if s.time_s < self.start_s or last is None:
+        if fell:
+            self._record("fall", t)
+        self._qp_run = 0 if qp_ok else self._qp_run + 1
+        if t < self.start_s or last is None:
             return
-        t, swing = s.time_s, 1 - s.stance
-        ssp = s.t_in_step_s < s.t_ssp_s
-        if s.cop_edge_m is not None and s.cop_edge_m < TIP_EDGE_M:
+        ssp, half, on_stance, on_swing = t_in < t_ssp, 0.5 * t_ssp, contact[stance], contact[1 - stance]
+        if edge is not None and edge < TIP_EDGE_M:
             self._record("stance_tip", t)
-        self._held("stance_lift", ssp and not s.contact[s.stance], t, LIFT_S)
-        self._held("stance_slip", s.contact[s.stance] and abs(s.sole_speed_mps) > SLIP_SPEED_MPS, t, SLIP_S)
-        if abs(s.base_pitch_rad) > TRUNK_PITCH_MAX_RAD:
+        self._held("stance_lift", ssp and not on_stance, t, LIFT_S)
+        self._held("stance_slip", on_stance and abs(speed) > SLIP_SPEED_MPS, t, SLIP_S)
+        if abs(base_pitch) > TRUNK_PITCH_MAX_RAD:
             self._record("trunk_pitch", t)
-        half = 0.5 * s.t_ssp_s
-        if s.contact[swing] and s.t_in_step_s >= half:
+        if on_swing and t_in >= half:
             self._landed = True
-        if ssp and s.contact[swing]:
-            if LIFTOFF_S <= s.t_in_step_s < half:
+        if ssp and on_swing:
+            if LIFTOFF_S <= t_in < half:
                 self._record("scuff", t)
-            elif half <= s.t_in_step_s < s.t_ssp_s - EARLY_S:
+            elif half <= t_in < t_ssp - EARLY_S:
                 self._record("early_touchdown", t)
-        if not self._landed and s.t_in_step_s >= s.t_ssp_s + LATE_S:
+        if not self._landed and t_in >= t_ssp + LATE_S:
             self._record("late_touchdown", t)
-        if s.limit_ticks > last.limit_ticks:
+        if limits > last.limit_ticks:
             self._record("drive_limit", t)
         if self._qp_run >= QP_INFEASIBLE_TICKS:
             self._record("qp_infeasible", t - (QP_INFEASIBLE_TICKS - 1) * (t - last.time_s))
-        lo, hi = s.landing_bounds_m
-        if ssp and any(b != 0.0 and abs(s.landing_shift_m - b) <= BOUND_TOL_M for b in (lo, hi)):
+        if ssp and ((lo != 0.0 and abs(shift - lo) <= BOUND_TOL_M) or (hi != 0.0 and abs(shift - hi) <= BOUND_TOL_M)):
             self._record("landing_out_of_reach", t)
-        if s.planner_failures > last.planner_failures:
+        if failures > last.planner_failures:
             self._record("planner_failure", t)
 
 
