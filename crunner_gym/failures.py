@@ -2,9 +2,8 @@
 
 :class:`FailureWatch` observes a :class:`~crunner_gym.envs.task.WalkingTask` tick by tick
 (``task.observers``) from ``start_s`` on (a push's onset), reads a few named quantities of the
-sim and the walker (:func:`signals`: no change of the simulation, about 10 us a tick against the
-tick's 110 us; nothing before :data:`PREROLL_S` ahead of ``start_s``) and
-records, for each cause of :data:`CAUSES`, the first time its criterion held, as seconds after
+sim and the walker (:func:`signals`: no change of the simulation, some 20 us a tick beside the
+tick's ~120 us; nothing before :data:`PREROLL_S` ahead of ``start_s``) and records, for each cause of :data:`CAUSES`, the first time its criterion held, as seconds after
 ``start_s``. The first cause of a fall is the cause with the earliest onset (ties: the order of
 :data:`CAUSES`); ``fall`` (the fall criterion of ``configs/walking.yaml`` itself) when no other
 came first.
@@ -15,11 +14,12 @@ since the step's planned lift-off, t_ssp its planned single support (touchdown a
 
 - ``stance_tip``: the stance sole rotates about its toe or heel edge: in contact, the measured
   centre of pressure within :data:`TIP_EDGE_M` of the edge, the sole pitched more than
-  :data:`TIP_ANGLE_RAD` from the floor and turning faster than :data:`TIP_RATE_RAD_S`;
+  :data:`TIP_ANGLE_RAD` from level (the benchmark's floor is flat) and turning faster than
+  :data:`TIP_RATE_RAD_S` (the CoP, a constraint solve, is computed only where angle and rate say so);
 - ``stance_lift``: the stance foot without contact in the single support for
   :data:`LIFT_S` in a row (before its planned lift-off);
-- ``stance_slip``: the stance sole in contact slides faster than :data:`SLIP_SPEED_MPS` for
-  :data:`SLIP_S` in a row;
+- ``stance_slip``: the stance sole point (below the ankle) in contact moves horizontally faster
+  than :data:`SLIP_SPEED_MPS` for :data:`SLIP_S` in a row (sliding, or rolling fast on an edge);
 - ``trunk_pitch``: the base pitch beyond +-:data:`TRUNK_PITCH_MAX_RAD`;
 - ``scuff``: the swing foot touches the floor mid-swing: between :data:`LIFTOFF_S` after the
   lift-off and the middle of the single support;

@@ -102,7 +102,10 @@ def check_pushes(pushes: Any) -> RandomPushes | None:
 
 class WalkingTask:
     """The walking system, its loop and an episode's state, built from the env keywords (the
-    envs' Arguments sections); ``render`` frames of ``width`` x ``height`` px."""
+    envs' Arguments sections); ``render`` frames of ``width`` x ``height`` px. ``observers``:
+    callables that see every tick's TickInfo (the fall's too; e.g.
+    :class:`~crunner_gym.failures.FailureWatch`), kept over resets; they must not change the
+    simulation."""
 
     def __init__(self, residuals: Sequence[str], step_planner: str | None = None,
                  target_speed_mps: float | None = None, max_residual_m: float = 0.1,
