@@ -356,7 +356,8 @@ class ControllerResult:
     "backward"}: the logistic success curve over the direction's trials (the zero impulse's in
     both; :func:`~crunner_gym.success_curve.fit_success`), and ``failure_causes`` {signed impulse
     [N s]: {cause: trials that fell with it first}} over every cause of
-    :data:`~crunner_gym.failures.CAUSES`."""
+    :data:`~crunner_gym.failures.CAUSES`, and ``causes_seen`` {cause: {"fell", "recovered"}: trials
+    in which it was seen at all}: a cause seen as often in recovered trials says little of a fall."""
 
     env_id: str
     library: str
@@ -366,6 +367,7 @@ class ControllerResult:
     achieved_over_region_bound: dict[str, float | None]
     fit: dict[str, dict]
     failure_causes: dict[float, dict[str, int]]
+    causes_seen: dict[str, dict[str, int]]
 
     def as_json(self) -> dict:
         return {"success_rate": {impulse_key(i): r for i, r in self.success_rate.items()},
@@ -402,7 +404,8 @@ class PushRecoveryResult:
         ``achieved_over_bound``, ``achieved_over_region_bound``, ``env_id``, ``fit`` {"forward",
         "backward"} of :func:`~crunner_gym.success_curve.fit_success`), ``failure_causes``
         {controller: {signed impulse key: {cause: count}}} with every name of
-        :data:`~crunner_gym.failures.CAUSES` as a key (the falls' first causes),
+        :data:`~crunner_gym.failures.CAUSES` as a key (the falls' first causes), ``causes_seen``
+        {controller: {cause: {"fell", "recovered"}}} (trials in which each cause was seen at all),
         ``capturability`` by library, ``policy_env``, ``policy_env_kwargs``, ``results``, and the sweep's ``failed``,
         ``success`` (every trial ran: none failed twice; not whether the robot recovered),
         ``jobs_reused``, ``jobs_run``."""
@@ -410,6 +413,7 @@ class PushRecoveryResult:
                 "controllers": {c: row.as_json() for c, row in self.controllers.items()},
                 "failure_causes": {c: {impulse_key(i): counts for i, counts in row.failure_causes.items()}
                                    for c, row in self.controllers.items()},
+                "causes_seen": {c: row.causes_seen for c, row in self.controllers.items()},
                 "capturability": self.capturability, "policy_env": self.policy_env,
                 "policy_env_kwargs": self.policy_env_kwargs, "results": self.results, **report(self.outcome)}
 
@@ -477,6 +481,8 @@ def push_recovery(controllers: Sequence[str], protocol: PushProtocol = PushProto
             rates[imp] = float(np.mean(ok)) if ok else None
             first = [r["cause"] for i, r in ran if i == imp and not r["recovered"]]
             causes[imp] = {cause: first.count(cause) for cause in CAUSES}
+        seen = {cause: {"fell": sum(cause in r["causes"] for _, r in ran if not r["recovered"]),
+                        "recovered": sum(cause in r["causes"] for _, r in ran if r["recovered"])} for cause in CAUSES}
         largest = {d: _largest(rates, protocol.magnitudes_Ns, sign) for sign, d in DIRECTIONS}
         fit = {d: fit_success([abs(i) for i, _ in ran if sign * i >= 0.0],
                               [r["recovered"] for i, r in ran if sign * i >= 0.0]) for sign, d in DIRECTIONS}
@@ -485,7 +491,8 @@ def push_recovery(controllers: Sequence[str], protocol: PushProtocol = PushProto
             limit = bounds[walked[c]][key]["inf"]
             ratios[name] = {d: largest[d] / limit[d] if limit[d] > 0 else None for d in ("forward", "backward")}
         rows[c] = ControllerResult(env_id=envs[c][0], library=walked[c], success_rate=rates,
-                                   largest_90pct_Ns=largest, **ratios, fit=fit, failure_causes=causes)
+                                   largest_90pct_Ns=largest, **ratios, fit=fit, failure_causes=causes,
+                                   causes_seen=seen)
     return PushRecoveryResult(protocol=protocol, controllers=rows, capturability=bounds,
                               policy_env=policy.env_id if rl else None, policy_env_kwargs=acting, outcome=outcome,
                               results=None if results is None else str(results))

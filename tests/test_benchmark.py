@@ -134,6 +134,9 @@ def test_push_recovery_reports_rates_bounds_and_the_library_walked(tmp_path):
     for counts in doc["failure_causes"]["mpc"].values():
         assert tuple(counts) == CAUSES and sum(counts.values()) == 0
     assert set(doc["failure_causes"]["mpc"]) == {"-5.0", "+0.0", "+5.0"}
+    # every cause a key of causes_seen, counted over falls and recoveries (no fall here)
+    seen = doc["causes_seen"]["mpc"]
+    assert tuple(seen) == CAUSES and all(set(v) == {"fell", "recovered"} and v["fell"] == 0 for v in seen.values())
     fit = doc["controllers"]["mpc"]["fit"]
     assert set(fit) == {"forward", "backward"} and fit["forward"]["status"] == "all_recovered"
     assert fit["forward"]["trials"] == 2 and fit["forward"]["impulse_90_Ns"] is None
