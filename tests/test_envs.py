@@ -362,13 +362,17 @@ def test_info_keys_are_the_documented_ones_and_rewards_sum():
     obs, reward, _, _, info = env.step(np.array([0.3], dtype=np.float32))
     assert tuple(info) == task.INFO_KEYS
     assert reward == sum(info[k] for k in task.REWARD_TERMS) and info["reward_alive"] > 0.0
-    section = re.search(r"\nInfo\n(.*?)\n\S", per_tick.__doc__, re.S).group(1)
-    documented = set(re.findall(r"``(\w+)``", section))
-    assert set(task.INFO_KEYS) <= documented
-    for heading in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State",
-                    "Episode End", "Arguments", "Version History"):
-        assert f"\n{heading}\n" in per_tick.__doc__
     env.close()
+
+
+@pytest.mark.parametrize("module", [per_tick, footstep])
+def test_docstring_has_gymnasiums_sections_and_documents_every_info_key(module):
+    for heading in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State",
+                    "Episode End", "Info", "Arguments", "Version History"):
+        assert f"\n{heading}\n" in module.__doc__
+    section = re.search(r"\nInfo\n(.*?)\n\S", module.__doc__, re.S).group(1)
+    keys = task.INFO_KEYS if module is per_tick else set(footstep.INFO_KEYS) - set(task.INFO_KEYS)
+    assert set(keys) <= set(re.findall(r"``(\w+)``", section))
 
 
 def test_bad_actions_and_clipping():

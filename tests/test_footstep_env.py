@@ -3,7 +3,6 @@ test_envs.py: the decision points (one per step walked, one more after a push in
 none for a push that ends in double support), the damping residual reaching the balancer's gains,
 named errors, frames at a fixed simulated rate (``rgb_array_list``) and ``RecordVideo``."""
 
-import re
 
 import gymnasium as gym
 import numpy as np
@@ -29,7 +28,7 @@ def _episode(episode_s, pushes=(), seed=0, **kwargs):
     return env, reset, run(env, [ZERO] * 1000)
 
 
-def test_documented_info_keys_sections_and_rewards():
+def test_info_keys_and_rewards_per_decision():
     env = gym.make("CRunnerFootstep-v0")
     _, info = env.reset(seed=0)
     assert tuple(info) == footstep.INFO_KEYS and info["duration_s"] == 0.0 and info["decision"] == "lift-off"
@@ -39,11 +38,6 @@ def test_documented_info_keys_sections_and_rewards():
                                                          "reward_fall")), abs=1e-12)
     assert info["reward_alive"] == pytest.approx(info["duration_s"])            # w_alive 1 per s
     assert info["time_s"] == pytest.approx(info["duration_s"])
-    section = re.search(r"\nInfo\n(.*?)\n\S", footstep.__doc__, re.S).group(1)
-    assert {"duration_s", "decision"} <= set(re.findall(r"``(\w+)``", section))
-    for heading in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State", "Episode End",
-                    "Info", "Arguments", "Version History"):
-        assert f"\n{heading}\n" in footstep.__doc__
     env.close()
 
 
