@@ -154,7 +154,7 @@ def profile(env, ticks: int, seed: int) -> dict:
         wk, sim = sysm.walker, sysm.sim
         bal = wk.inner.balancer
         for obj, name, key in ((rollout.pushes, "apply", "pushes"), (wk.pattern, "sample", "pattern"),
-                               (wk, "_plan", "planner"), (bal, "compute_at", "balancer"),
+                               (wk, "plan", "planner"), (bal, "compute_at", "balancer"),
                                (bal.qp, "solve_checked", "qp"), (wk.inner.sea, "compute_at", "sea"),
                                (sim, "drive", "drive"), (sim, "step", "step"), (sim, "fallen", "fall")):
             if name not in vars(obj):
