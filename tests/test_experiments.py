@@ -66,3 +66,12 @@ def test_video_is_written_headless(capsys, tmp_path):
     assert res["frames"] == 10 and not res["fell"]
     assert (tmp_path / "walk.mp4").stat().st_size > 1000
     assert [p.name for p in tmp_path.iterdir()] == ["walk.mp4"]     # no temp file left
+
+
+def test_video_of_the_shipped_policy_on_its_own_env(capsys, tmp_path):
+    from crunner_gym.paths import POLICY
+
+    res = _run(capsys, "video", "--json", "--policy", str(POLICY / "policy.zip"), "--seconds", "0.4", "--width", "160",
+               "--height", "120", "--out", str(tmp_path / "policy.mp4"))
+    assert res["env"] == "CRunnerFootstepPush-v0" and res["residuals"] == ["damping"]      # its train.json's
+    assert res["frames"] == 10 and (tmp_path / "policy.mp4").stat().st_size > 1000

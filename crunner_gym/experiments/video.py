@@ -2,7 +2,7 @@
 simulated time: a per-tick env (``CRunner*-v2``) runs at ``--fps`` (one frame per env step), a
 footstep env (``CRunnerFootstep*-v0``) collects frames at ``--fps`` inside each decision
 (``render_mode="rgb_array_list"``). The actions are zero (the model-based system), or a trained
-policy's (``--policy``)."""
+policy's (``--policy``: by default on the env id and residuals it was trained with, its train.json's)."""
 
 from __future__ import annotations
 
@@ -10,13 +10,14 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--env", default="CRunner-v2", help="env id, per-tick or footstep (default %(default)s)")
+    p.add_argument("--env", default=None,
+                   help="env id, per-tick or footstep (None: the --policy's own, else CRunner-v2)")
     p.add_argument("--policy", default=None,
                    help="a trained policy (policy.zip) to act; default: the zero action. A per-tick policy's "
                         "control rate is --fps")
     p.add_argument("--residuals", nargs="+", default=None,
-                   help="the env's residuals (landing, timing, damping), as the policy was trained with "
-                        "(default: the id's)")
+                   help="the env's residuals (landing, timing, damping) (None: the --policy's on its own env, "
+                        "else the id's)")
     p.add_argument("--seconds", type=float, default=10.0, help="simulated time [s]")
     p.add_argument("--fps", type=int, default=25,
                    help="frames per second of simulated time (a per-tick env's control rate); it must divide the "
@@ -40,30 +41,35 @@ def run(args: argparse.Namespace) -> dict:
 
     if not (args.seconds > 0 and args.fps > 0):
         raise InputError("--seconds and --fps must be > 0")
-    if args.env not in ALL_ENV_IDS:
-        raise InputError(f"--env must be one of {list(ALL_ENV_IDS)}, got {args.env!r}")
-    footstep = args.env in FOOTSTEP_ENV_IDS
-    rate = {"render_fps": float(args.fps)} if footstep else {"control_rate_hz": float(args.fps)}
-    residuals = {} if args.residuals is None else {"residuals": tuple(args.residuals)}
-    try:
-        env = gym.make(args.env, episode_s=float(args.seconds), render_mode="rgb_array_list" if footstep else
-                       "rgb_array", width=args.width, height=args.height, **rate, **residuals)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{exc}") from exc
-    if args.policy is None:
-        zero = np.zeros(env.action_space.shape, dtype=np.float32)
-        policy = lambda obs: zero  # noqa: E731
-    else:
-        from learning.policy import act, load_policy
+    env_id, residuals, trained = args.env or "CRunner-v2", args.residuals, None
+    if args.policy is not None:
+        from learning.policy import act, load_policy, policy_env, policy_env_kwargs
 
         try:
             trained = load_policy(args.policy)
         except (FileNotFoundError, ValueError) as exc:
             raise InputError(f"--policy: {exc}") from exc
+        env_id = args.env or policy_env(args.policy)
+        if residuals is None and env_id == policy_env(args.policy):
+            residuals = policy_env_kwargs(args.policy).get("residuals")
+    if env_id not in ALL_ENV_IDS:
+        raise InputError(f"--env must be one of {list(ALL_ENV_IDS)}, got {env_id!r}")
+    footstep = env_id in FOOTSTEP_ENV_IDS
+    rate = {"render_fps": float(args.fps)} if footstep else {"control_rate_hz": float(args.fps)}
+    residuals = {} if residuals is None else {"residuals": tuple(residuals)}
+    try:
+        env = gym.make(env_id, episode_s=float(args.seconds), render_mode="rgb_array_list" if footstep else
+                       "rgb_array", width=args.width, height=args.height, **rate, **residuals)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{exc}") from exc
+    if trained is None:
+        zero = np.zeros(env.action_space.shape, dtype=np.float32)
+        policy = lambda obs: zero  # noqa: E731
+    else:
         for what, ours, theirs in (("observation", trained.observation_space, env.observation_space),
                                    ("action", trained.action_space, env.action_space)):
             if ours.shape != theirs.shape:
-                raise InputError(f"the policy's {what} shape {ours.shape} is not {args.env}'s "
+                raise InputError(f"the policy's {what} shape {ours.shape} is not {env_id}'s "
                                  f"{theirs.shape} (with these --residuals): it was trained on another env")
         policy = lambda obs: act(trained, obs)  # noqa: E731
     obs, _ = env.reset(seed=args.seed)
@@ -83,5 +89,5 @@ def run(args: argparse.Namespace) -> dict:
                 frames += 1
     tmp.replace(out)            # a finished video only
     env.close()
-    return {"path": str(out), "frames": frames, "steps": steps, "fps": fps, "seconds": env.unwrapped.sim.time,
-            "fell": fell, "policy": args.policy}
+    return {"path": str(out), "env": env_id, "residuals": list(env.unwrapped.residuals), "frames": frames,
+            "steps": steps, "fps": fps, "seconds": env.unwrapped.sim.time, "fell": fell, "policy": args.policy}
