@@ -129,13 +129,18 @@ def check_policy_env(policy: ResidualPolicy, env_id: str, env_kwargs: dict | Non
     except (TypeError, ValueError) as e:
         raise InputError(f"{env_id} cannot be made with these keywords: {e}") from e
     try:
-        for what, ours, theirs in (("observation", policy.observation_space, env.observation_space),
-                                   ("action", policy.action_space, env.action_space)):
-            if ours.shape != theirs.shape:
-                raise InputError(f"the policy's {what} shape {ours.shape} is not {env_id}'s {theirs.shape}: "
-                                 "it was trained on another env")
+        check_policy_spaces(policy, env, env_id)
     finally:
         env.close()
+
+
+def check_policy_spaces(policy: ResidualPolicy, env: gym.Env, env_id: str) -> None:
+    """InputError naming both when the policy's observation or action shape is not ``env``'s."""
+    for what, ours, theirs in (("observation", policy.observation_space, env.observation_space),
+                               ("action", policy.action_space, env.action_space)):
+        if ours.shape != theirs.shape:
+            raise InputError(f"the policy's {what} shape {ours.shape} is not {env_id}'s {theirs.shape}: "
+                             "it was trained on another env")
 
 
 def policy_files(path: str | Path) -> dict[str, bytes]:

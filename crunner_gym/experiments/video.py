@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> dict:
         raise InputError("--seconds and --fps must be > 0")
     env_id, residuals, trained = args.env or "CRunner-v2", args.residuals, None
     if args.policy is not None:
-        from learning.policy import act, load_policy, policy_env, policy_env_kwargs
+        from learning.policy import act, check_policy_spaces, load_policy, policy_env, policy_env_kwargs
 
         try:
             trained = load_policy(args.policy)
@@ -66,11 +66,7 @@ def run(args: argparse.Namespace) -> dict:
         zero = np.zeros(env.action_space.shape, dtype=np.float32)
         policy = lambda obs: zero  # noqa: E731
     else:
-        for what, ours, theirs in (("observation", trained.observation_space, env.observation_space),
-                                   ("action", trained.action_space, env.action_space)):
-            if ours.shape != theirs.shape:
-                raise InputError(f"the policy's {what} shape {ours.shape} is not {env_id}'s "
-                                 f"{theirs.shape} (with these --residuals): it was trained on another env")
+        check_policy_spaces(trained, env, env_id)
         policy = lambda obs: act(trained, obs)  # noqa: E731
     obs, _ = env.reset(seed=args.seed)
     fps = env.metadata["render_fps"]
