@@ -44,5 +44,6 @@ shaping:                      # optional posture/energy shaping beyond the paper
   pitch_center_rad: 0.0       # centre of the pitch band (+ = leaning forward, 0 = upright)
   com_z_range_m: 0.0          # > 0: CoM height within +-this/2 of its step mean (vertical excursion <= this)
   normal_force_max_bw: 0.0    # > 0 (>= 1): f_z,r + f_z,l <= this * m g
+  normal_force_min_bw: 0.0    # > 0 (< 1): f_z,r + f_z,l >= this * m g (the stance foot never unloaded)
   link_work_weight: 0.0       # > 0: cost = Gamma + this * positive link work [N^2 m^2 s / J]
   link_work_smoothing_W: 1.0  # smoothing of max(P, 0) in that term [W]

@@ -5,6 +5,8 @@ step_planner: mpc             # mpc: eq. (15)-(16) at touchdown + eq. (17); heur
                               # mpc-timing: the next step's length and duration together (a 2-D library)
 start_step_length_m: 0.0      # walking starts from rest on the in-place primitive
 max_step_change_m: 0.05       # [tuned] heuristic/none: step length approaches the nominal by this per step
+anchor_blend_fraction: 1.0    # (0, 1]: the reference's x moves from the planned to the landed foothold over
+                              # this fraction of the single support (1: with eq. (14)'s blend)
 adjustment:                   # eq. (17): swing-foot landing shifted by b0 dx_CoM + b1 dx_CoM-dot
   b0: 0.5                     # [tuned] [m/m]
   b1: 0.3                     # [tuned] [s] ~ sqrt(h / g), the capture-point time constant

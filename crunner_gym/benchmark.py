@@ -59,6 +59,8 @@ from crunner_gym.gait.walker import DEFAULT_WALKING_YAML, load_walking
 from crunner_gym.planning.capturability import capture_bound, region_capture_bound
 from crunner_gym.paths import PRIMITIVE_LIBRARY
 from crunner_gym.primitives.grid import feasible_region
+from crunner_gym.profiles import DEFAULT as DEFAULT_PROFILE
+from crunner_gym.profiles import load_profile
 from crunner_gym.pushes import Push
 from crunner_gym.robot.realism import load_realism
 from crunner_gym.success_curve import fit_success
@@ -69,7 +71,7 @@ PLANNER_CONTROLLERS = ("none", "heuristic", "mpc", "mpc-timing")
 RL = "+rl"                  # a planner with the residual policy
 CONTROLLERS = PLANNER_CONTROLLERS + tuple(c + RL for c in PLANNER_CONTROLLERS)
 TIMING_PLANNERS = ("mpc-timing",)     # the planners choosing step durations: they walk the 2-D library
-ZERO_ACTION_ENV = "CRunner-v2"     # the per-tick env a planner alone walks (the zero action), on either library
+ZERO_ACTION_ENV = "CRunner-v3"     # the per-tick env a planner alone walks (the zero action), on either library
 FIRST_PUSHED_STEP = 5       # trial i pushes during gait step FIRST_PUSHED_STEP + i
 RECOVERY_S = 4.0            # a trial succeeds if not fallen this long after its push [s]
 SUCCESS_RATE_MIN = 0.9      # the largest impulse "recovered": every one up to it at this rate or more
@@ -79,7 +81,7 @@ CAPTURE_STEPS = (1, 2, 3, math.inf)
 # a policy's training keywords the protocol replaces (those of the trial's gym.make, and the
 # episode's length and randomization: the trial runs RECOVERY_S past its push on the nominal robot)
 PROTOCOL_KEYWORDS = ("step_planner", "target_speed_mps", "reset_noise_scale", "library", "realism", "pushes",
-                     "terrain", "controller", "walking", "episode_s", "randomization")
+                     "terrain", "controller", "walking", "profile", "episode_s", "randomization")
 # walking.yaml's keys the protocol sets itself (by the controller and by speed_mps)
 WALKING_PROTOCOL_KEYS = {"step_planner": "controllers", "target_speed_mps": "speed_mps"}
 
@@ -118,7 +120,8 @@ class PushProtocol:
     ``configs/realism.yaml``; ``controller`` / ``walking``: nested mappings of fields of
     ``configs/controller.yaml`` / ``configs/walking.yaml`` to change for every controller alike
     (``walking`` may not set ``step_planner`` or ``target_speed_mps``: the controllers and
-    ``speed_mps`` do)."""
+    ``speed_mps`` do); ``profile``: a named configuration of ``configs/profiles.yaml`` beneath
+    those changes (None: ``default``, the files as they are)."""
 
     impulse_max_Ns: float = 60.0
     impulse_step_Ns: float = 5.0
@@ -131,6 +134,7 @@ class PushProtocol:
     realism: str = "ideal"
     controller: Mapping[str, Any] | None = None
     walking: Mapping[str, Any] | None = None
+    profile: str | None = None
 
     def __post_init__(self) -> None:
         put = functools.partial(object.__setattr__, self)
@@ -154,6 +158,9 @@ class PushProtocol:
             elif not (isinstance(value, str) or (value is None and name != "realism")):
                 raise InputError(f"PushProtocol.{name} must be a path (str){' or None' * (name != 'realism')}, "
                                  f"got {value!r}")
+        if self.profile is not None and not isinstance(self.profile, str):
+            raise InputError(f"PushProtocol.profile must be a profile name (str) or None, got {self.profile!r}")
+        load_profile(self.profile)      # an unknown name: a ConfigError listing the profiles
         put("controller", _overrides("controller", self.controller, DEFAULT_CONTROLLER_YAML, load_controller))
         put("walking", _overrides("walking", self.walking, DEFAULT_WALKING_YAML, load_walking))
         for key, by in WALKING_PROTOCOL_KEYS.items():
@@ -183,7 +190,15 @@ class PushProtocol:
         return {"impulses_Ns": self.impulses_Ns, "phases": list(self.phases), "trials": self.trials,
                 "duration_s": self.duration_s, "speed_mps": self.speed_mps, "library": self.library,
                 "realism": self.realism, "timing_library": self.walked_library(True),
-                "controller": self.controller, "walking": self.walking}
+                "controller": self.controller, "walking": self.walking, "profile": self.profile}
+
+    def configuration(self, key: str, changes: Any = None, profile: str | None = None):
+        """The ``controller`` or ``walking`` configuration a trial runs: ``profile``'s (None: the
+        protocol's) with ``changes`` (None: the protocol's) on top."""
+        load = {"controller": load_controller, "walking": load_walking}[key]
+        prof = load_profile(self.profile if profile is None else profile)
+        changes = (getattr(self, key) or None) if changes is None else changes
+        return with_overrides(load(), prof.overrides(key, changes), f"PushProtocol.{key}")
 
 
 @dataclass(frozen=True)
@@ -216,16 +231,23 @@ class PolicySpec:
         """The training keywords the policy acts with in a trial (the action's scales, e.g.)."""
         return {k: v for k, v in self.env_kwargs.items() if k not in PROTOCOL_KEYWORDS}
 
+    @property
+    def profile(self) -> str:
+        """The profile the policy was trained on: its ``profile`` keyword, else its env id's
+        registered one, else ``default``."""
+        registered = gym.spec(self.env_id).kwargs.get("profile")
+        return self.env_kwargs.get("profile") or registered or DEFAULT_PROFILE
+
     def check_configs(self, protocol: PushProtocol) -> None:
         """InputError when the policy was trained on another inner loop (``controller``) or walking
-        configuration than the protocol runs every controller on."""
-        for key, load in (("controller", load_controller), ("walking", load_walking)):
-            trained = self.env_kwargs.get(key)
-            ours = with_overrides(load(), getattr(protocol, key) or None, f"PushProtocol.{key}")
-            if trained is not None and with_overrides(load(), trained, f"the policy's {key}") != ours:
-                raise InputError(f"the policy was trained on another {key} configuration (its {key}: {trained!r}); "
-                                 f"the protocol runs every controller on one ({key}: {getattr(protocol, key)!r}): "
-                                 f"repeat the policy's changes there")
+        configuration than the protocol runs every controller on (its profile and its changes)."""
+        for key in ("controller", "walking"):
+            trained = protocol.configuration(key, self.env_kwargs.get(key) or {}, self.profile)
+            if trained != protocol.configuration(key):
+                raise InputError(f"the policy was trained on another {key} configuration (profile {self.profile!r}, "
+                                 f"{key} changes {self.env_kwargs.get(key)!r}) than the protocol runs every "
+                                 f"controller on (profile {protocol.profile or DEFAULT_PROFILE!r}, {key} changes "
+                                 f"{getattr(protocol, key)!r}): run the protocol on the policy's profile and changes")
 
 
 def _walks_2d(env_id: str, kwargs: dict) -> bool:
@@ -259,7 +281,8 @@ def trial_env(controller: str, protocol: PushProtocol, policy: PolicySpec | None
     return env_id, {**kwargs, "step_planner": planner, "target_speed_mps": protocol.speed_mps,
                     "reset_noise_scale": 0.0, "library": protocol.walked_library(two_d),
                     "realism": protocol.realism, "pushes": None, "terrain": "flat",
-                    "controller": protocol.controller or None, "walking": protocol.walking or None}
+                    "controller": protocol.controller or None, "walking": protocol.walking or None,
+                    "profile": protocol.profile}
 
 
 def capturability_bounds(library: str | None, speed_mps: float) -> dict:

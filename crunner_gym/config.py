@@ -14,7 +14,7 @@ import math
 import re
 import typing
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Mapping, TypeVar
 
 import yaml
 
@@ -148,14 +148,17 @@ def with_overrides(config: T, overrides: Any, key: str) -> T:
         raise ConfigError(f"{key}: expected a mapping of fields to change or a {type(config).__name__}, "
                           f"got {type(overrides).__name__}")
 
-    def merge(base: dict, changes: dict) -> dict:
-        out = dict(base)
-        for name, value in changes.items():
-            out[name] = merge(base[name], value) if isinstance(base.get(name), dict) and isinstance(value, dict) \
-                else value
-        return out
-
     return from_mapping(type(config), merge(dataclasses.asdict(config), overrides), key)
+
+
+def merge(base: Mapping, changes: Mapping) -> dict:
+    """``base`` with ``changes`` applied, block by block (nested mappings merged, any other value
+    replaced); neither is modified."""
+    out = dict(base)
+    for name, value in changes.items():
+        out[name] = merge(base[name], value) if isinstance(base.get(name), Mapping) and isinstance(value, Mapping) \
+            else value
+    return out
 
 
 _EXPONENT_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")

@@ -28,6 +28,7 @@ from crunner_gym.primitives.grid import LibraryGrid, feasible_region
 from crunner_gym.primitives.library import PrimitiveLibrary
 from crunner_gym.primitives.protocol import PrimitiveFor
 from crunner_gym.primitives.source import PrimitiveSource
+from crunner_gym.profiles import load_profile
 from crunner_gym.robot.params import RobotParams, load_robot
 from crunner_gym.robot.realism import Realism, resolve_realism
 from crunner_gym.robot.sim import CRunnerSim
@@ -42,7 +43,7 @@ class WalkingSystem:
                  library: PrimitiveLibrary | LibraryGrid | str | Path | None = None,
                  generator: Generator | str | Path | None = None,
                  terrain: Seesaw | None = None, source: PrimitiveFor | None = None,
-                 realism: Realism | str | dict | None = None, realism_seed: int = 0):
+                 realism: Realism | str | dict | None = None, realism_seed: int = 0, profile: str | None = None):
         """``walking``, ``controller``, ``planner``: configurations (objects, or mappings of the
         fields to change in ``configs/walking.yaml``, ``controller.yaml``, ``planner.yaml``);
         ``robot``: the simulated robot (default ``configs/robot.yaml``), checked against the
@@ -56,9 +57,13 @@ class WalkingSystem:
         ``realism``: the plant's and the sensors' non-idealities (a profile of
         ``configs/realism.yaml``, a mapping of the fields to change from the ideal robot, or a
         :class:`~crunner_gym.robot.realism.Realism`; default ideal), their noise seeded by
-        ``realism_seed``."""
-        self.walking = with_overrides(load_walking(), walking, "walking")
-        self.controller = with_overrides(load_controller(), controller, "controller")
+        ``realism_seed``; ``profile``: a named configuration of ``configs/profiles.yaml``
+        (:mod:`crunner_gym.profiles`; None: ``default``, the files as they are) beneath the
+        ``walking`` and ``controller`` changes (a whole config object replaces it)."""
+        self.profile = load_profile(profile)
+        self.walking = with_overrides(load_walking(), self.profile.overrides("walking", walking), "walking")
+        self.controller = with_overrides(load_controller(), self.profile.overrides("controller", controller),
+                                         "controller")
         self.planner_config = with_overrides(load_planner_config(), planner, "planner")
         if source is not None and (library is not None or generator is not None):
             raise ValueError("give either a primitive source or a library/generator, not both")

@@ -97,12 +97,13 @@ class Bounds:
     dtheta_max: float
     contact: ContactModel
     clearance_m: float
-    # the optional shaping bounds (inf = off): |pitch - pitch_center| <= pitch_max,
-    # |z_CoM - mean z_CoM| <= com_z_half_range, f_z,r + f_z,l <= f_z_total_max
+    # the optional shaping bounds (+-inf = off): |pitch - pitch_center| <= pitch_max,
+    # |z_CoM - mean z_CoM| <= com_z_half_range, f_z_total_min <= f_z,r + f_z,l <= f_z_total_max
     pitch_center_rad: float = 0.0
     pitch_max_rad: float = np.inf
     com_z_half_range_m: float = np.inf
     f_z_total_max_N: float = np.inf
+    f_z_total_min_N: float = -np.inf
 
     @classmethod
     def build(cls, p: RobotParams, cfg: OcpConfig, backoff: float = 1.0) -> "Bounds":
@@ -114,13 +115,15 @@ class Bounds:
         shrink = (1.0 - backoff) * 0.5 * (upper - lower)           # each joint bound moves inward
         sh = cfg.shaping
         off = lambda v, scale: backoff * scale * v if v > 0.0 else np.inf  # noqa: E731  (0 = no bound)
+        weight = p.total_mass_kg * GRAVITY_M_S2
         return cls(lower + shrink, upper - shrink, backoff * mg.link_torque_fraction * a.link_torque_max_Nm,
                    backoff * a.motor_torque_max_Nm,
                    backoff * mg.motor_speed_fraction * a.motor_speed_max_rad_s,
                    ContactModel.from_foot(p.foot, cop_fraction=backoff * mg.cop_fraction,
                                           friction_fraction=backoff * mg.friction_fraction),
                    cfg.swing.clearance_m / backoff, sh.pitch_center_rad, off(sh.pitch_max_rad, 1.0),
-                   off(sh.com_z_range_m, 0.5), off(sh.normal_force_max_bw, p.total_mass_kg * GRAVITY_M_S2))
+                   off(sh.com_z_range_m, 0.5), off(sh.normal_force_max_bw, weight),
+                   sh.normal_force_min_bw * weight / backoff if sh.normal_force_min_bw > 0.0 else -np.inf)
 
 
 GROUPS = ("q_rad", "tau_Nm", "tau_m_Nm", "dtheta_rad_s", "contact_r_N", "contact_l_N", "swing_z_m")
@@ -136,7 +139,7 @@ def shaping_groups(cfg: OcpConfig) -> tuple[str, ...]:
     """The shaping groups whose bound is on in ``cfg`` (SHAPING_GROUPS order)."""
     sh = cfg.shaping
     on = {"pitch_rad": sh.pitch_max_rad > 0.0, "com_z_m": sh.com_z_range_m > 0.0,
-          "f_z_total_N": sh.normal_force_max_bw > 0.0}
+          "f_z_total_N": sh.normal_force_max_bw > 0.0 or sh.normal_force_min_bw > 0.0}
     return tuple(g for g in SHAPING_GROUPS if on[g])
 
 
@@ -200,8 +203,8 @@ def constraint_bounds(b: Bounds, cfg: OcpConfig, t: np.ndarray) -> dict:
         out["pitch_rad"] = full(b.pitch_center_rad - b.pitch_max_rad, b.pitch_center_rad + b.pitch_max_rad, 1)
     if b.com_z_half_range_m < np.inf:
         out["com_z_m"] = full(-b.com_z_half_range_m, b.com_z_half_range_m, 1)
-    if b.f_z_total_max_N < np.inf:
-        out["f_z_total_N"] = full(-np.inf, b.f_z_total_max_N, 1)
+    if b.f_z_total_max_N < np.inf or b.f_z_total_min_N > -np.inf:
+        out["f_z_total_N"] = full(b.f_z_total_min_N, b.f_z_total_max_N, 1)
     return out
 
 

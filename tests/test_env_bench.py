@@ -37,8 +37,8 @@ def test_env_bench_vector_envs(capsys):
 
 def test_env_bench_on_a_footstep_env(capsys):
     """A footstep env's step is a gait step: its simulated time per step is summed step by step."""
-    res = _bench(capsys, "--env", "CRunnerFootstep-v0", "--steps", "2", "--ticks", "50")
-    assert res["env"] == "CRunnerFootstep-v0" and 0.55 < res["env_dt_s"] < 1.1
+    res = _bench(capsys, "--env", "CRunnerFootstep-v1", "--steps", "2", "--ticks", "50")
+    assert res["env"] == "CRunnerFootstep-v1" and 0.55 < res["env_dt_s"] < 1.1
     assert res["env_rtf"] == pytest.approx(res["env_steps_per_s"] * res["env_dt_s"])
     for key in KEPT:
         assert res[key] > 0, key

@@ -45,13 +45,13 @@ def _dim(env_id):
 
 # ---- every registered id: Gymnasium's and SB3's checks, determinism, copies, vectors, wrappers ----
 def test_the_registered_ids():
-    assert ENV_IDS == ("CRunner-v2", "CRunnerPush-v2", "CRunnerSeesaw-v2")
-    assert FOOTSTEP_ENV_IDS == ("CRunnerFootstep-v0", "CRunnerFootstepPush-v0", "CRunnerFootstepSeesaw-v0")
+    assert ENV_IDS == ("CRunner-v3", "CRunnerPush-v3", "CRunnerSeesaw-v3")
+    assert FOOTSTEP_ENV_IDS == ("CRunnerFootstep-v1", "CRunnerFootstepPush-v1", "CRunnerFootstepSeesaw-v1")
     assert ALL_ENV_IDS == ENV_IDS + FOOTSTEP_ENV_IDS
     for old in ("CRunner-v0", "CRunner-v1", "CRunnerStep-v1", "CRunnerStepPush-v2"):
         assert old not in gym.registry
-    assert gym.spec("CRunnerFootstepPush-v0").kwargs["pushes"].impulse_max_Ns == 30.0
-    assert gym.spec("CRunnerPush-v2").kwargs["pushes"] == RandomPushes()
+    assert gym.spec("CRunnerFootstepPush-v1").kwargs["pushes"].impulse_max_Ns == 30.0
+    assert gym.spec("CRunnerPush-v3").kwargs["pushes"] == RandomPushes()
 
 
 @pytest.mark.parametrize("env_id", ALL_ENV_IDS)
@@ -109,7 +109,7 @@ def test_same_seed_same_rollout_and_copies_go_on_alike(env_id):
 
 
 def test_seeds_matter_without_perturbations_and_a_reset_forgets_the_last_episode():
-    env = gym.make("CRunner-v2")
+    env = gym.make("CRunner-v3")
     first = [env.reset(seed=s)[0] for s in (0, 1)]
     assert not np.array_equal(*first)                   # the reset noise is seeded
     env.reset(seed=0)
@@ -118,7 +118,7 @@ def test_seeds_matter_without_perturbations_and_a_reset_forgets_the_last_episode
     env.reset(seed=0)                                    # same seed after another episode: the same one
     assert same(a, run(env, _actions(5)))
     env.close()
-    exact = gym.make("CRunner-v2", reset_noise_scale=0.0)
+    exact = gym.make("CRunner-v3", reset_noise_scale=0.0)
     assert np.array_equal(exact.reset(seed=0)[0], exact.reset(seed=1)[0])
     exact.close()
 
@@ -144,7 +144,7 @@ def test_sync_vector_env_and_wrappers(env_id):
 
 
 def test_async_vector_env():
-    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("crunner_gym:CRunnerFootstep-v0")] * 2, context="spawn")
+    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("crunner_gym:CRunnerFootstep-v1")] * 2, context="spawn")
     obs, _ = envs.reset(seed=1)
     assert obs.shape == (2, 48) and not np.array_equal(obs[0], obs[1])
     obs, reward, term, trunc, info = envs.step(np.zeros((2, 2), dtype=np.float32))
@@ -178,7 +178,8 @@ def test_a_damping_only_action_is_the_full_action_with_zero_landing_and_timing()
     r1, r3 = one.reset(seed=2), three.reset(seed=2)
     s1, s3 = run(one, a), run(three, [np.array([0.0, 0.0, x[0]], dtype=np.float32) for x in a])
     assert data_equivalence(r1, r3, exact=True) and same(s1, s3)
-    assert s1[0][0][CRunnerFootstepEnv.observation_structure["damping_ratio"]] == pytest.approx(0.3 + 0.8 * 0.7)
+    xi_0 = one.task.system.controller.balancer.com_damping_ratio           # a = 0.8 of the way from it to 1.0
+    assert s1[0][0][CRunnerFootstepEnv.observation_structure["damping_ratio"]] == pytest.approx(xi_0 + 0.8 * (1 - xi_0))
     tick1, tick3 = (CRunnerEnv(residuals=r, **kwargs) for r in (("landing",), ("damping", "timing", "landing")))
     r1, r3 = tick1.reset(seed=2), tick3.reset(seed=2)
     b = _actions(6)
@@ -192,7 +193,7 @@ def test_the_per_tick_env_at_1_khz_passes_through_the_footstep_envs_states():
     footstep rewards are the per-tick rewards summed."""
     kwargs = dict(episode_s=2.5, pushes=RandomPushes(interval_s=1.0, impulse_min_Ns=2.0, impulse_max_Ns=6.0,
                                                      start_after_s=0.5))
-    step_env = gym.make("CRunnerFootstep-v0", **kwargs)
+    step_env = gym.make("CRunnerFootstep-v1", **kwargs)
     tick_env = CRunnerEnv(residuals=("landing", "timing"), step_planner="mpc-timing",
                           library=task.default_timing_library(), control_rate_hz=1000.0, **kwargs)
     obs_s, _ = step_env.reset(seed=2)
@@ -228,9 +229,9 @@ def test_the_action_is_the_residuals_in_the_order_given():
     assert env.action_space.shape == (2,) and env.residuals == ("damping", "landing")
     env.reset(seed=0)
     env.step(np.array([-1.0, 0.5], dtype=np.float32))
-    assert env.walker.damping_ratio == 0.1 and env.walker.residual_m == pytest.approx(0.025)
+    assert env.walker.damping_ratio == pytest.approx(0.1) and env.walker.residual_m == pytest.approx(0.025)
     assert env.walker.timing_residual_s == 0.0
-    assert [env.damping_ratio(a) for a in (-1.0, -0.5, 0.0, 0.5, 1.0)] == pytest.approx([0.1, 0.2, 0.3, 0.65, 1.0])
+    assert [env.damping_ratio(a) for a in (-1.0, -0.5, 0.0, 0.5, 1.0)] == pytest.approx([0.1, 0.4, 0.7, 0.85, 1.0])
 
 
 # ---- the episode ---------------------------------------------------------------------------
@@ -259,7 +260,7 @@ def test_episode_truncates_at_episode_s(env_id, rate):
 
 @pytest.mark.slow
 def test_random_pushes_act_inside_an_episode_at_100_hz():
-    env = gym.make("CRunnerPush-v2", control_rate_hz=100.0, reset_noise_scale=0.0)
+    env = gym.make("CRunnerPush-v3", control_rate_hz=100.0, reset_noise_scale=0.0)
     u = env.unwrapped
     seed = next(s for s in range(50) if env.reset(seed=s) and u.pushes.pushes and u.pushes.pushes[0].start_s < 3.0)
     push = u.pushes.pushes[0]
@@ -271,7 +272,7 @@ def test_random_pushes_act_inside_an_episode_at_100_hz():
     assert max(forces, key=abs) == pytest.approx(push.force_N)
     assert u.data.xfrc_applied[u.sim.trunk_body, 0] == 0.0                # taken back after the push
     # the same seed without pushes walks differently after the push
-    calm = gym.make("CRunner-v2", control_rate_hz=100.0, reset_noise_scale=0.0)
+    calm = gym.make("CRunner-v3", control_rate_hz=100.0, reset_noise_scale=0.0)
     calm.reset(seed=seed)
     assert not np.array_equal(run(calm, [ZERO] * len(steps))[-1][0], steps[-1][0])
     env.close()
@@ -281,7 +282,7 @@ def test_random_pushes_act_inside_an_episode_at_100_hz():
 def test_a_users_force_on_the_trunk_acts_and_stays():
     """A force written into data.xfrc_applied acts; pushes add and take back only their own."""
     def walk(force_N):
-        env = gym.make("CRunner-v2")
+        env = gym.make("CRunner-v3")
         env.reset(seed=0, options={"pushes": [Push(150.0, 0.1, start_s=0.1)]})
         u = env.unwrapped
         u.data.xfrc_applied[u.sim.trunk_body, 0] = force_N
@@ -293,7 +294,7 @@ def test_a_users_force_on_the_trunk_acts_and_stays():
 
 
 def test_scheduled_push_moves_the_robot_and_renders_headless(tmp_path):
-    env = gym.make("CRunner-v2", render_mode="rgb_array", width=320, height=200)
+    env = gym.make("CRunner-v3", render_mode="rgb_array", width=320, height=200)
     with pytest.raises(ResetNeeded):
         env.unwrapped.schedule_push(Push(10.0, 0.1, 0.0))
     env.reset(seed=0, options={"pushes": [Push.from_impulse(15.0, 0.1, start_s=0.2)]})
@@ -323,7 +324,7 @@ def test_scheduled_push_moves_the_robot_and_renders_headless(tmp_path):
 
 
 def test_rgb_array_list_through_gymnasiums_render_collection():
-    env = gym.make("CRunner-v2", render_mode="rgb_array_list", control_rate_hz=25.0, width=32, height=24)
+    env = gym.make("CRunner-v3", render_mode="rgb_array_list", control_rate_hz=25.0, width=32, height=24)
     env.reset(seed=0)
     for _ in range(2):
         env.step(ZERO)
@@ -333,7 +334,7 @@ def test_rgb_array_list_through_gymnasiums_render_collection():
 
 
 def test_randomized_resets_build_other_robots():
-    env = gym.make("CRunner-v2", randomization=Randomization(mass_spread=0.1))
+    env = gym.make("CRunner-v3", randomization=Randomization(mass_spread=0.1))
     masses = []
     for seed in (0, 1, 0):
         env.reset(seed=seed)
@@ -345,7 +346,7 @@ def test_randomized_resets_build_other_robots():
 @pytest.mark.slow
 def test_default_reset_noise_still_walks():
     """10 s of the zero action at the default noise, seeds 0 - 4: no fall."""
-    env = gym.make("CRunner-v2", episode_s=10.0)
+    env = gym.make("CRunner-v3", episode_s=10.0)
     for seed in range(5):
         env.reset(seed=seed)
         steps = run(env, [ZERO] * 200)
@@ -356,7 +357,7 @@ def test_default_reset_noise_still_walks():
 
 # ---- the interface -------------------------------------------------------------------------
 def test_info_keys_are_the_documented_ones_and_rewards_sum():
-    env = gym.make("CRunner-v2")
+    env = gym.make("CRunner-v3")
     _, info = env.reset(seed=0)
     assert tuple(info) == task.INFO_KEYS
     obs, reward, _, _, info = env.step(np.array([0.3], dtype=np.float32))
@@ -376,7 +377,7 @@ def test_docstring_has_gymnasiums_sections_and_documents_every_info_key(module):
 
 
 def test_bad_actions_and_clipping():
-    env = gym.make("CRunner-v2")
+    env = gym.make("CRunner-v3")
     with pytest.raises(ResetNeeded):
         env.step(ZERO)
     with pytest.raises(ResetNeeded, match="reset"):
@@ -410,8 +411,8 @@ def test_bad_actions_and_clipping():
     ({"pushes": {"interval_s": "1"}}, TypeError, "pushes.interval_s must be a number"),
     ({"pushes": {"impulse_min_Ns": 30.0}}, ValueError, "pushes: random pushes need 0 <= impulse_min_Ns"),
     ({"max_timing_residual_s": 0.0}, ValueError, "max_timing_residual_s must be > 0"),
-    ({"residuals": ("damping",), "damping_range": (0.4, 1.0)}, ValueError,
-     r"damping_range must satisfy 0 < xi_lo <= 0.3"),
+    ({"residuals": ("damping",), "damping_range": (0.8, 1.0)}, ValueError,
+     r"damping_range must satisfy 0 < xi_lo <= 0.7"),
     ({"residuals": ("damping",), "damping_range": (0.0, 1.0)}, ValueError, "damping_range must satisfy"),
     ({"damping_range": 0.5}, TypeError, "damping_range must be two numbers"),
     ({"randomization": 0.1}, TypeError, "randomization must be"),
@@ -436,7 +437,7 @@ def test_bad_arguments_are_named_at_construction(kwargs, error, match):
 
 
 def test_bad_reset_options_are_named():
-    env = gym.make("CRunner-v2")
+    env = gym.make("CRunner-v3")
     with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['push'\]; allowed: \['pushes'\]"):
         env.reset(seed=0, options={"push": []})
     with pytest.raises(TypeError, match="list of crunner_gym.pushes.Push"):
@@ -459,7 +460,7 @@ def test_configuration_arguments_reach_the_walking_system():
 
 
 def test_pushes_as_a_mapping_and_the_speed_range_in_the_walking_system():
-    env = gym.make("CRunnerPush-v2", pushes={"impulse_max_Ns": 12.0, "max_pushes": 1})
+    env = gym.make("CRunnerPush-v3", pushes={"impulse_max_Ns": 12.0, "max_pushes": 1})
     assert env.unwrapped.task.random_pushes == RandomPushes(impulse_max_Ns=12.0, max_pushes=1)
     env.close()
     for v in (3.0, -0.2):
@@ -479,6 +480,8 @@ FIRST_RELEASE = {   # name: (env, keywords); stored from CRunner-v0, CRunner-v1,
     "footstep_all": (CRunnerFootstepEnv, {"residuals": ("landing", "timing", "damping")}),
     "footstep_damping": (CRunnerFootstepEnv, {"residuals": ("damping",)}),
 }
+for _make, _kwargs in FIRST_RELEASE.values():
+    _kwargs["profile"] = "paper"        # the first releases' inner loop
 
 
 @pytest.mark.parametrize("name", FIRST_RELEASE)

@@ -60,6 +60,16 @@ def test_push_trace_draws_one_trial_headless(capsys, tmp_path):
     assert res["push_s"] == pytest.approx(4.2) and res["end_s"] > res["push_s"]
 
 
+def test_push_trace_runs_the_protocols_profile_and_changes(capsys, tmp_path):
+    args = ("push-trace", "--json", "--controller", "none", "--impulse", "25", "--phase", "0.5", "--trial", "1",
+            "--out", str(tmp_path), "--profile", "paper")
+    paper = _run(capsys, *args)
+    damped = _run(capsys, *args, "--controller-set", "balancer.com_damping_ratio=0.7")
+    assert not paper["recovered"] and paper["causes"] != damped["causes"]
+    assert main(list(args[:-1]) + ["nope"]) == 2
+    assert "unknown profile 'nope'" in capsys.readouterr().err
+
+
 def test_video_is_written_headless(capsys, tmp_path):
     res = _run(capsys, "video", "--json", "--seconds", "0.4", "--width", "160", "--height", "120",
                "--out", str(tmp_path / "walk.mp4"))

@@ -6,6 +6,7 @@ honoured on the fine grid; the command's JSON contract."""
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -90,6 +91,28 @@ def test_shaping_bounds_are_checked_on_the_fine_grid(leaning):
         from_mapping(OcpConfig, {**load_yaml(DEFAULT_OCP_YAML), "shaping": {"normal_force_max_bw": 0.5}}, "ocp")
 
 
+def test_the_normal_force_lower_bound_is_a_constraint_row_and_its_values_are_checked(leaning):
+    pytest.importorskip("casadi")
+    from optimization.ocp import GROUPS, WalkingOCP, constraint_bounds
+
+    i = int(np.argmin(np.abs(leaning.step_lengths - 0.15)))
+    cfg = dataclasses.replace(leaning.ocp_config, shaping=Shaping(normal_force_min_bw=0.3))
+    ocp = WalkingOCP(leaning.robot_params, cfg)
+    assert ocp.groups == GROUPS + ("f_z_total_N",)
+    weight = leaning.robot.model.total_mass * 9.81
+    lo, hi = constraint_bounds(ocp.true_bounds, cfg, ocp.t_check)["f_z_total_N"]
+    assert np.all(lo == pytest.approx(0.3 * weight)) and np.all(np.isinf(hi))
+    assert ocp.solve_bounds(0.98)[0][-1].min() == pytest.approx(0.3 * weight / 0.98)     # the solve's backoff raises it
+    margins, _ = ocp.check(leaning.data["controls"][i])
+    e = leaning.primitive(leaning.step_lengths[i]).evaluate(ocp.t_check)
+    # the paper's optimum unloads the feet to ~0.1 m g in single support: the bound cuts it
+    assert margins["f_z_total_N"] == pytest.approx(e["wrench"][:, :, 1].sum(axis=1).min() - 0.3 * weight, rel=1e-6)
+    assert margins["f_z_total_N"] < 0.0
+    assert Shaping(normal_force_min_bw=0.3).active and not Shaping().active
+    with pytest.raises(ConfigError, match="normal_force_min_bw"):
+        from_mapping(OcpConfig, {**load_yaml(DEFAULT_OCP_YAML), "shaping": {"normal_force_min_bw": 1.0}}, "ocp")
+
+
 def test_ocp_set_overrides_dotted_keys():
     from crunner_gym.experiments.optimize import ocp_overrides
 
@@ -149,3 +172,17 @@ def test_gait_variants_json_contract(capsys, library):
     tol_deg = np.degrees(library.ocp_config.grid.check_tol)
     assert 9.0 < row["peak_abs_pitch_deg"] <= 10.0 + tol_deg   # the shipped gait: at its 10 deg band at 0.15 m
     assert lib["peak_abs_pitch_deg"] == pytest.approx(max(r["peak_abs_pitch_deg"] for r in lib["entries"]))
+
+
+@pytest.mark.parametrize("name, bound_bw", [("fzmin03", 0.3), ("fzmin05", 0.5)])
+def test_the_normal_force_variants_hold_their_lower_bound_where_the_baseline_unloads(name, bound_bw):
+    from crunner_gym.experiments.gait_variants import library_figures
+
+    variants = Path(__file__).resolve().parent.parent / "optimization" / "data" / "variants"
+    base, lib = (library_figures(variants / f"{n}.npz") for n in ("pitch10_margin", name))
+    assert lib["shaping"]["normal_force_min_bw"] == bound_bw and base["shaping"]["normal_force_min_bw"] == 0.0
+    assert [e["step_length_m"] for e in lib["entries"]] == [e["step_length_m"] for e in base["entries"]]
+    # on the 1 ms grid every entry keeps the planned load (the solve's backoff keeps it a little above)
+    assert min(e["min_f_z_total_bw"] for e in lib["entries"]) >= bound_bw - 1e-3
+    assert min(e["min_f_z_total_bw"] for e in base["entries"]) < 0.1      # the paper's optimum all but unloads
+    assert lib["cost_at"] > base["cost_at"]

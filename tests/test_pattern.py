@@ -86,6 +86,29 @@ def test_touchdown_offset_moves_the_anchor_smoothly():
         pg.request(np.nan)
 
 
+def test_a_shorter_anchor_blend_moves_x_sooner_and_stays_c2_while_z_keeps_the_step_blend():
+    default, fast = PatternGenerator(AnalyticStep), PatternGenerator(AnalyticStep, anchor_blend_fraction=0.25)
+    for pg in (default, fast):
+        pg.start(0.0, 0.2, RIGHT, 0.0)
+    h = 1e-4
+    slow_refs, fast_refs = (_run(pg, 1.6, dt=h, touchdown=(0.25, 0.05)) for pg in (default, fast))
+    X, dX, ddX = (np.array([getattr(r, f)[0] for r in fast_refs]) for f in ("y", "dy", "ddy"))
+    np.testing.assert_allclose(np.gradient(X, h)[5:-5], dX[5:-5], atol=2e-3)       # derivatives consistent
+    np.testing.assert_allclose(np.gradient(dX, h)[5:-5], ddX[5:-5], atol=0.5)
+    i = 8000                                                                       # the step switch
+    assert abs(X[i] - X[i - 1]) < 1e-3 and abs(dX[i] - dX[i - 1]) < 1e-2
+    # the anchor's 5 cm are in x after a quarter of the single support (0.15 s), halfway by default
+    at = int((0.8 + 0.15) / h)
+    planned = 0.2 + AnalyticStep(0.2).sample(0.15).y[0]
+    assert X[at] == pytest.approx(planned + 0.05, abs=1e-9)
+    assert slow_refs[at].y[0] - planned < 0.04
+    # z is anchored with the step's blend either way
+    assert fast_refs[at].y[1] == pytest.approx(slow_refs[at].y[1], abs=1e-12)
+    for bad in (0.0, 1.5, -0.1):
+        with pytest.raises(ValueError, match="anchor_blend_fraction"):
+            PatternGenerator(AnalyticStep, anchor_blend_fraction=bad)
+
+
 class ProtocolOnly:
     """A library primitive seen through the StepPrimitive protocol alone (no ``evaluate``)."""
 

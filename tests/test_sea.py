@@ -120,3 +120,22 @@ def test_bad_gains_and_inputs_raise():
         SeaCascade(_gains(), np.ones(6), np.ones(6), 0.0, SPEED_MAX, DT)
     with pytest.raises(ValueError, match="positive vectors"):
         SeaCascade(_gains(), np.ones(6), np.ones(5), TAU_MAX, SPEED_MAX, DT)
+
+
+def test_the_speed_command_fraction_keeps_the_velocity_command_below_the_drive_limit():
+    from crunner_gym.config import with_overrides
+    from crunner_gym.control.inner_loop import InnerLoop
+    from crunner_gym.robot.sim import CRunnerSim
+
+    sim = CRunnerSim()
+    limit = sim.params.actuators.motor_speed_max_rad_s
+    config = with_overrides(load_controller(), {"sea": {"speed_command_fraction": 0.8}}, "controller")
+    inner = InnerLoop(config, sim)
+    assert inner.sea.speed_max == pytest.approx(0.8 * limit)
+    zero = np.zeros(6)
+    inner.sea.compute(np.full(6, 150.0), zero, zero, zero, zero)     # a large torque step: the command saturates
+    assert np.all(np.abs(inner.sea.velocity_command) <= 0.8 * limit + 1e-12)
+    assert np.max(np.abs(inner.sea.velocity_command)) == pytest.approx(0.8 * limit)
+    for bad in (0.0, 1.2):
+        with pytest.raises(ConfigError, match="speed_command_fraction"):
+            with_overrides(load_controller(), {"sea": {"speed_command_fraction": bad}}, "controller")

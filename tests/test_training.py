@@ -16,6 +16,7 @@ import yaml
 
 import crunner_gym  # noqa: F401  (registers the ids)
 from crunner_gym.cli import build_parser, main
+from crunner_gym.envs import REGISTERED_ENV_IDS
 from crunner_gym.errors import InputError
 from crunner_gym.experiments.train import DEFAULT_SEED
 from crunner_gym.pushes import RandomPushes
@@ -26,9 +27,8 @@ from learning.policy import (SHIPPED_POLICY, PolicyFromBytes, act, check_policy_
 from learning.rollouts import EVAL_SEED0, SUMMARY_KEYS, evaluate, summarize
 from learning.training import train
 
-ENV = "CRunnerPush-v2"
-IDS = ("CRunner-v2", "CRunnerPush-v2", "CRunnerSeesaw-v2",
-       "CRunnerFootstep-v0", "CRunnerFootstepPush-v0", "CRunnerFootstepSeesaw-v0")
+ENV = "CRunnerPush-v3"
+IDS = REGISTERED_ENV_IDS
 TICK_POLICY = SHIPPED_POLICY.parent.parent / "residual_tick_v0" / "policy.zip"
 SHORT = {"max_episode_steps": 16}                        # 1.6 s episodes: a short run completes some
 TINY = {"n_steps": 64, "batch_size": 64, "n_epochs": 2}  # 64 env steps per rollout and env

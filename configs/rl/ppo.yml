@@ -25,6 +25,9 @@ CRunnerPush-v2: &tick
   policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
 CRunner-v2: *tick
 CRunnerSeesaw-v2: *tick
+CRunner-v3: *tick              # the successors (configs/profiles.yaml's default): the same hyperparameters
+CRunnerPush-v3: *tick
+CRunnerSeesaw-v3: *tick
 
 # One decision per gait step (a semi-MDP): an env step is one gait step of ~0.6 - 1.07 s (or
 # the rest of one after a push), ~25 per 20 s episode; the env ids' own residuals (landing, timing).
@@ -45,14 +48,17 @@ CRunnerFootstep-v0: &footstep
   # step (not every 0.1 s as the per-tick envs' noise, which felled the walker at 3.7 cm)
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
 CRunnerFootstepSeesaw-v0: *footstep
+CRunnerFootstep-v1: *footstep
+CRunnerFootstepSeesaw-v1: *footstep
 # Trained as push-eval tests (a trial: one 0.1 s push, not fallen 4 s later): 8 s episodes with
 # one push 2 - ~4 s in (2 s + an exponential gap of mean 0.5 s: a random gait phase; 2 % after
 # 3.9 s), +-10 - 35 N s, straddling what the planners recover alone (~10-15 N s forward, ~15-20
 # N s backward). The env id's own 20 s with a push every ~3 s (5 - 30 N s) felled the planner in
 # 8 of 10 episodes and its fall penalty swamped the return: no learning in 20k steps.
-CRunnerFootstepPush-v0:
+CRunnerFootstepPush-v0: &push
   <<: *footstep
   env_kwargs:
     episode_s: 8.0
     pushes: {interval_s: 0.5, start_after_s: 2.0, impulse_min_Ns: 10.0, impulse_max_Ns: 35.0,
              duration_s: 0.1, max_pushes: 1}
+CRunnerFootstepPush-v1: *push

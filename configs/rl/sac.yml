@@ -19,6 +19,9 @@ CRunnerPush-v2: &tick
   policy_kwargs: {net_arch: [64, 64]}
 CRunner-v2: *tick
 CRunnerSeesaw-v2: *tick
+CRunner-v3: *tick              # the successors (configs/profiles.yaml's default): the same hyperparameters
+CRunnerPush-v3: *tick
+CRunnerSeesaw-v3: *tick
 
 # One decision per gait step (a semi-MDP; see ppo.yml); the env ids' own residuals (landing, timing).
 CRunnerFootstep-v0: &footstep
@@ -37,13 +40,15 @@ CRunnerFootstep-v0: &footstep
   ent_coef: auto
   policy_kwargs: {net_arch: [64, 64]}
 CRunnerFootstepSeesaw-v0: *footstep
+CRunnerFootstep-v1: *footstep
+CRunnerFootstepSeesaw-v1: *footstep
 # The shipped policy's recipe (learning/data/residual, `crunner train` with no arguments): the
 # balancer's CoM damping ratio alone, once per gait step, trained as push-eval tests: one push per
 # episode (why: ppo.yml's block of this id), here 6 s episodes (the push 2 s + ~0.5 s in, the
 # trial's 4 s after it) and impulses of +-12 - 28 N s, the band where mpc-timing's success falls
 # from 1 to ~0.25, so that most episodes turn on what the policy does; 15k env steps in one env
 # (~53 min on this machine with the held-out evaluations of 30 episodes every 2500 steps).
-CRunnerFootstepPush-v0:
+CRunnerFootstepPush-v0: &push
   <<: *footstep
   n_envs: 1
   n_timesteps: 15000
@@ -52,3 +57,4 @@ CRunnerFootstepPush-v0:
     episode_s: 6.0
     pushes: {interval_s: 0.5, start_after_s: 2.0, impulse_min_Ns: 12.0, impulse_max_Ns: 28.0,
              duration_s: 0.1, max_pushes: 1}
+CRunnerFootstepPush-v1: *push

@@ -29,7 +29,7 @@ class InnerLoop:
         self.model = build_link_model(p)
         self.balancer = Balancer(config, p, self.model)
         self.sea = SeaCascade(config.sea, sim.stiffness, sim.motor_inertia, a.motor_torque_max_Nm,
-                              a.motor_speed_max_rad_s, p.simulation.timestep_s)
+                              config.sea.speed_command_fraction * a.motor_speed_max_rad_s, p.simulation.timestep_s)
         self._y_adr = np.concatenate([sim.base_qpos, sim.joint_qpos])     # y of eq. (1) in qpos
 
     def compute(self, ref: Reference, gains: ComplianceGains,

@@ -1,6 +1,7 @@
 """The walking C-Runner deciding once per footstep: :class:`CRunnerFootstepEnv`, registered as
-``CRunnerFootstep-v0``, ``CRunnerFootstepPush-v0`` and ``CRunnerFootstepSeesaw-v0``; what is
-not listed here is as in :mod:`crunner_gym.envs.per_tick`.
+``CRunnerFootstep-v1``, ``CRunnerFootstepPush-v1`` and ``CRunnerFootstepSeesaw-v1`` (and their
+previous versions ``-v0``, the same on the ``paper`` profile); what is not listed here is as in
+:mod:`crunner_gym.envs.per_tick`.
 
 Description
     The walking system of :class:`~crunner_gym.envs.per_tick.CRunnerEnv` (by default the
@@ -20,10 +21,10 @@ Description
     the rest of one after a push: a policy's exploration noise is one landing and one timing per
     step, where the per-tick env re-targets the landing every control period.
 
-    ``CRunnerFootstep-v0`` walks on a flat floor; ``CRunnerFootstepPush-v0`` adds random pushes
+    ``CRunnerFootstep-v1`` walks on a flat floor; ``CRunnerFootstepPush-v1`` adds random pushes
     on the trunk (:class:`~crunner_gym.pushes.RandomPushes` with impulses 5 - 30 N s: one every
     3 s on average after the first 2 s, over 0.1 s, forward or backward; up to 30 N s, beyond
-    what the planner recovers alone); ``CRunnerFootstepSeesaw-v0`` has the see-saw.
+    what the planner recovers alone); ``CRunnerFootstepSeesaw-v1`` has the see-saw.
 
 Action Space
     ``Box(-1, 1, (len(residuals),), float32)``, default ``("landing", "timing")``: the residuals
@@ -112,6 +113,9 @@ Arguments
     frame per decision.
 
 Version History
+    v1: the default configuration of ``CRunner-v3`` (the ``default`` profile: CoM damping ratio
+    0.7, the velocity command at 0.9 of the drive's speed limit); v0 is this env on the
+    ``paper`` profile, bit for bit.
     v0: initial release; it replaces ``CRunnerStep*-v1`` (residuals ``("landing", "timing")``)
     and ``CRunnerStep*-v2`` (``("landing", "timing", "damping")``) with the same dynamics, the
     observation always the 48 entries (entry 47 the damping ratio in effect), and

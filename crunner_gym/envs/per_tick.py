@@ -1,5 +1,6 @@
 """The walking C-Runner acting at a fixed control rate: :class:`CRunnerEnv`, registered as
-``CRunner-v2``, ``CRunnerPush-v2`` and ``CRunnerSeesaw-v2``.
+``CRunner-v3``, ``CRunnerPush-v3`` and ``CRunnerSeesaw-v3`` (and their previous versions, the same
+on the ``paper`` profile: ``CRunner-v2``, ``CRunnerPush-v2``, ``CRunnerSeesaw-v2``).
 
 Description
     The DLR C-Runner SEA biped (67 kg, six series-elastic joints) walks in the sagittal plane
@@ -20,9 +21,9 @@ Description
     support chosen together), the step timing adapts too; steps of different durations are
     blended by the time-warped eq. (14) of :mod:`crunner_gym.gait.pattern`.
 
-    ``CRunner-v2`` walks on a flat floor; ``CRunnerPush-v2`` adds random pushes on the trunk
+    ``CRunner-v3`` walks on a flat floor; ``CRunnerPush-v3`` adds random pushes on the trunk
     (:class:`~crunner_gym.pushes.RandomPushes` defaults: one every 3 s on average after the
-    first 2 s, 5 - 20 N s over 0.1 s, forward or backward); ``CRunnerSeesaw-v2`` puts the
+    first 2 s, 5 - 20 N s over 0.1 s, forward or backward); ``CRunnerSeesaw-v3`` puts the
     see-saw of :mod:`crunner_gym.terrain` (100 mm high, unknown to the controller) in the way.
 
 Action Space
@@ -127,7 +128,7 @@ Info
     - ``push_force_N``: the push on the trunk at ``time_s``, + forward [N].
 
 Arguments
-    ``gym.make("CRunner-v2", **kwargs)`` (or :class:`CRunnerEnv` directly) takes:
+    ``gym.make("CRunner-v3", **kwargs)`` (or :class:`CRunnerEnv` directly) takes:
 
     ========================= ============================================= ===================
     keyword                   meaning                                       default
@@ -144,13 +145,13 @@ Arguments
     ``damping_range``         (xi_lo, xi_hi) of the damping at -1, +1, with (0.1, 1.0)
                               0 < xi_lo <= xi_0 <= xi_hi
     ``episode_s``             episode length [s], > 0                       20
-    ``pushes``                :class:`~crunner_gym.pushes.RandomPushes`, a  None (Push-v2: the
+    ``pushes``                :class:`~crunner_gym.pushes.RandomPushes`, a  None (Push-v3: the
                               mapping of its fields (the others its         defaults)
                               defaults, not the id's), or None
     ``randomization``         :class:`~crunner_gym.envs.randomize.          None
                               Randomization` or None
     ``reset_noise_scale``     start-state noise, >= 0 [m, rad, m/s, rad/s]  5e-3
-    ``terrain``               "flat", "seesaw" or a                         "flat" (Seesaw-v2:
+    ``terrain``               "flat", "seesaw" or a                         "flat" (Seesaw-v3:
                               :class:`~crunner_gym.terrain.Seesaw`          "seesaw")
     ``generator``             a learned primitive generator or its folder   None: interpolation
     ``library``               a PrimitiveLibrary or its .npz file, or a 2-D None: the shipped
@@ -163,6 +164,10 @@ Arguments
     ``walking``               WalkingConfig or mapping of fields to change  configs/walking.yaml
     ``controller``            ControllerConfig or mapping                   configs/controller.yaml
     ``planner``               PlannerConfig or mapping                      configs/planner.yaml
+    ``profile``               a named configuration of                      None: "default" (the
+                              configs/profiles.yaml beneath ``walking``     files; -v2: "paper")
+                              and ``controller`` ("paper": the paper's
+                              inner loop)
     ``w_progress``,           reward weights, >= 0                          10, 1, 1e-6, 50
     ``w_alive``,
     ``w_effort``,
@@ -194,6 +199,11 @@ Arguments
     mid-episode continues exactly as the original.
 
 Version History
+    - v3: the default configuration is this benchmark's best at push recovery (the ``default``
+      profile; the push-recovery ablation in ``optimization/data/README.md``): the balancer's CoM
+      damping ratio 0.7 instead of the paper's 0.3 and the SEA cascade's velocity command held
+      at 0.9 of the drive's speed limit. Everything else as v2; v2 is this env on the ``paper``
+      profile (``gym.make("CRunner-v3", profile="paper")``, bit for bit).
     - v2: one env class for every action: the ``residuals`` keyword names what the agent acts
       on (``("landing",)`` by default: v0's action; ``("landing", "timing")`` with
       ``step_planner="mpc-timing"`` and a 2-D ``library`` is v1); the observation is v1's 43

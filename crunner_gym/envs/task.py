@@ -22,13 +22,13 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from crunner_gym.config import with_overrides
+from crunner_gym.config import merge, with_overrides
 from crunner_gym.control.params import ControllerConfig
 from crunner_gym.envs.arguments import instance, nonnegative, number, positive
 from crunner_gym.envs.randomize import Randomization
 from crunner_gym.envs.rendering import SideCamera
 from crunner_gym.gait.pattern import RIGHT
-from crunner_gym.gait.walker import Walker, WalkingConfig, load_walking
+from crunner_gym.gait.walker import Walker, WalkingConfig
 from crunner_gym.planning.mpc import PlannerConfig
 from crunner_gym.primitives.generators import Generator
 from crunner_gym.paths import PRIMITIVE_LIBRARY_2D
@@ -116,7 +116,7 @@ class WalkingTask:
                  library: PrimitiveLibrary | str | Path | None = None,
                  walking: WalkingConfig | dict | None = None, controller: ControllerConfig | dict | None = None,
                  planner: PlannerConfig | dict | None = None, realism: Realism | str | dict | None = None,
-                 w_progress: float = 10.0, w_alive: float = 1.0, w_effort: float = 1e-6, w_fall: float = 50.0,
+                 profile: str | None = None, w_progress: float = 10.0, w_alive: float = 1.0, w_effort: float = 1e-6, w_fall: float = 50.0,
                  width: int = 480, height: int = 320):
         # -- types and ranges that need no model
         self.residuals = check_residuals(residuals)
@@ -153,13 +153,17 @@ class WalkingTask:
         self.weights = {name: nonnegative(f"w_{name}", w) for name, w in
                         (("progress", w_progress), ("alive", w_alive), ("effort", w_effort), ("fall", w_fall))}
 
-        # -- the walking system: every default from configs/*.yaml, the speed checked there
-        walking_cfg = with_overrides(load_walking(), walking, "walking")
+        instance("profile", profile, (str,), "a profile name of configs/profiles.yaml")
+
+        # -- the walking system: every default from configs/*.yaml (under the profile), the speed checked there
         changes = {k: v for k, v in (("step_planner", step_planner), ("target_speed_mps", target_speed_mps))
                    if v is not None}
-        walking_cfg = with_overrides(walking_cfg, changes, "walking") if changes else walking_cfg
-        self.system = WalkingSystem(walking=walking_cfg, controller=controller, planner=planner,
-                                    library=library, generator=generator, terrain=terrain_obj, realism=realism)
+        if isinstance(walking, WalkingConfig):
+            walking = with_overrides(walking, changes or None, "walking")
+        elif changes:
+            walking = merge(walking or {}, changes)
+        self.system = WalkingSystem(walking=walking, controller=controller, planner=planner, library=library,
+                                    generator=generator, terrain=terrain_obj, realism=realism, profile=profile)
         self.rollout = Rollout.of(self.system)
         xi_0 = self.system.controller.balancer.com_damping_ratio
         if "damping" in self.residuals and not (np.isfinite(hi) and 0.0 < lo <= xi_0 <= hi):

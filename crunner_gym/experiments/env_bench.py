@@ -1,5 +1,5 @@
 """``crunner env-bench``: env steps per second and real-time factor on one core, beside
-Gymnasium's ``Walker2d-v5`` measured in the same run (a per-tick id, default ``CRunner-v2``, or
+Gymnasium's ``Walker2d-v5`` measured in the same run (a per-tick id, default ``CRunner-v3``, or
 a footstep id, whose env step is a gait step: ``env_dt_s`` is then the mean simulated time per
 step), and the median 1 kHz control tick
 (``tick_us``: the whole controller, physics and fall check, timed tick by tick on the same
@@ -24,7 +24,7 @@ import time
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--env", default="CRunner-v2", help="env id, per-tick or footstep (default %(default)s)")
+    p.add_argument("--env", default="CRunner-v3", help="env id, per-tick or footstep (default %(default)s)")
     p.add_argument("--steps", type=int, default=200, help="env steps timed")
     p.add_argument("--control-rate", type=float, default=None, help="control_rate_hz of the env")
     p.add_argument("--soak", type=int, default=0, help="run a soak of this many env steps instead")

@@ -10,9 +10,12 @@ residual policy of the ``+rl`` controllers, runs the benchmark and reports:
   controllers are skipped, and listed in ``skipped``, when it does not exist). The policy acts on
   the env it was trained on (``--policy-env``, default its run's ``train.json``) with the keywords
   it was trained with (``hyperparams.env_kwargs``, not with ``--policy-env``) less the protocol's
-  own; a policy whose observation or action is not its env's is refused, and one trained on a
-  changed inner loop or walking configuration unless ``--controller-set`` / ``--walking-set``
-  make the same change;
+  own; a policy whose observation or action is not its env's is refused, and one trained on
+  another inner loop or walking configuration (its env's profile and its changes) than the
+  protocol's (``--profile``, ``--controller-set``, ``--walking-set``) is skipped with the reason
+  (refused when only ``+rl`` controllers were asked for);
+- ``--profile NAME``: every controller on a named configuration of ``configs/profiles.yaml``
+  (``paper``: the paper's inner loop, on which the shipped policy was trained);
 - ``--impulse-max`` / ``--impulse-step`` (signed impulses 0, step, ..., max, both directions),
   ``--phases``, ``--trials``, ``--duration``, ``--speed``, ``--library``, ``--timing-library``
   (the 2-D library of ``mpc-timing`` and of the policies of 2-D envs), ``--realism``;
@@ -44,6 +47,7 @@ from __future__ import annotations
 import argparse
 import functools
 import hashlib
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -51,7 +55,7 @@ import gymnasium as gym
 from crunner_gym.benchmark import CONTROLLERS, RL, PolicySpec, PushProtocol, PushRecoveryResult, push_recovery
 from crunner_gym.config import dotted_overrides, load_yaml
 from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML
-from crunner_gym.envs import ALL_ENV_IDS
+from crunner_gym.envs import REGISTERED_ENV_IDS
 from crunner_gym.errors import InputError
 from crunner_gym.gait.walker import DEFAULT_WALKING_YAML
 from crunner_gym.paths import POLICY
@@ -78,12 +82,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float, default=DEFAULTS.speed_mps, help="target speed [m/s]")
     p.add_argument("--library", default=None, help="primitive library file (None: the shipped one)")
     p.add_argument("--realism", default=DEFAULTS.realism, help="non-idealities: a profile of configs/realism.yaml")
-    p.add_argument("--controller-set", action="append", default=[], metavar="KEY=VALUE",
-                   help="change one key of configs/controller.yaml for every controller (dotted, value parsed as "
-                        "YAML; repeatable), e.g. balancer.com_damping_ratio=0.7: the inner loop's share in recovery")
-    p.add_argument("--walking-set", action="append", default=[], metavar="KEY=VALUE",
-                   help="change one key of configs/walking.yaml for every controller (dotted, value parsed as "
-                        "YAML; repeatable), e.g. adjustment.b0=0: eq. (17)'s share in recovery")
+    add_override_arguments(p)
     p.add_argument("--policy", default=None, help="residual policy of the +rl controllers (None: the shipped one)")
     p.add_argument("--policy-env", default=None,
                    help="env id the policy acts on (None: the one it was trained on, its train.json's)")
@@ -92,15 +91,34 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_sweep_arguments(p)
 
 
+def add_override_arguments(p: argparse.ArgumentParser) -> None:
+    """``--profile``, ``--controller-set`` / ``--walking-set``: the protocol's ``profile`` and its
+    ``controller`` / ``walking`` changes."""
+    p.add_argument("--profile", default=None,
+                   help="named configuration of configs/profiles.yaml for every controller (e.g. paper: the "
+                        "paper's inner loop; default: the configuration files as they are)")
+    p.add_argument("--controller-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="change one key of configs/controller.yaml for every controller (dotted, value parsed as "
+                        "YAML; repeatable), e.g. balancer.com_damping_ratio=0.7: the inner loop's share in recovery")
+    p.add_argument("--walking-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="change one key of configs/walking.yaml for every controller (dotted, value parsed as "
+                        "YAML; repeatable), e.g. adjustment.b0=0: eq. (17)'s share in recovery")
+
+
+def overrides_from_args(args: argparse.Namespace) -> dict:
+    """The protocol's ``controller`` and ``walking`` keywords of :func:`add_override_arguments`'s options
+    (merged into the top-level blocks of their YAML files)."""
+    return {"controller": dotted_overrides(args.controller_set, load_yaml(DEFAULT_CONTROLLER_YAML), "--controller-set"),
+            "walking": dotted_overrides(args.walking_set, load_yaml(DEFAULT_WALKING_YAML), "--walking-set"),
+            "profile": args.profile}
+
+
 def protocol_from_args(args: argparse.Namespace) -> PushProtocol:
     """The benchmark's protocol of the command's options (``--controller-set`` / ``--walking-set``
     merged into the top-level blocks of their YAML files)."""
     return PushProtocol(impulse_max_Ns=args.impulse_max, impulse_step_Ns=args.impulse_step, phases=args.phases,
                         trials=args.trials, duration_s=args.duration, speed_mps=args.speed, library=args.library,
-                        timing_library=args.timing_library, realism=args.realism,
-                        controller=dotted_overrides(args.controller_set, load_yaml(DEFAULT_CONTROLLER_YAML),
-                                                    "--controller-set"),
-                        walking=dotted_overrides(args.walking_set, load_yaml(DEFAULT_WALKING_YAML), "--walking-set"))
+                        timing_library=args.timing_library, realism=args.realism, **overrides_from_args(args))
 
 
 def policy_actor(files: dict[str, bytes]):
@@ -125,7 +143,7 @@ def policy_spec(path: str | Path, env_id: str | None = None) -> PolicySpec:
     env_id = policy_env(path) if trained_env else env_id
     if env_id not in gym.registry:
         raise InputError(f"the policy's env {env_id} is not a registered env id (a policy of an older id: "
-                         f"give --policy-env, one of {', '.join(ALL_ENV_IDS)})")
+                         f"give --policy-env, one of {', '.join(REGISTERED_ENV_IDS)})")
     env_kwargs = jsonable_env_kwargs(policy_env_kwargs(path)) if trained_env else {}
     check_policy_env(load_policy(path), env_id, env_kwargs)  # a foreign policy: named before any trial
     files = policy_files(path)
@@ -145,6 +163,15 @@ def run(args: argparse.Namespace) -> dict:
             raise InputError(f"--controllers: nothing to run ({', '.join(rl)} need a policy; none at {path})")
     elif rl:
         policy = policy_spec(path, args.policy_env)
+        try:
+            policy.check_configs(protocol)
+        except InputError as exc:       # a policy of another inner loop: the planners alone, the reason kept
+            if len(rl) == len(controllers):
+                raise
+            skipped = {c: str(exc) for c in rl}
+            controllers, policy = [c for c in controllers if c not in skipped], None
+    for c, why in skipped.items():
+        print(f"push-eval: {c} skipped: {why}", file=sys.stderr)
     out = Path(args.out)
     result = push_recovery(controllers, protocol, policy, options_from_args(args, progress=not args.no_progress),
                            results=out / "trials.json")

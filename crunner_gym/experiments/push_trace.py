@@ -3,7 +3,7 @@
 Runs the trial of :func:`~crunner_gym.benchmark.push_trial` that ``crunner push-eval`` runs for
 ``--controller`` (a planner: none, heuristic, mpc, mpc-timing), ``--impulse`` [N s] (+ forward),
 ``--phase`` and ``--trial`` (with the protocol's ``--duration``, ``--speed``, ``--library``,
-``--timing-library``, ``--realism``), records every tick and draws, headless, into ``--out``
+``--timing-library``, ``--realism``, ``--controller-set``, ``--walking-set``), records every tick and draws, headless, into ``--out``
 (``push_trace.png``), from a second before the push to the trial's end:
 
 1. CoM x and capture point x (x + v / omega, omega = sqrt(g / z_CoM)) against the feet's sole
@@ -27,6 +27,7 @@ import numpy as np
 
 from crunner_gym.benchmark import PLANNER_CONTROLLERS, PushProtocol, push_trial, trial_env
 from crunner_gym.errors import InputError
+from crunner_gym.experiments.push_eval import add_override_arguments, overrides_from_args
 from crunner_gym.robot.params import GRAVITY_M_S2
 from crunner_gym.robot.realism import load_realism
 
@@ -46,6 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--library", default=None, help="primitive library file (None: the shipped one)")
     p.add_argument("--timing-library", default=None, help="2-D library folder of mpc-timing (None: the shipped one)")
     p.add_argument("--realism", default=DEFAULTS.realism, help="non-idealities: a profile of configs/realism.yaml")
+    add_override_arguments(p)
     p.add_argument("--out", default="out/push_trace", help="folder for push_trace.png")
 
 
@@ -90,7 +92,7 @@ def run(args: argparse.Namespace) -> dict:
     # the protocol checks the options as push-eval's (phase, duration, speed, libraries, realism)
     protocol = PushProtocol(phases=[args.phase], trials=args.trial + 1, duration_s=args.duration,
                             speed_mps=args.speed, library=args.library, timing_library=args.timing_library,
-                            realism=args.realism)
+                            realism=args.realism, **overrides_from_args(args))
     load_realism(protocol.realism)
     env_id, kwargs = trial_env(args.controller, protocol)
     traces: list[_Trace] = []

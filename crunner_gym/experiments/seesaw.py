@@ -23,6 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start-max", type=float, default=1.2, help="farthest obstacle start [m]")
     p.add_argument("--beyond", type=float, default=0.5, help="CoM distance past the plank's end to count [m]")
     p.add_argument("--max-s", type=float, default=60.0, help="time limit per trial [s]")
+    p.add_argument("--profile", default=None,
+                   help="named configuration of configs/profiles.yaml (e.g. paper; default: the configuration files)")
 
 
 def trial(seed: int, args) -> dict:
@@ -35,7 +37,7 @@ def trial(seed: int, args) -> dict:
     rng = np.random.default_rng(seed)
     seesaw = Seesaw(x_start_m=float(rng.uniform(args.start_min, args.start_max)))
     overrides = {k: v for k, v in (("target_speed_mps", args.speed), ("step_planner", args.planner)) if v is not None}
-    system = WalkingSystem(walking=overrides, terrain=seesaw, library=args.library)
+    system = WalkingSystem(walking=overrides, terrain=seesaw, library=args.library, profile=args.profile)
     sim = system.sim
     rollout = Rollout.of(system)
     rollout.reset()
@@ -58,6 +60,8 @@ def run(args: argparse.Namespace) -> dict:
         raise SystemExit("--seeds must be > 0 and --start-min <= --start-max")
     from tqdm import tqdm
 
+    from crunner_gym.profiles import DEFAULT as DEFAULT_PROFILE
+
     trials = [trial(s, args) for s in tqdm(range(args.seeds), desc="see-saw trials", unit="trial")]
-    return {"trials": len(trials), "crossed": sum(t["crossed"] for t in trials),
+    return {"profile": args.profile or DEFAULT_PROFILE, "trials": len(trials), "crossed": sum(t["crossed"] for t in trials),
             "tipped": sum(t["seesaw_tipped"] for t in trials), "per_trial": trials}

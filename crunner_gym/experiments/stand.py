@@ -33,6 +33,8 @@ POSITIVE = ("ds_s", "ss_s", "shift_s", "push_duration_s", "push_max_Ns", "recove
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/stand", help="folder for the PNG plots")
     p.add_argument("--config", default=None, help="controller YAML (default configs/controller.yaml)")
+    p.add_argument("--profile", default=None,
+                   help="named configuration of configs/profiles.yaml whose controller changes apply (e.g. paper)")
     p.add_argument("--com-stiffness", choices=("intrinsic", "diagonal"), default=None,
                    help="override balancer.com_stiffness of the config")
     p.add_argument("--ds-s", type=float, default=10.0, help="double-support hold [s]")
@@ -113,13 +115,16 @@ def _build(args: argparse.Namespace):
     """The stander and its rollout."""
     import dataclasses
 
+    from crunner_gym.config import with_overrides
     from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML, load_controller
     from crunner_gym.control.standing import Stander
+    from crunner_gym.profiles import load_profile
     from crunner_gym.gait.walker import load_walking
     from crunner_gym.robot.sim import CRunnerSim
     from crunner_gym.rollout import Rollout
 
     cfg = load_controller(args.config or DEFAULT_CONTROLLER_YAML)
+    cfg = with_overrides(cfg, load_profile(args.profile).overrides("controller"), "controller")
     if args.com_stiffness:
         cfg = dataclasses.replace(cfg, balancer=dataclasses.replace(cfg.balancer, com_stiffness=args.com_stiffness))
     sim = CRunnerSim()

@@ -36,12 +36,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--only", default=None,
                    help="keep only this non-ideality of the profile (a block of configs/realism.yaml, e.g. latency)")
     p.add_argument("--seed", type=int, default=0, help="seed of the non-idealities' noise")
+    p.add_argument("--profile", default=None,
+                   help="named configuration of configs/profiles.yaml (e.g. paper; default: the configuration files)")
 
 
 def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, log=False, library_path=None,
-         realism="ideal", seed=0):
+         realism="ideal", seed=0, profile=None):
     """Walk (``realism``: a profile name or :class:`~crunner_gym.robot.realism.Realism`, its noise
-    seeded by ``seed``); returns (figures, (recorded channels, first MPC plan after the warm-up) or None)."""
+    seeded by ``seed``; ``profile``: of ``configs/profiles.yaml``); returns (figures, (recorded channels, first MPC plan after the warm-up) or None)."""
     import numpy as np
 
     from crunner_gym.metrics import EnergyMeter
@@ -50,7 +52,7 @@ def walk(speed_mps, distance_m, planner_name, generator_path, warmup_s, max_s, l
 
     overrides = {k: v for k, v in (("target_speed_mps", speed_mps), ("step_planner", planner_name)) if v is not None}
     system = WalkingSystem(walking=overrides, generator=generator_path, library=library_path, realism=realism,
-                           realism_seed=seed)
+                           realism_seed=seed, profile=profile)
     cfg, sim = system.walking, system.sim
     if not cfg.target_speed_mps > 0 or not distance_m > 0:
         raise SystemExit("--speed and --distance must be > 0")
@@ -174,11 +176,14 @@ def plot(rec: dict, plan, out: Path) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> dict:
+    from crunner_gym.profiles import DEFAULT as DEFAULT_PROFILE
     from crunner_gym.robot.realism import load_realism
 
     realism = load_realism(args.realism) if args.only is None else load_realism(args.realism).only(args.only)
     figures, logged = walk(args.speed, args.distance, args.planner, args.generator, args.warmup_s, args.max_s,
-                           log=not args.no_plots, library_path=args.library, realism=realism, seed=args.seed)
+                           log=not args.no_plots, library_path=args.library, realism=realism, seed=args.seed,
+                           profile=args.profile)
+    figures["profile"] = args.profile or DEFAULT_PROFILE
     figures["realism"] = args.realism if args.only is None else f"{args.realism}: {args.only} alone"
     if logged is not None and len(logged[0]["t_s"]) > 10:
         figures["plots"] = plot(*logged, Path(args.out))

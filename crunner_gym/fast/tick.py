@@ -69,13 +69,13 @@ def blend_weight(spl, x, out):
 
 
 @nb.njit(cache=True)
-def pattern_sample(a, n, same, spl, t_step, beta, anchor_to, anchor_from, left, torques, out, W):
+def pattern_sample(a, n, same, spl, anchor_spl, t_step, beta, anchor_to, anchor_from, left, torques, out, W):
     """The world-frame reference of :meth:`crunner_gym.gait.pattern.PatternGenerator.sample`
     from the old and new primitives' packed rows ``a``, ``n`` (``same``: one primitive), the
-    blend weight at ``t_step`` (spline ``spl`` as :func:`blend_weight`, written into ``beta``
-    (3,)), the anchors (2,), ``left`` stance (mirror the legs);
-    ``torques``: both rows carry tau and its derivatives. Writes ``out`` (layout P_*) and the
-    wrenches ``W`` (2, 3)."""
+    blend weight at ``t_step`` (spline ``spl`` as :func:`blend_weight`), the anchors (2,) moving
+    in x with the weight of ``anchor_spl`` (in z with ``spl``'s), ``left`` stance (mirror the legs);
+    ``torques``: both rows carry tau and its derivatives; ``beta`` (3,): a buffer. Writes ``out``
+    (layout P_*) and the wrenches ``W`` (2, 3)."""
     blend_weight(spl, t_step, beta)
     w, dw, ddw = beta[0], beta[1], beta[2]
     y = out[P_Y:P_Y + 9]
@@ -110,12 +110,18 @@ def pattern_sample(a, n, same, spl, t_step, beta, anchor_to, anchor_from, left, 
     if not torques:
         dtau[:] = 0.0
         ddtau[:] = 0.0
-    # anchor: from the planned to the measured stance position, with the blend weight
-    for i in range(2):
-        shift = anchor_to[i] - anchor_from[i]
-        y[i] += anchor_to[i] - w * shift
-        dy[i] -= dw * shift
-        ddy[i] -= ddw * shift
+    # anchor: from the planned to the measured stance position, with the blend weight (z) and
+    # the anchor's (x)
+    shift = anchor_to[1] - anchor_from[1]
+    y[1] += anchor_to[1] - w * shift
+    dy[1] -= dw * shift
+    ddy[1] -= ddw * shift
+    blend_weight(anchor_spl, t_step, beta)
+    w, dw, ddw = beta[0], beta[1], beta[2]
+    shift = anchor_to[0] - anchor_from[0]
+    y[0] += anchor_to[0] - w * shift
+    dy[0] -= dw * shift
+    ddy[0] -= ddw * shift
     if left:        # mirror: swap the leg blocks of y, dy, ddy, the feet's wrenches, the torques
         for v in (y, dy, ddy):
             for i in range(3):
@@ -278,7 +284,7 @@ def warm_up() -> None:
     spl[6, :2] = 0.0, 1.0
     blend_weight(spl, 0.3, out)
     row = np.zeros(ROW)
-    pattern_sample(row, row, False, spl, 0.3, out, np.zeros(2), np.zeros(2), True, True, np.zeros(P_SIZE),
+    pattern_sample(row, row, False, spl, spl, 0.3, out, np.zeros(2), np.zeros(2), True, True, np.zeros(P_SIZE),
                    np.zeros((2, 3)))
     z6, i6 = np.zeros(6), np.arange(6, dtype=np.int32)     # MuJoCo's index type
     x = np.zeros(20)

@@ -30,8 +30,11 @@ Where the swing foot actually lands (the planner's proposal, the
 swing-foot adjustment of eq. (17), an RL residual, a push) can differ from
 the primitive's k, and the floor need not be where the plan assumes it (an
 unmodelled step): the next step is anchored at the foot's measured position
-(x and height z), and the anchor moves there smoothly with the same blend
-weight, so the reference has no jump.
+(x and height z), and the anchor moves there smoothly, z with the same blend
+weight, x with a blend of the same shape over the first ``anchor_blend_fraction``
+of the single support (1: the same weight), so the reference has no jump. A shorter
+anchor blend hands a landing shift to the reference sooner: the balancer then stops
+pulling the CoM back toward the planned foothold.
 """
 
 from __future__ import annotations
@@ -83,9 +86,14 @@ class GaitPhase(NamedTuple):
 class PatternGenerator:
     """Sequences step primitives into a world-frame reference; :meth:`sample` per tick."""
 
-    def __init__(self, primitive_for: PrimitiveFor):
-        """``primitive_for(k_m)`` returns the StepPrimitive of step length k (library or learned)."""
+    def __init__(self, primitive_for: PrimitiveFor, anchor_blend_fraction: float = 1.0):
+        """``primitive_for(k_m)`` returns the StepPrimitive of step length k (library or learned);
+        ``anchor_blend_fraction`` in (0, 1]: the anchor's x moves from the planned to the measured
+        stance position over this fraction of the single support (1: with eq. (14)'s blend)."""
+        if not 0.0 < anchor_blend_fraction <= 1.0:
+            raise ValueError(f"anchor_blend_fraction must lie in (0, 1], got {anchor_blend_fraction}")
         self.primitive_for = primitive_for
+        self.anchor_blend_fraction = float(anchor_blend_fraction)
         self._step = None
         self._b = np.zeros(3)        # the blend weight's buffer
 
@@ -144,6 +152,7 @@ class PatternGenerator:
         self._t0, self._old, self._new, self.stance = t_s, old, new, stance
         self._anchor_from, self._anchor_to = anchor_from, anchor_to
         self._beta = BlendWeight(0.0, new.t_ssp_s)
+        self._beta_anchor = BlendWeight(0.0, self.anchor_blend_fraction * new.t_ssp_s)
         self._rho = None if same_timing else rho
 
     def step_over(self, t_s: float) -> bool:
@@ -191,7 +200,7 @@ class PatternGenerator:
         out = np.empty(P_SIZE)
         W = np.empty((2, 3))
         left = self.stance == LEFT
-        pattern_sample(a, n, same, self._beta._spl, t_step, self._b, self._anchor_to, self._anchor_from, left, torques,
+        pattern_sample(a, n, same, self._beta._spl, self._beta_anchor._spl, t_step, self._b, self._anchor_to, self._anchor_from, left, torques,
                        out, W)
         single = t_step < self._new.t_ssp_s
         balancing = (not single, True) if left else (True, not single)     # [right, left]

@@ -73,9 +73,14 @@ class WalkingConfig:
     step_planner: Literal["mpc", "heuristic", "none", "mpc-timing"]    # crunner_gym.planning.planners.PLANNERS
     start_step_length_m: float
     max_step_change_m: float = positive()
+    anchor_blend_fraction: float = positive()   # (0, 1]: PatternGenerator's; 1: the anchor with eq. (14)'s blend
     adjustment: Adjustment
     reach: Reach
     fall: Fall
+
+    def __post_init__(self) -> None:
+        if not self.anchor_blend_fraction <= 1.0:
+            raise ValueError(f"anchor_blend_fraction must lie in (0, 1], got {self.anchor_blend_fraction}")
 
 
 def load_walking(path: str | Path = DEFAULT_WALKING_YAML) -> WalkingConfig:
@@ -113,7 +118,7 @@ class Walker:
         self.primitive_for = primitive_for
         self.planner = planner
         self.inner = InnerLoop(controller, sim)
-        self.pattern = PatternGenerator(primitive_for)
+        self.pattern = PatternGenerator(primitive_for, config.anchor_blend_fraction)
         self.region = feasible_region(primitive_for)     # None: a fixed-timing source
         self.residual_m = 0.0
         self.timing_residual_s = 0.0

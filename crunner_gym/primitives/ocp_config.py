@@ -110,6 +110,9 @@ class Shaping:
       vertical excursion (max - min) over the step is at most com_z_range_m;
     * ``normal_force_max_bw`` > 0: f_z,right + f_z,left <= normal_force_max_bw m g (a bound on
       the CoM's upward acceleration, z-ddot <= (bound - 1) g); >= 1, since the mean is m g;
+    * ``normal_force_min_bw`` > 0: f_z,right + f_z,left >= normal_force_min_bw m g all step (a
+      bound on the CoM's downward acceleration, z-ddot >= (bound - 1) g: the stance foot never
+      unloaded, so it can always push back); < 1, since the mean is m g;
     * ``link_work_weight`` > 0 [N^2 m^2 s / J]: the cost becomes Gamma of eq. (5) plus this
       times the positive link work sum_j int max(q-dot_j tau_j, 0) dt, evaluated as
       sum_j int (sqrt(P_j^2 + s^2) - s) / 2 dt with s = ``link_work_smoothing_W`` (exact for a
@@ -121,6 +124,7 @@ class Shaping:
     pitch_center_rad: float = 0.0
     com_z_range_m: float = nonnegative(default=0.0)
     normal_force_max_bw: float = nonnegative(default=0.0)
+    normal_force_min_bw: float = nonnegative(default=0.0)
     link_work_weight: float = nonnegative(default=0.0)
     link_work_smoothing_W: float = positive(default=1.0)
 
@@ -128,13 +132,16 @@ class Shaping:
         if 0.0 < self.normal_force_max_bw < 1.0:
             raise ValueError(f"normal_force_max_bw must be 0 (off) or >= 1 (the mean normal force is m g), "
                              f"got {self.normal_force_max_bw}")
+        if not self.normal_force_min_bw < 1.0:
+            raise ValueError(f"normal_force_min_bw must be 0 (off) or < 1 (the mean normal force is m g), "
+                             f"got {self.normal_force_min_bw}")
         if abs(self.pitch_center_rad) >= 1.5:
             raise ValueError(f"pitch_center_rad must lie within +-1.5 rad, got {self.pitch_center_rad}")
 
     @property
     def active(self) -> bool:
         """Whether anything differs from the paper's OCP."""
-        return any(v > 0.0 for v in (self.pitch_max_rad, self.com_z_range_m, self.normal_force_max_bw,
+        return any(v > 0.0 for v in (self.pitch_max_rad, self.com_z_range_m, self.normal_force_max_bw, self.normal_force_min_bw,
                                      self.link_work_weight))
 
 
