@@ -6,7 +6,7 @@ sea:                          # eq. (30) [paper] sec. VIII
   K_P: 66.83                  # [1/s] motor position loop
   K_VI: 25.92                 # [N m/rad] velocity loop, integral
   K_VP: 95.31                 # [N m s/rad] velocity loop, proportional
-  speed_command_fraction: 0.9 # [tuned] velocity command clipped to this share of the drive's speed limit (eq. (7); the
+  speed_command_fraction: 0.95  # [tuned] velocity command clipped to this share of the drive's speed limit (eq. (7); the
                               # paper: 1.0): the loop regulates below the drive's cut-off instead of chattering on it
 
 contact:                      # eq. (6) at the control level: the full foot [paper] sec. X

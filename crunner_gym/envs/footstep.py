@@ -114,7 +114,7 @@ Arguments
 
 Version History
     v1: the default configuration of ``CRunner-v3`` (the ``default`` profile: CoM damping ratio
-    0.7, the velocity command at 0.9 of the drive's speed limit); v0 is this env on the
+    0.7, the velocity command at 0.95 of the drive's speed limit); v0 is this env on the
     ``paper`` profile, bit for bit.
     v0: initial release; it replaces ``CRunnerStep*-v1`` (residuals ``("landing", "timing")``)
     and ``CRunnerStep*-v2`` (``("landing", "timing", "damping")``) with the same dynamics, the

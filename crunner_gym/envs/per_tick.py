@@ -202,7 +202,7 @@ Version History
     - v3: the default configuration is this benchmark's best at push recovery (the ``default``
       profile; the push-recovery ablation in ``optimization/data/README.md``): the balancer's CoM
       damping ratio 0.7 instead of the paper's 0.3 and the SEA cascade's velocity command held
-      at 0.9 of the drive's speed limit. Everything else as v2; v2 is this env on the ``paper``
+      at 0.95 of the drive's speed limit. Everything else as v2; v2 is this env on the ``paper``
       profile (``gym.make("CRunner-v3", profile="paper")``, bit for bit).
     - v2: one env class for every action: the ``residuals`` keyword names what the agent acts
       on (``("landing",)`` by default: v0's action; ``("landing", "timing")`` with
