@@ -192,11 +192,11 @@ class PushProtocol:
                 "realism": self.realism, "timing_library": self.walked_library(True),
                 "controller": self.controller, "walking": self.walking, "profile": self.profile}
 
-    def configuration(self, key: str, changes: Any = None, profile: str | None = None):
-        """The ``controller`` or ``walking`` configuration a trial runs: ``profile``'s (None: the
-        protocol's) with ``changes`` (None: the protocol's) on top."""
+    def configuration(self, key: str, changes: Any = None):
+        """The ``controller`` or ``walking`` configuration a trial runs: the protocol's profile with
+        ``changes`` (None: the protocol's) on top."""
         load = {"controller": load_controller, "walking": load_walking}[key]
-        prof = load_profile(self.profile if profile is None else profile)
+        prof = load_profile(self.profile)
         changes = (getattr(self, key) or None) if changes is None else changes
         return with_overrides(load(), prof.overrides(key, changes), f"PushProtocol.{key}")
 
@@ -239,15 +239,23 @@ class PolicySpec:
         return self.env_kwargs.get("profile") or registered or DEFAULT_PROFILE
 
     def check_configs(self, protocol: PushProtocol) -> None:
-        """InputError when the policy was trained on another inner loop (``controller``) or walking
-        configuration than the protocol runs every controller on (its profile and its changes)."""
+        """InputError when the policy was trained on another profile than the protocol runs every
+        controller on, or with changes to the inner loop (``controller``) or the walking
+        configuration that the protocol does not make (a protocol may change what the policy's
+        training left as it was: an ablation of the policy's system)."""
+        ours = protocol.profile or DEFAULT_PROFILE
+        theirs = load_profile(self.profile)
+        loads = {"controller": load_controller, "walking": load_walking}
+        if any(with_overrides(load(), theirs.overrides(key), "the policy's profile") != protocol.configuration(key, {})
+               for key, load in loads.items()):
+            raise InputError(f"the policy was trained on the profile {self.profile!r}, the protocol runs every "
+                             f"controller on {ours!r}: run the protocol on the policy's profile")
         for key in ("controller", "walking"):
-            trained = protocol.configuration(key, self.env_kwargs.get(key) or {}, self.profile)
-            if trained != protocol.configuration(key):
-                raise InputError(f"the policy was trained on another {key} configuration (profile {self.profile!r}, "
-                                 f"{key} changes {self.env_kwargs.get(key)!r}) than the protocol runs every "
-                                 f"controller on (profile {protocol.profile or DEFAULT_PROFILE!r}, {key} changes "
-                                 f"{getattr(protocol, key)!r}): run the protocol on the policy's profile and changes")
+            trained = self.env_kwargs.get(key)
+            if trained is not None and protocol.configuration(key, trained) != protocol.configuration(key):
+                raise InputError(f"the policy was trained on another {key} configuration (its {key}: {trained!r}); "
+                                 f"the protocol runs every controller on one ({key}: {getattr(protocol, key)!r}): "
+                                 f"repeat the policy's changes there")
 
 
 def _walks_2d(env_id: str, kwargs: dict) -> bool:

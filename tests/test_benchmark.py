@@ -94,7 +94,7 @@ def test_policy_spec_is_checked_and_a_policy_on_another_config_refused():
     # a policy of a previous env version was trained on the paper profile: the protocol must run it
     legacy = PolicySpec("CRunnerPush-v2", zero_policy)
     assert legacy.profile == "paper" and spec.profile == "default"
-    with pytest.raises(InputError, match="profile 'paper'"):
+    with pytest.raises(InputError, match="trained on the profile 'paper'"):
         legacy.check_configs(PushProtocol())
     legacy.check_configs(PushProtocol(profile="paper"))
     assert trial_env("mpc", PushProtocol(profile="paper"))[1]["profile"] == "paper"

@@ -53,6 +53,21 @@ def test_push_eval_contract(capsys, tmp_path):
     assert (tmp_path / "push_recovery.png").is_file() and (tmp_path / "trials.json").is_file()
 
 
+def test_push_eval_runs_the_shipped_policy_on_its_profile_and_skips_it_on_another(capsys, tmp_path):
+    """The shipped policy was trained on CRunnerFootstepPush-v0, the paper profile: the default
+    protocol runs the planners and says why it skipped the +rl controller; --profile paper runs it."""
+    pytest.importorskip("torch")
+    args = ("push-eval", "--json", "--impulse-max", "0", "--phases", "0.5", "--trials", "1", "--workers", "1",
+            "--no-progress", "--out", str(tmp_path))
+    res = _run(capsys, *args, "--controllers", "none", "mpc+rl")
+    assert set(res["controllers"]) == {"none"} and "profile 'paper'" in res["skipped"]["mpc+rl"]
+    res = _run(capsys, *args, "--controllers", "mpc+rl", "--profile", "paper")
+    assert set(res["controllers"]) == {"mpc+rl"} and res["skipped"] == {} and res["protocol"]["profile"] == "paper"
+    assert res["controllers"]["mpc+rl"]["success_rate"]["+0.0"] == 1.0
+    assert main(list(args) + ["--controllers", "mpc+rl"]) == 2          # only +rl asked for: refused, named
+    assert "trained on the profile 'paper'" in capsys.readouterr().err
+
+
 def test_push_trace_draws_one_trial_headless(capsys, tmp_path):
     res = _run(capsys, "push-trace", "--json", "--controller", "none", "--impulse", "30", "--out", str(tmp_path))
     assert res["recovered"] is False and res["cause"] in res["causes"] and "fall" in res["causes"]

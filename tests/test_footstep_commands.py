@@ -58,11 +58,11 @@ def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_p
         assert named in capsys.readouterr().err
     # a policy trained on a changed inner loop: push-eval tries it on that loop or says why not
     run = json.loads((out / "train.json").read_text())
-    run["hyperparams"]["env_kwargs"]["controller"] = {"balancer": {"com_damping_ratio": 0.7}}
+    run["hyperparams"]["env_kwargs"]["controller"] = {"balancer": {"com_damping_ratio": 0.5}}
     (out / "train.json").write_text(json.dumps(run))
     args = ["push-eval", "--json", "--no-progress", "--controllers", "mpc-timing+rl",
             "--policy", str(out / "policy.zip"), "--impulse-max", "0", "--phases", "0.5", "--trials", "1",
             "--workers", "1", "--out", str(tmp_path / "pe2")]
     assert main(args) == 2 and "trained on another controller configuration" in capsys.readouterr().err
-    assert main(args + ["--controller-set", "balancer.com_damping_ratio=0.7"]) == 0
+    assert main(args + ["--controller-set", "balancer.com_damping_ratio=0.5"]) == 0
     assert json.loads(capsys.readouterr().out)["controllers"]["mpc-timing+rl"]["success_rate"]["+0.0"] == 1.0

@@ -27,7 +27,8 @@ class SeaGains:
     K_P: float = positive()      # [1/s]
     K_VI: float = nonnegative()  # [N m/rad]
     K_VP: float = positive()     # [N m s/rad]
-    speed_command_fraction: float = positive(default=1.0)   # (0, 1]: velocity command clipped to this share of eq. (7)'s limit
+    speed_command_fraction: float = positive(default=1.0)   # (0, 1]: velocity command clipped to this share of
+                                                            # eq. (7)'s speed limit
 
     def __post_init__(self) -> None:
         if not self.speed_command_fraction <= 1.0:

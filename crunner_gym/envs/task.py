@@ -116,8 +116,8 @@ class WalkingTask:
                  library: PrimitiveLibrary | str | Path | None = None,
                  walking: WalkingConfig | dict | None = None, controller: ControllerConfig | dict | None = None,
                  planner: PlannerConfig | dict | None = None, realism: Realism | str | dict | None = None,
-                 profile: str | None = None, w_progress: float = 10.0, w_alive: float = 1.0, w_effort: float = 1e-6, w_fall: float = 50.0,
-                 width: int = 480, height: int = 320):
+                 profile: str | None = None, w_progress: float = 10.0, w_alive: float = 1.0,
+                 w_effort: float = 1e-6, w_fall: float = 50.0, width: int = 480, height: int = 320):
         # -- types and ranges that need no model
         self.residuals = check_residuals(residuals)
         self.max_residual_m = positive("max_residual_m", max_residual_m, " m")

@@ -3,7 +3,8 @@
 Runs the trial of :func:`~crunner_gym.benchmark.push_trial` that ``crunner push-eval`` runs for
 ``--controller`` (a planner: none, heuristic, mpc, mpc-timing), ``--impulse`` [N s] (+ forward),
 ``--phase`` and ``--trial`` (with the protocol's ``--duration``, ``--speed``, ``--library``,
-``--timing-library``, ``--realism``, ``--controller-set``, ``--walking-set``), records every tick and draws, headless, into ``--out``
+``--timing-library``, ``--realism``, ``--profile``, ``--controller-set``, ``--walking-set``),
+records every tick and draws, headless, into ``--out``
 (``push_trace.png``), from a second before the push to the trial's end:
 
 1. CoM x and capture point x (x + v / omega, omega = sqrt(g / z_CoM)) against the feet's sole

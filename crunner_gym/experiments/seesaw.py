@@ -63,5 +63,6 @@ def run(args: argparse.Namespace) -> dict:
     from crunner_gym.profiles import DEFAULT as DEFAULT_PROFILE
 
     trials = [trial(s, args) for s in tqdm(range(args.seeds), desc="see-saw trials", unit="trial")]
-    return {"profile": args.profile or DEFAULT_PROFILE, "trials": len(trials), "crossed": sum(t["crossed"] for t in trials),
+    return {"profile": args.profile or DEFAULT_PROFILE, "trials": len(trials),
+            "crossed": sum(t["crossed"] for t in trials),
             "tipped": sum(t["seesaw_tipped"] for t in trials), "per_trial": trials}

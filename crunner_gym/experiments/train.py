@@ -1,9 +1,9 @@
 """``crunner train``: train a residual policy with PPO or SAC over an env's planner (:mod:`learning.training`).
 
 With no arguments it trains the shipped policy's recipe (``learning/data/residual``): SAC on
-the CoM damping alone (``CRunnerFootstepPush-v0``: the paper profile's inner loop; ``residuals: [damping]``), its block of
-``configs/rl/sac.yml`` (15k env steps in one env), seed 2, a held-out evaluation of 30 episodes
-every 2500 env steps. Hyperparameters from ``configs/rl/<algo>.yml`` (RL Baselines3 Zoo's
+the CoM damping alone (``CRunnerFootstepPush-v0``: the paper profile's inner loop;
+``residuals: [damping]``), its block of ``configs/rl/sac.yml`` (15k env steps in one env), seed 2,
+a held-out evaluation of 30 episodes every 2500 env steps. Hyperparameters from ``configs/rl/<algo>.yml`` (RL Baselines3 Zoo's
 layout; ``--hyperparams`` another file); ``--steps`` and ``--n-envs`` default to its
 ``n_timesteps`` and ``n_envs`` (PPO rounds the steps up to whole rollouts: ``steps`` is what
 ran, ``steps_requested`` what was asked). Each run's folder has the policy with its

@@ -200,8 +200,8 @@ class PatternGenerator:
         out = np.empty(P_SIZE)
         W = np.empty((2, 3))
         left = self.stance == LEFT
-        pattern_sample(a, n, same, self._beta._spl, self._beta_anchor._spl, t_step, self._b, self._anchor_to, self._anchor_from, left, torques,
-                       out, W)
+        pattern_sample(a, n, same, self._beta._spl, self._beta_anchor._spl, t_step, self._b, self._anchor_to,
+                       self._anchor_from, left, torques, out, W)
         single = t_step < self._new.t_ssp_s
         balancing = (not single, True) if left else (True, not single)     # [right, left]
         if not torques:
