@@ -106,8 +106,9 @@ def add_override_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def overrides_from_args(args: argparse.Namespace) -> dict:
-    """The protocol's ``controller`` and ``walking`` keywords of :func:`add_override_arguments`'s options
-    (merged into the top-level blocks of their YAML files)."""
+    """The protocol's ``profile``, ``controller`` and ``walking`` keywords of
+    :func:`add_override_arguments`'s options (the changes merged into the top-level blocks of their
+    YAML files)."""
     return {"controller": dotted_overrides(args.controller_set, load_yaml(DEFAULT_CONTROLLER_YAML), "--controller-set"),
             "walking": dotted_overrides(args.walking_set, load_yaml(DEFAULT_WALKING_YAML), "--walking-set"),
             "profile": args.profile}

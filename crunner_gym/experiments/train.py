@@ -3,11 +3,11 @@
 With no arguments it trains the shipped policy's recipe (``learning/data/residual``): SAC on
 the CoM damping alone (``CRunnerFootstepPush-v0``: the paper profile's inner loop;
 ``residuals: [damping]``), its block of ``configs/rl/sac.yml`` (15k env steps in one env), seed 2,
-a held-out evaluation of 30 episodes every 2500 env steps. Hyperparameters from ``configs/rl/<algo>.yml`` (RL Baselines3 Zoo's
-layout; ``--hyperparams`` another file); ``--steps`` and ``--n-envs`` default to its
-``n_timesteps`` and ``n_envs`` (PPO rounds the steps up to whole rollouts: ``steps`` is what
-ran, ``steps_requested`` what was asked). Each run's folder has the policy with its
-VecNormalize statistics, ``train.json``, the held-out evaluations (``evaluations.json``, every
+a held-out evaluation of 30 episodes every 2500 env steps. Hyperparameters from
+``configs/rl/<algo>.yml`` (RL Baselines3 Zoo's layout; ``--hyperparams`` another file);
+``--steps`` and ``--n-envs`` default to its ``n_timesteps`` and ``n_envs`` (PPO rounds the steps
+up to whole rollouts: ``steps`` is what ran, ``steps_requested`` what was asked). Each run's
+folder has the policy with its VecNormalize statistics, ``train.json``, the held-out evaluations (``evaluations.json``, every
 ``--eval-freq`` env steps on ``--eval-episodes`` seeds training never sees; 0: none), ``best/``,
 ``checkpoints/`` and TensorBoard logs in ``tb/`` (``tensorboard --logdir OUT``). ``curves.png``
 in ``--out``: held-out return and push-recovery success versus env steps, with the zero
