@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from crunner_gym.benchmark import SETTLE_S, StandingPushes
+from crunner_gym.profiles import load_profile
 
 POSITIVE = ("ds_s", "ss_s", "shift_s", "push_duration_s", "push_max_Ns", "recover_s", "lift_m", "effort_push_Ns")
 
@@ -118,7 +119,6 @@ def _build(args: argparse.Namespace):
     from crunner_gym.config import with_overrides
     from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML, load_controller
     from crunner_gym.control.standing import Stander
-    from crunner_gym.profiles import load_profile
     from crunner_gym.gait.walker import load_walking
     from crunner_gym.robot.sim import CRunnerSim
     from crunner_gym.rollout import Rollout
@@ -239,6 +239,7 @@ def run(args: argparse.Namespace) -> dict:
         "raw_mj_step_per_s": float(bal["_raw_rate"]),
         "step_rate_ratio": float(loop_rate / bal["_raw_rate"]),
         "rtf_with_logging": float(ticks * dt / bal["_wall_s"]) if ticks else float("nan"),
+        "profile": load_profile(args.profile).name,
     })
     if not args.no_plots and ticks:
         result["figures"] = _figures(args, stander, pushes, bal, result["max_push_forward_Ns"])
