@@ -3,7 +3,10 @@ Gymnasium's ``Walker2d-v5`` measured in the same run (a per-tick id, default ``C
 a footstep id, whose env step is a gait step: ``env_dt_s`` is then the mean simulated time per
 step), and the median 1 kHz control tick
 (``tick_us``: the whole controller, physics and fall check, timed tick by tick on the same
-core); ``--profile``: the per-part breakdown of the tick [us per tick]; ``--workers N``: a
+core; ``tick_us_mean`` beside it); the per-gait-step env's decisions per second
+(``step_env_decisions_per_s``, ``step_env_decisions_per_cpu_s``: ``--step-env``, default
+``CRunnerFootstep-v1`` with its planner, the zero action, ``--decisions`` of them);
+``--profile``: the per-part breakdown of the tick [us per tick]; ``--workers N``: a
 vector env of N workers (Gymnasium's ``AsyncVectorEnv`` and SB3's ``SubprocVecEnv``) against
 one worker (``vector_speedup``); ``--soak N``: N env steps with resets and random pushes,
 reporting resident memory at start and end, non-finite observations and errors.
@@ -34,6 +37,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="soak with uniform random residuals (default: zero, the model-based system)")
     p.add_argument("--seed", type=int, default=0, help="seed of the resets, the random pushes and actions")
     p.add_argument("--ticks", type=int, default=3000, help="control ticks timed one by one for tick_us")
+    p.add_argument("--step-env", default="CRunnerFootstep-v1",
+                   help="per-gait-step env id whose zero-action decisions are timed (default %(default)s)")
+    p.add_argument("--decisions", type=int, default=20, help="decisions of --step-env timed")
     p.add_argument("--profile", action="store_true", help="time the parts of the tick (printed, and under 'profile')")
     p.add_argument("--workers", type=int, default=0, help="also run a vector env of this many workers")
     p.add_argument("--cpu", type=int, default=None, help="pin to this CPU (default: the first allowed; -1: no pinning)")
@@ -267,8 +273,8 @@ def run(args: argparse.Namespace) -> dict:
     from crunner_gym import fast
     from crunner_gym.pushes import RandomPushes
 
-    if args.steps <= 0 or args.soak < 0 or args.ticks <= 0 or args.workers < 0:
-        raise SystemExit("--steps and --ticks must be > 0, --soak and --workers >= 0")
+    if args.steps <= 0 or args.soak < 0 or args.ticks <= 0 or args.workers < 0 or args.decisions <= 0:
+        raise SystemExit("--steps, --ticks and --decisions must be > 0, --soak and --workers >= 0")
     kwargs = {} if args.control_rate is None else {"control_rate_hz": args.control_rate}
     if args.soak:
         if args.max_episode_steps is not None:
@@ -303,6 +309,10 @@ def run(args: argparse.Namespace) -> dict:
     _rate(env, 5, args.seed, lambda: zero)          # first episode: caches, tables of the start steps
     sps, rtf, sps_cpu, dt = _rate(env, args.steps, args.seed, lambda: zero)
     wall, cpu_s = tick_times(env, args.ticks, args.seed)
+    step_env = _make(args.step_env)
+    step_zero = np.zeros(step_env.action_space.shape, dtype=np.float32)
+    _rate(step_env, 2, args.seed, lambda: step_zero)     # its first decisions: caches, tables of the start steps
+    decisions, _, decisions_cpu, decision_dt = _rate(step_env, args.decisions, args.seed, lambda: step_zero)
     ref = gym.make("Walker2d-v5")
     ref.action_space.seed(args.seed)
     ref_sps, ref_rtf, ref_sps_cpu, _ = _rate(ref, max(args.steps, 2000), args.seed, ref.action_space.sample)
@@ -313,7 +323,9 @@ def run(args: argparse.Namespace) -> dict:
            "tick_us_mean": float(np.mean(wall) * 1e6), "tick_cpu_us": float(np.median(cpu_s) * 1e6),
            "tick_cpu_us_mean": float(np.mean(cpu_s) * 1e6), "ticks_timed": int(args.ticks),
            "env_steps_per_cpu_s": sps_cpu, "env_rtf_cpu": sps_cpu * dt, "walker2d_rtf_cpu": ref_sps_cpu * ref_dt,
-           "rtf_ratio_to_walker2d_cpu": sps_cpu * dt / (ref_sps_cpu * ref_dt), "cpu": cpu, "compile_s": compile_s}
+           "rtf_ratio_to_walker2d_cpu": sps_cpu * dt / (ref_sps_cpu * ref_dt), "cpu": cpu, "compile_s": compile_s,
+           "step_env": args.step_env, "step_env_decisions_per_s": decisions,
+           "step_env_decisions_per_cpu_s": decisions_cpu, "step_env_decision_dt_s": decision_dt}
     if args.profile:
         out["profile"] = profile(env, args.ticks, args.seed)
         _print_profile(out["profile"])
