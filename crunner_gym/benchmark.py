@@ -24,7 +24,7 @@ Walking protocol (:class:`PushProtocol`; ``crunner push-eval`` is its command):
   and for a fall its first cause.
 
 The result (:class:`PushRecoveryResult`) holds per controller the success rate at every signed
-impulse and the largest impulse per direction recovered with at least :data:`SUCCESS_RATE_MIN`
+impulse (and split by gait phase) and the largest impulse per direction recovered with at least :data:`SUCCESS_RATE_MIN`
 success (every smaller impulse too), per direction the logistic success curve over every trial
 (:func:`~crunner_gym.success_curve.fit_success`: the impulses at 50 % and 90 % success, a bootstrap
 interval), per signed impulse the count of the falls' first causes, and beside it the physical limit
@@ -388,7 +388,9 @@ class ControllerResult:
     both; :func:`~crunner_gym.success_curve.fit_success`), and ``failure_causes`` {signed impulse
     [N s]: {cause: trials that fell with it first}} over every cause of
     :data:`~crunner_gym.failures.CAUSES`, and ``causes_seen`` {cause: {"fell", "recovered"}: trials
-    in which it was seen at all}: a cause seen as often in recovered trials says little of a fall."""
+    in which it was seen at all}: a cause seen as often in recovered trials says little of a fall;
+    ``success_by_phase`` {signed impulse [N s]: {gait phase: rate over that phase's trials}}: where
+    in the step a controller loses pushes."""
 
     env_id: str
     library: str
@@ -399,9 +401,12 @@ class ControllerResult:
     fit: dict[str, dict]
     failure_causes: dict[float, dict[str, int]]
     causes_seen: dict[str, dict[str, int]]
+    success_by_phase: dict[float, dict[float, float | None]]
 
     def as_json(self) -> dict:
         return {"success_rate": {impulse_key(i): r for i, r in self.success_rate.items()},
+                "success_by_phase": {impulse_key(i): {f"{ph:g}": r for ph, r in rates.items()}
+                                     for i, rates in self.success_by_phase.items()},
                 "largest_90pct_Ns": self.largest_90pct_Ns, "capturability_library": self.library,
                 "achieved_over_bound": self.achieved_over_bound,
                 "achieved_over_region_bound": self.achieved_over_region_bound, "env_id": self.env_id,
@@ -431,7 +436,8 @@ class PushRecoveryResult:
 
     def to_json(self) -> dict:
         """The JSON ``crunner push-eval`` prints: ``protocol``, ``controllers`` (per controller
-        ``success_rate`` keyed ``"+10.0"`` etc., ``largest_90pct_Ns``, ``capturability_library``,
+        ``success_rate`` keyed ``"+10.0"`` etc., ``success_by_phase`` {impulse key: {phase: rate}},
+        ``largest_90pct_Ns``, ``capturability_library``,
         ``achieved_over_bound``, ``achieved_over_region_bound``, ``env_id``, ``fit`` {"forward",
         "backward"} of :func:`~crunner_gym.success_curve.fit_success`), ``failure_causes``
         {controller: {signed impulse key: {cause: count}}} with every name of
@@ -496,7 +502,7 @@ def push_recovery(controllers: Sequence[str], protocol: PushProtocol = PushProto
     context = {"benchmark": "push-recovery", "duration_s": protocol.duration_s, "speed_mps": protocol.speed_mps,
                "library": protocol.library, "timing_library": protocol.walked_library(True),
                "realism": protocol.realism, "controller": protocol.controller, "walking": protocol.walking,
-               "policy": policy.name if rl else None, "policy_env": policy.env_id if rl else None,
+               "profile": protocol.profile, "policy": policy.name if rl else None, "policy_env": policy.env_id if rl else None,
                "policy_env_kwargs": acting, "policy_sha256": policy.digest if rl else None,
                "trial_format": TRIAL_FORMAT}
     state = functools.partial(_WorkerPolicy, policy.factory if rl else None)
@@ -504,12 +510,17 @@ def push_recovery(controllers: Sequence[str], protocol: PushProtocol = PushProto
         outcome = runner.run(jobs)
     rows = {}
     for c in controllers:
-        ran = [(j.params["impulse_Ns"], outcome.results[j.id]) for j in jobs
-               if j.params["controller"] == c and j.id in outcome.results]
-        rates, causes = {}, {}
+        by_phase = [(j.params["impulse_Ns"], j.params["phase"], outcome.results[j.id]) for j in jobs
+                    if j.params["controller"] == c and j.id in outcome.results]
+        ran = [(i, r) for i, _, r in by_phase]
+        rates, phase_rates, causes = {}, {}, {}
         for imp in impulses:
             ok = [r["recovered"] for i, r in ran if i == imp]
             rates[imp] = float(np.mean(ok)) if ok else None
+            phase_rates[imp] = {}
+            for ph in protocol.phases:
+                at = [r["recovered"] for i, p, r in by_phase if i == imp and p == ph]
+                phase_rates[imp][ph] = float(np.mean(at)) if at else None
             first = [r["cause"] for i, r in ran if i == imp and not r["recovered"]]
             causes[imp] = {cause: first.count(cause) for cause in CAUSES}
         seen = {cause: {"fell": sum(cause in r["causes"] for _, r in ran if not r["recovered"]),
@@ -523,7 +534,7 @@ def push_recovery(controllers: Sequence[str], protocol: PushProtocol = PushProto
             ratios[name] = {d: largest[d] / limit[d] if limit[d] > 0 else None for d in ("forward", "backward")}
         rows[c] = ControllerResult(env_id=envs[c][0], library=walked[c], success_rate=rates,
                                    largest_90pct_Ns=largest, **ratios, fit=fit, failure_causes=causes,
-                                   causes_seen=seen)
+                                   causes_seen=seen, success_by_phase=phase_rates)
     return PushRecoveryResult(protocol=protocol, controllers=rows, capturability=bounds,
                               policy_env=policy.env_id if rl else None, policy_env_kwargs=acting, outcome=outcome,
                               results=None if results is None else str(results))

@@ -165,6 +165,25 @@ def test_push_recovery_reports_rates_bounds_and_the_library_walked(tmp_path):
 
 
 @pytest.mark.slow
+def test_success_by_phase_splits_the_rate_and_a_resume_keeps_the_profile(tmp_path):
+    protocol = PushProtocol(impulse_max_Ns=20, impulse_step_Ns=20, phases=[0.0, 0.5], trials=1)
+    res = push_recovery(["mpc"], protocol, sweep=INLINE, results=tmp_path / "trials.json")
+    row = res.controllers["mpc"]
+    assert set(row.success_by_phase) == set(row.success_rate) == {-20.0, 0.0, 20.0}
+    for imp, by_phase in row.success_by_phase.items():
+        assert set(by_phase) == {0.0, 0.5} and all(r in (0.0, 1.0) for r in by_phase.values())
+        assert np.mean(list(by_phase.values())) == row.success_rate[imp]       # one trial per phase
+    assert row.success_by_phase[0.0] == {0.0: 1.0, 0.5: 1.0}
+    doc = res.to_json()["controllers"]["mpc"]["success_by_phase"]
+    assert set(doc) == {"-20.0", "+0.0", "+20.0"} and set(doc["+20.0"]) == {"0", "0.5"}
+    # the trials were run on the default profile: a resume on another one is refused by name
+    with pytest.raises(InputError, match="profile"):
+        push_recovery(["mpc"], PushProtocol(impulse_max_Ns=20, impulse_step_Ns=20, phases=[0.0, 0.5], trials=1,
+                                            profile="paper"),
+                      sweep=SweepOptions(workers=1, progress=False, resume=True), results=tmp_path / "trials.json")
+
+
+@pytest.mark.slow
 def test_a_fallen_trial_names_its_first_cause():
     env_id, kwargs = trial_env("none", PushProtocol())
     r = push_trial(env_id, kwargs, 30.0, 0.25, 0, 0.1)

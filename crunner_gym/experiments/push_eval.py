@@ -26,7 +26,7 @@ residual policy of the ``+rl`` controllers, runs the benchmark and reports:
   ``step_planner`` and ``target_speed_mps`` are ``--controllers``' and ``--speed``'s).
 
 Prints :meth:`~crunner_gym.benchmark.PushRecoveryResult.to_json` (per controller the success
-rate at every signed impulse, the largest impulse per direction recovered at 90 % or more, the
+rate at every signed impulse, also per gait phase, the largest impulse per direction recovered at 90 % or more, the
 library it walked and achieved / bound) with ``protocol.controller_set`` /
 ``protocol.walking_set`` (the options as given), ``skipped`` and ``plot`` added; ``success`` is
 whether every trial ran (none failed twice; the command then exits 1), not whether the robot
