@@ -82,6 +82,7 @@ CAPTURE_STEPS = (1, 2, 3, math.inf)
 # episode's length and randomization: the trial runs RECOVERY_S past its push on the nominal robot)
 PROTOCOL_KEYWORDS = ("step_planner", "target_speed_mps", "reset_noise_scale", "library", "realism", "pushes",
                      "terrain", "controller", "walking", "profile", "episode_s", "randomization")
+CONFIGURATIONS = {"controller": load_controller, "walking": load_walking}    # a trial's configurations, their loaders
 # walking.yaml's keys the protocol sets itself (by the controller and by speed_mps)
 WALKING_PROTOCOL_KEYS = {"step_planner": "controllers", "target_speed_mps": "speed_mps"}
 
@@ -195,10 +196,9 @@ class PushProtocol:
     def configuration(self, key: str, changes: Any = None):
         """The ``controller`` or ``walking`` configuration a trial runs: the protocol's profile with
         ``changes`` (None: the protocol's) on top."""
-        load = {"controller": load_controller, "walking": load_walking}[key]
         prof = load_profile(self.profile)
         changes = (getattr(self, key) or None) if changes is None else changes
-        return with_overrides(load(), prof.overrides(key, changes), f"PushProtocol.{key}")
+        return with_overrides(CONFIGURATIONS[key](), prof.overrides(key, changes), f"PushProtocol.{key}")
 
 
 @dataclass(frozen=True)
@@ -245,12 +245,11 @@ class PolicySpec:
         training left as it was: an ablation of the policy's system)."""
         ours = protocol.profile or DEFAULT_PROFILE
         theirs = load_profile(self.profile)
-        loads = {"controller": load_controller, "walking": load_walking}
         if any(with_overrides(load(), theirs.overrides(key), "the policy's profile") != protocol.configuration(key, {})
-               for key, load in loads.items()):
+               for key, load in CONFIGURATIONS.items()):
             raise InputError(f"the policy was trained on the profile {self.profile!r}, the protocol runs every "
                              f"controller on {ours!r}: run the protocol on the policy's profile")
-        for key in ("controller", "walking"):
+        for key in CONFIGURATIONS:
             trained = self.env_kwargs.get(key)
             if trained is not None and protocol.configuration(key, trained) != protocol.configuration(key):
                 raise InputError(f"the policy was trained on another {key} configuration (its {key}: {trained!r}); "

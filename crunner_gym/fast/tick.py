@@ -116,8 +116,9 @@ def pattern_sample(a, n, same, spl, anchor_spl, t_step, beta, anchor_to, anchor_
     y[1] += anchor_to[1] - w * shift
     dy[1] -= dw * shift
     ddy[1] -= ddw * shift
-    blend_weight(anchor_spl, t_step, beta)
-    w, dw, ddw = beta[0], beta[1], beta[2]
+    if anchor_spl[6, 1] != spl[6, 1]:      # an anchor blend of its own (both start at 0; row 6: [t_start, t_end])
+        blend_weight(anchor_spl, t_step, beta)
+        w, dw, ddw = beta[0], beta[1], beta[2]
     shift = anchor_to[0] - anchor_from[0]
     y[0] += anchor_to[0] - w * shift
     dy[0] -= dw * shift
