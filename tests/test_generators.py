@@ -221,11 +221,12 @@ def test_find_breaks_never_leaves_an_entry_alone():
                                          ("k_ssp", "nn")])
 def test_shipped_folders_predict_what_the_separate_1d_and_2d_classes_predicted(inputs, kind):
     """The one generator family reads both shipped layouts (over k: learning/data/{gp,nn}; over
-    (k, ssp): learning/data/timing/{linear,gp,nn}) and predicts bit for bit what the former
+    (k, ssp): learning/data/timing/{linear,gp,nn}) and predicts what the former
     ``Generator`` / ``TimingGenerator`` classes predicted on the same inputs (stored in
-    tests/data/shipped_generator_predictions.npz)."""
+    tests/data/shipped_generator_predictions.npz), to 1e-9 relative: the GP's kernel algebra runs
+    in BLAS, whose last bits differ between numpy / scipy builds (3e-10 seen)."""
     with np.load(ROOT / "tests" / "data" / "shipped_generator_predictions.npz") as z:
         ref = {name.split("/")[2]: z[name] for name in z.files if name.startswith(f"{inputs}/{kind}/")}
     gen = load_generator(SHIPPED / ("timing" if inputs == "k_ssp" else "") / kind)
     assert gen.n_inputs == (2 if inputs == "k_ssp" else 1)
-    np.testing.assert_array_equal(gen.predict(ref["k_m"], ref.get("ssp_s")), ref["x"])
+    np.testing.assert_allclose(gen.predict(ref["k_m"], ref.get("ssp_s")), ref["x"], rtol=1e-9, atol=1e-12)
