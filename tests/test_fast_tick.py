@@ -2,6 +2,9 @@
 (tests/oracle_tick.py), tick by tick while walking, and the compiled tabulation against the Jet
 arithmetic of crunner_gym.primitives.parameterization.walking_step."""
 
+import copy
+
+import mujoco
 import numpy as np
 import pytest
 
@@ -25,7 +28,9 @@ def test_compiled_tick_matches_the_numpy_pinocchio_oracle(library):
     """1200 ticks (1.2 s: single and double support, a touchdown with the MPC, a step-length
     blend): the pattern sample is bit for bit the NumPy one; balancer (with the eq. (17) shift
     from the shared kinematics pass), QP, SEA cascade, drive limits and fall check agree with
-    the Pinocchio/NumPy ones evaluated on the same state to 1e-9."""
+    the Pinocchio/NumPy ones evaluated on the same state to 1e-9; the compiled plant step (drive
+    limits, then mj_step2 + mj_step1 through MuJoCo's C API) is bit for bit the oracle's drive and
+    the bindings' step."""
     system = WalkingSystem(walking={"target_speed_mps": 0.31}, library=library)
     rollout = Rollout.of(system)
     rollout.reset()
@@ -38,8 +43,8 @@ def test_compiled_tick_matches_the_numpy_pinocchio_oracle(library):
                                                                        qp.fallback_regularization))
     com_data = inner.model.createData()
     worst: dict[str, float] = {}
-    seen = {"blend": 0, "left": 0, "interaction": 0, "touchdown": 0}
-    sample, compute, drive = pattern.sample, inner.compute, sim.drive
+    seen = {"blend": 0, "left": 0, "interaction": 0, "touchdown": 0, "limit": 0}
+    sample, compute, step = pattern.sample, inner.compute, sim.step
 
     def checked_sample(t):
         ref = sample(t)
@@ -81,32 +86,42 @@ def test_compiled_tick_matches_the_numpy_pinocchio_oracle(library):
         _close(worst, "sea_integral", inner.sea.integral, integral, 1e-9)
         return fast_tau_m, out
 
-    def checked_drive(cmd):
+    def checked_step(cmd):
+        """The compiled drive + MuJoCo step (fast.plant) against the oracle's drive and the
+        bindings' mj_step2 + mj_step1 on a copy of the state."""
         tau_m, over_speed, sat, over_link = oracle_tick.drive(sim, np.asarray(cmd, dtype=float))
         before = sim.limit_counts.as_dict()
         per_joint = {k: v.copy() for k, v in sim.limit_counts.per_joint.items()}
-        out = drive(cmd)
-        np.testing.assert_array_equal(out, tau_m)
+        twin = copy.copy(sim.data)
+        twin.ctrl[:] = tau_m
+        mujoco.mj_step2(sim.model, twin)
+        mujoco.mj_step1(sim.model, twin)
+        step(cmd)
+        np.testing.assert_array_equal(sim.motor_torque_applied, tau_m)
+        np.testing.assert_array_equal(sim.data.ctrl, tau_m)
+        for name in ("qpos", "qvel", "qacc", "subtree_com", "site_xpos"):
+            np.testing.assert_array_equal(getattr(sim.data, name), getattr(twin, name), err_msg=name)
         after = sim.limit_counts.as_dict()
         for key, hit in (("motor_speed", over_speed), ("motor_torque", sat), ("link_torque", over_link)):
             assert after[key] - before[key] == int(hit.any())
             np.testing.assert_array_equal(sim.limit_counts.per_joint[key] - per_joint[key], hit)
-        return out
+            seen["limit"] += int(hit.any())
 
-    pattern.sample, inner.compute, sim.drive = checked_sample, checked_compute, checked_drive
+    pattern.sample, inner.compute, sim.step = checked_sample, checked_compute, checked_step
     for _ in range(1200):
         info = rollout.tick()
         seen["touchdown"] += info.touchdown
         assert rollout.fell == oracle_tick.fallen(sim, system.walking.fall.base_height_min_m)
         np.testing.assert_array_equal(sim.in_contact(), oracle_tick.in_contact(sim))
         assert not rollout.fell
+    for sign in (1.0, -1.0):           # the drive's torque limit met (walking meets none)
+        sim.step(np.full(6, sign * 1e4))
     assert all(seen.values()), seen       # every branch was met
     print("worst scaled errors:", {k: f"{v:.2g}" for k, v in worst.items()})
 
 
 def test_contact_queries_survive_copies_and_resets():
     """The contact geoms are read through a view of MjData's arena: a copy reads its own."""
-    import copy
 
     system = WalkingSystem(walking={"target_speed_mps": 0.31})
     rollout = Rollout.of(system)

@@ -130,3 +130,66 @@ def test_plainest_admissible_wrench_satisfies_eq6():
     W = _qp().plain_admissible(np.array([[30.0, -50.0, 9.0], [0.0, 400.0, -80.0]]))
     assert all(CONTACT.satisfied(Wi) for Wi in W)
     np.testing.assert_allclose(W[:, 1], [CONTACT.f_min_N, 400.0])
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_c_interface_matches_the_daqp_wheel_bit_for_bit(n):
+    """DAQP through its C interface (crunner_gym.fast.daqp_c, the kernels' path) against the
+    wheel's daqp.Model on one warm-started sequence of 2000 seeded force QPs (in and out of
+    eq. (6)'s reach, so the working set changes): x, the multipliers and the exit flag equal."""
+    import daqp
+
+    from crunner_gym.fast import daqp_c
+
+    rng = np.random.default_rng(7)
+    nc = CONTACT.A.shape[0]
+    A_in = np.kron(np.eye(n), CONTACT.A)
+    b_in = np.tile(CONTACT.b, n)
+    Q = np.diag(np.tile(Q_DIAG, n))
+    sense = np.concatenate([np.full(3, 5), np.zeros(n * nc)]).astype(np.int32)
+    problems = []
+    for _ in range(2):
+        A = np.vstack([np.eye(3, 3 * n), A_in])
+        bu, bl = np.concatenate([np.zeros(3), b_in]), np.concatenate([np.zeros(3), np.full(n * nc, -1e30)])
+        problems.append((A, bu, bl, np.zeros(3 * n)))
+    wheel = daqp.Model()
+    wheel.setup(Q, *problems[0][3:], *problems[0][:3], sense)
+    c = daqp_c.Workspace(Q.copy(), problems[1][3], *problems[1][:3], sense.copy())
+    solved = changed = 0
+    for k in range(2000):
+        G, w, W_des = _instance(rng, n)
+        w = w * (1.0 if k % 3 else 3.0)          # every third beyond the contacts: infeasible
+        for A, bu, bl, f in problems:
+            A[:3], bu[:3], bl[:3], f[:] = G, w, w, -np.tile(Q_DIAG, n) * W_des.ravel()
+        A, bu, bl, f = problems[0]
+        wheel.update(f=f, A=A, bupper=bu, blower=bl)
+        x, _, flag, info = wheel.solve()
+        assert c.solve() == flag
+        np.testing.assert_array_equal(c.x, x)
+        np.testing.assert_array_equal(c.lam, info["lam"])
+        solved += flag == 1
+        changed += flag != 1 or bool(np.any(info["lam"][3:] != 0.0))     # an inequality in the working set
+    assert solved > 100 and changed > 100, (solved, changed)      # the warm start was exercised both ways
+
+
+def test_pickled_and_copied_qp_continue_bit_for_bit():
+    """A WrenchQP pickled or deep-copied mid-sequence (its warm starts not those of fresh
+    workspaces: the logged solves are replayed into new C workspaces) gives the original's
+    answers on the problems that follow, exactly, for one and two feet, exact and fallback."""
+    import copy
+    import pickle
+
+    rng = np.random.default_rng(3)
+    qp = _qp()
+    seq = [(n, *_instance(rng, n)) for n in rng.integers(1, 3, 400)]
+    for k, (n, G, w, W_des) in enumerate(seq[:200]):
+        qp.solve(G, w * (3.0 if k % 7 == 0 else 1.0), W_des)
+    assert any(ws.log for ws in (*qp._exact.values(), *qp._fallback.values()))   # a replay is needed
+    twins = (pickle.loads(pickle.dumps(qp)), copy.deepcopy(qp))
+    for k, (n, G, w, W_des) in enumerate(seq[200:]):
+        w = w * (3.0 if k % 5 == 0 else 1.0)
+        res = qp.solve(G, w, W_des)
+        for twin in twins:
+            other = twin.solve(G, w, W_des)
+            np.testing.assert_array_equal(other.W, res.W)
+            assert other.feasible == res.feasible

@@ -48,6 +48,7 @@ from crunner_gym.control import stiffness
 from crunner_gym.control.params import BalancerConfig, ControllerConfig
 from crunner_gym.control.wrench_qp import WrenchQP
 from crunner_gym.fast import planar
+from crunner_gym.fast import qp as qp_kernels
 from crunner_gym.primitives.dynamics import PlanarModel
 from crunner_gym.primitives.reference import Reference
 from crunner_gym.robot.params import RobotParams
@@ -102,6 +103,8 @@ class Balancer:
         self._gains: ComplianceGains | None = None
         self._gains_packed = np.zeros((4, 3, 3))
         self._out = np.zeros(planar.O_SIZE)
+        self._G = np.zeros((3, 6))          # G of eq. (21), written by the kernel: its first 3 n columns
+        self._qp_args: dict[int, tuple] = {}     # per number of balancing feet (_qp_arguments)
 
     def reference_com(self, y: np.ndarray, dy: np.ndarray) -> tuple[float, float, float, float]:
         """CoM x, z [m] and its velocity x, z [m/s] of the link model at (y, dy)."""
@@ -125,22 +128,42 @@ class Balancer:
             self._gains = gains
             self._gains_packed = np.stack([gains.K_com, gains.D_com, gains.K_foot, gains.D_foot]).astype(float)
         out = np.empty(planar.O_SIZE)
-        G = np.empty((3, 6))
         W_int = np.empty((2, 3))
+        W_bal = np.empty((2, 3))
+        r = np.empty(3)
         self._out = out
         bal = ref.balancing
-        n = planar.balance(self._bodies, self._ancestry, self._soles, ysrc, dysrc, y_idx, dy_idx, ref.y, ref.dy,
-                           ref.ddy, bal[0], bal[1], ref.foot_offset, self._gains_packed, self.weight_N,
-                           _NO_LANDING if landing is None else landing, out, G, W_int)
-        W = ref.wrenches
-        if n == 1:
-            G = G[:, :3]
-            W = W[0:1] if bal[0] else W[1:2]
-        res = self.qp.solve_checked(n, G, out[planar.O_W:planar.O_W + 3], W)
-        W_bal = np.empty((2, 3))
-        planar.finish(out, n, res.W, bal[0], W_bal)
+        n = 1 + (bal[0] and bal[1])
+        qp_args = self._qp_args.get(n)
+        if qp_args is None:
+            qp_args = self._qp_arguments(n)
+        code = qp_kernels.balance_qp(self._bodies, self._ancestry, self._soles, ysrc, dysrc, y_idx, dy_idx, ref.y,
+                                     ref.dy, ref.ddy, bal[0], bal[1], ref.foot_offset, self._gains_packed,
+                                     self.weight_N, _NO_LANDING if landing is None else landing, ref.wrenches, out,
+                                     self._G, W_int, *qp_args, r, W_bal)
+        if code == 0:
+            raise ValueError("wrench QP data must be finite")
+        feasible = code & qp_kernels.FEASIBLE
+        res = self.qp.settle(n, code & qp_kernels.FRESH, feasible, self._G if n == 2 else self._G[:, :3],
+                             out[planar.O_W:planar.O_W + 3], qp_args[5], r)
+        if res is not None:        # the fallback's wrenches
+            planar.finish(out, n, res.W, bal[0], W_bal)
         return BalancerOutput(out[:6], W_bal, W_int, out[planar.O_WX:planar.O_WX + 3],
-                              out[planar.O_ERR:planar.O_ERR + 3], res.feasible, res.residual)
+                              out[planar.O_ERR:planar.O_ERR + 3], bool(feasible), r)
+
+    def _qp_arguments(self, n: int) -> tuple:
+        """The QP's buffers and C workspace for ``n`` feet as :func:`crunner_gym.fast.qp.balance_qp`
+        takes them (kept: not pickled, made again for the unpickled QP's new workspaces)."""
+        d = self.qp.buffers(n)
+        ws, first_inequality = self.qp.exact_workspace(n)
+        args = self._qp_args[n] = (d["q"], d["A"], d["bu"], d["bl"], d["f"], d["wd"], ws.ptrs, ws.x, ws.lam,
+                                   ws.res32, first_inequality)
+        return args
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_qp_args"] = {}
+        return state
 
     def landing_shift(self) -> float:
         """The landing shift [m] the last :meth:`compute_at` computed (0 without ``landing``)."""

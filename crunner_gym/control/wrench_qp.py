@@ -23,7 +23,12 @@ admissible wrench (planned normal force, CoP mid-foot, no friction).
 
 Solved with DAQP through persistent workspaces (one pair per number of
 balancing feet), so that each tick updates the data in place and the active
-set of the last solve warm-starts the next.
+set of the last solve warm-starts the next; through DAQP's C interface
+(:mod:`crunner_gym.fast.daqp_c`: the same C calls as the ``daqp`` wheel's ``Model``, so
+the same bits), which the balancer's kernel calls directly
+(:func:`crunner_gym.fast.qp.balance_qp`). The exact problem's Hessian Q never changes: its
+workspace keeps the factor of its setup (an update without H; the same bits as one that passes
+Q again).
 
 Pickling and copying. A DAQP workspace cannot be pickled, and its warm start
 (the working set, in the order its constraints entered) cannot be read out; yet
@@ -44,6 +49,7 @@ import daqp
 import numpy as np
 
 from crunner_gym.control.contact import ContactModel
+from crunner_gym.fast import daqp_c
 from crunner_gym.fast import qp as kernels
 
 _EQ, _INEQ = 5, 0           # DAQP constraint senses
@@ -64,7 +70,8 @@ _IMMUTABLE = 4              # DAQP sense bit of a constraint that never leaves t
 
 
 class _Workspace:
-    """A DAQP model set up once for a fixed problem size.
+    """A DAQP problem set up once for a fixed problem size, through DAQP's C interface
+    (:class:`crunner_gym.fast.daqp_c.Workspace`, ``c``), on the owner's arrays.
 
     ``log`` holds what the owner built the problems from (flattened) since the model's state
     was last that of a freshly set-up one (``fresh``: the last solve ended with no inequality
@@ -73,25 +80,30 @@ class _Workspace:
 
     def __init__(self, H: np.ndarray, f: np.ndarray, A: np.ndarray, bu: np.ndarray,
                  bl: np.ndarray, sense: np.ndarray):
-        self.model = daqp.Model()
-        flag, _ = self.model.setup(H, f, A, bu, bl, sense)
-        if flag < 0:
-            raise WrenchQPError(f"DAQP setup failed (exit flag {flag})")
+        try:
+            self.c = daqp_c.Workspace(H, f, A, bu, bl, sense)
+        except daqp_c.SetupError as exc:
+            raise WrenchQPError(str(exc)) from None
         mutable = (np.asarray(sense) & _IMMUTABLE) == 0
         k = int(np.argmax(mutable)) if mutable.any() else len(mutable)
         if not mutable[k:].all():
             raise WrenchQPError("the inequality rows must follow the equality rows")
-        self._first_mutable = k          # the inequality rows: k on
+        self.first_mutable = k          # the inequality rows: k on
         self.fresh = True
         self.log: list[np.ndarray] = []
 
-    def solve(self, H, f, A, bu, bl) -> tuple[np.ndarray, int]:
-        self.model.update(H=H, f=f, A=A, bupper=bu, blower=bl)
-        x, _, flag, info = self.model.solve()
-        self.fresh = flag == _DAQP_OPTIMAL and kernels.none_active(info["lam"], self._first_mutable)
+    def solve(self, mask: int = daqp_c.UPDATE_DATA) -> tuple[np.ndarray, int]:
+        """Solve again after the owner changed the data in place (``mask``: which,
+        :mod:`crunner_gym.fast.daqp_c`); the solution (a copy) and DAQP's exit flag."""
+        flag = self.c.solve(mask)
+        self.settle(flag == _DAQP_OPTIMAL and kernels.none_active(self.c.lam, self.first_mutable))
+        return self.c.x.copy(), flag
+
+    def settle(self, fresh: bool) -> None:
+        """Record whether the last solve left the workspace as a fresh one's (its log cleared)."""
+        self.fresh = bool(fresh)
         if self.fresh:
             self.log.clear()
-        return x, flag
 
 
 class WrenchQP:
@@ -130,15 +142,17 @@ class WrenchQP:
                 "A": np.vstack([np.zeros((3, 3 * n)), Ain]),            # [G; A_ineq]
                 "bu": np.concatenate([np.zeros(3), bin_]),
                 "bl": np.concatenate([np.zeros(3), np.full(n * nc, -1e30)]),
-                "H_fb": np.zeros((3 * n, 3 * n)),
+                "H_fb": np.zeros((3 * n, 3 * n)), "f_fb": np.zeros(3 * n),
                 "bl_fb": np.full(n * nc, -1e30),
+                "wd": np.zeros(3 * n),
             }
             d = self._data[n]
             sense = np.concatenate([np.full(3, _EQ), np.full(n * nc, _INEQ)]).astype(np.int32)
             d["A"][:3, :3] = np.eye(3)      # placeholder G for the setup; solve() updates it
-            self._exact[n] = _Workspace(Q, np.zeros(3 * n), d["A"], d["bu"], d["bl"], sense)
-            self._fallback[n] = _Workspace(Q, np.zeros(3 * n), Ain, bin_, d["bl_fb"],
-                                           np.full(n * nc, _INEQ, dtype=np.int32))
+            self._exact[n] = _Workspace(Q, d["f"], d["A"], d["bu"], d["bl"], sense)
+            fallback = self._fallback[n] = _Workspace(Q, np.zeros(3 * n), Ain, bin_, d["bl_fb"],
+                                                      np.full(n * nc, _INEQ, dtype=np.int32))
+            fallback.c.point_at(H=d["H_fb"], f=d["f_fb"])      # set up on Q, solved on its own Hessian
         return self._data[n]
 
     def solve(self, G: np.ndarray, w: np.ndarray, W_des: np.ndarray) -> WrenchQPResult:
@@ -156,18 +170,58 @@ class WrenchQP:
     def solve_checked(self, n: int, G: np.ndarray, w: np.ndarray, W_des: np.ndarray) -> WrenchQPResult:
         """:meth:`solve` for ``n`` feet on float arrays of the right shapes (the balancer's),
         without the argument checks (non-finite data are still a ValueError)."""
-        d = self._data.get(n)
-        if d is None:
-            d = self._buffers(n)
+        d = self.buffers(n)
         wd = W_des.reshape(-1)
         if not kernels.exact_data(G, w, wd, d["q"], d["A"], d["bu"], d["bl"], d["f"]):
             raise ValueError("wrench QP data must be finite")
+        return self.solve_built(n, G, w, wd)
+
+    def buffers(self, n: int) -> dict[str, np.ndarray]:
+        """The problem data for ``n`` feet that :meth:`solve_built` solves: ``q`` (the diagonal of
+        Q), ``A`` ([G; A_ineq]), ``bu``, ``bl``, ``f`` as :func:`crunner_gym.fast.qp.exact_data`
+        builds them, and ``wd`` (3 n,), a buffer for the planned wrenches."""
+        d = self._data.get(n)
+        return self._buffers(n) if d is None else d
+
+    def solve_built(self, n: int, G: np.ndarray, w: np.ndarray, wd: np.ndarray) -> WrenchQPResult:
+        """:meth:`solve_checked` on the data already built into :meth:`buffers` from ``G``, ``w``
+        and the planned wrenches ``wd`` (3 n,) (e.g. by :func:`crunner_gym.fast.qp.exact_data`)."""
         ws = self._exact[n]
-        x, flag = ws.solve(d["Q"], d["f"], d["A"], d["bu"], d["bl"])
-        inputs = None if ws.fresh else self._log(ws, None, G, w, wd)
+        flag = ws.c.solve()
         r = np.empty(3)
-        if kernels.residual(G, x, w, r) and flag == _DAQP_OPTIMAL:   # else infeasible (or unsolved): fallback
-            return WrenchQPResult(x.reshape(n, 3), True, r)
+        solved = flag == _DAQP_OPTIMAL
+        fresh = solved and kernels.none_active(ws.c.lam, ws.first_mutable)
+        feasible = kernels.residual(G, ws.c.x, w, r) and solved
+        res = self.settle(n, fresh, feasible, G, w, wd, r)
+        return WrenchQPResult(ws.c.x.reshape(n, 3).copy(), True, r) if res is None else res
+
+    def exact_workspace(self, n: int) -> tuple[daqp_c.Workspace, int]:
+        """The C workspace of the exact problem for ``n`` feet, on :meth:`buffers`' data, and the
+        index of its first inequality row (for a kernel that solves it,
+        :func:`crunner_gym.fast.qp.balance_qp`; then :meth:`settle`)."""
+        self.buffers(n)
+        ws = self._exact[n]
+        return ws.c, ws.first_mutable
+
+    def settle(self, n: int, fresh: bool, feasible: bool, G: np.ndarray, w: np.ndarray, wd: np.ndarray,
+               r: np.ndarray) -> WrenchQPResult | None:
+        """After the exact problem was solved in :meth:`exact_workspace` (``fresh``: no
+        inequality active; ``feasible``: solved, finite x, ``r`` = G x - w): its warm-start log,
+        and where it was not feasible the fallback (``r`` rewritten for it), returned; None for
+        a feasible solve (its x is the workspace's)."""
+        ws = self._exact[n]
+        ws.fresh = bool(fresh)
+        if fresh:
+            if ws.log:
+                ws.log.clear()
+            if feasible:
+                return None
+            inputs = None
+        else:
+            inputs = self._log(ws, None, G, w, wd)
+            if feasible:
+                return None
+        d = self._data[n]
         x, flag, f_fb = self._solve_fallback(n, d, G, w, wd)
         if not self._fallback[n].fresh:
             self._log(self._fallback[n], inputs, G, w, wd)
@@ -180,7 +234,7 @@ class WrenchQP:
             x, _, flag, _ = daqp.solve(H, f_fb, d["Ain"], d["bin"], d["bl_fb"],
                                        np.full(len(d["bin"]), _INEQ, dtype=np.int32))
             if flag != _DAQP_OPTIMAL or not np.isfinite(x).all():
-                x = self.plain_admissible(W_des).reshape(-1)
+                x = self.plain_admissible(wd.reshape(n, 3)).reshape(-1)
         kernels.residual(G, x, w, r)
         return WrenchQPResult(x.reshape(n, 3), False, r)
 
@@ -196,7 +250,7 @@ class WrenchQP:
                      wd: np.ndarray) -> tuple[np.ndarray, int]:
         """Eq. (20)-(21) with eq. (6) in the warm-started workspace for ``n`` feet."""
         kernels.exact_data(G, w, wd, d["q"], d["A"], d["bu"], d["bl"], d["f"])
-        return self._exact[n].solve(d["Q"], d["f"], d["A"], d["bu"], d["bl"])
+        return self._exact[n].solve()
 
     def _solve_fallback(self, n: int, d: dict, G: np.ndarray, w: np.ndarray,
                         wd: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:
@@ -204,9 +258,10 @@ class WrenchQP:
         Q = d["Q"]
         GS = G.T @ self._s
         np.add(GS @ G, self._eps * Q, out=d["H_fb"])
-        f_fb = -(GS @ w) - self._eps * (Q @ wd)
-        x, flag = self._fallback[n].solve(d["H_fb"], f_fb, d["Ain"], d["bin"], d["bl_fb"])
-        return x, flag, f_fb
+        f_fb = d["f_fb"]
+        f_fb[:] = -(GS @ w) - self._eps * (Q @ wd)
+        x, flag = self._fallback[n].solve(daqp_c.UPDATE_ALL)
+        return x, flag, f_fb.copy()
 
     # ---- pickling and copying: fresh workspaces, their logged solves replayed ---------------
     def __getstate__(self) -> dict:

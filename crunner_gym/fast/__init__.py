@@ -7,7 +7,10 @@ oracle inside ``tests/``):
 - :mod:`crunner_gym.fast.planar`: the planar link model (kinematics, CoM, sole Jacobians,
   the inverse dynamics M ddy + C dy) and the balancer glue of eq. (18)-(22) around the QP,
   with the eq. (17) landing shift from the same kinematics pass;
-- :mod:`crunner_gym.fast.qp`: the force QP's data built in place, DAQP's answer checked;
+- :mod:`crunner_gym.fast.qp`: the balancer's tick in one call (kinematics, the force QP's data
+  built in place, DAQP solved, its answer checked, the torques finished);
+- :mod:`crunner_gym.fast.daqp_c`: DAQP through its C interface, callable from the kernels;
+- :mod:`crunner_gym.fast.plant`: the drive limits and MuJoCo's step through its C API, one call;
 - :mod:`crunner_gym.fast.tick`: pattern sampling on packed primitive tables with the eq. (14)
   blend weight, the SEA cascade of eq. (30)-(31), the drive limits and the fall check;
 - :mod:`crunner_gym.fast.tabulate`: a primitive's 1 ms table (Taylor arithmetic per sample).
@@ -26,8 +29,10 @@ import time
 def warm_up() -> float:
     """Compile (or load from the cache) every kernel once; returns the seconds it took."""
     t0 = time.perf_counter()
-    from crunner_gym.fast import planar, qp, tabulate, tick  # noqa: F401
+    from crunner_gym.fast import daqp_c, planar, plant, qp, tabulate, tick  # noqa: F401
 
+    daqp_c.warm_up()
+    plant.warm_up()
     planar.warm_up()
     qp.warm_up()
     tick.warm_up()

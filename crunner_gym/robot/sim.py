@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from crunner_gym.fast import plant
 from crunner_gym.fast import tick as kernels
 from crunner_gym.robot.mjcf import (BASE_JOINTS, FOOT_GEOMS, LINK_JOINTS, ROTOR_JOINTS,
                                     SOLE_SITES, build_mjcf)
@@ -94,6 +95,7 @@ class CRunnerSim:
         self._no_geoms = np.zeros((0, 2), dtype=np.int32)
         self._geom_view = None
         self._geom_checks = 0
+        self._views = None
         self.realism = realism if realism is not None else Realism()
         self.actuation = Actuation(self.realism, m.opt.timestep) if self.realism.actuates else None
         self.sensors = Sensors(self.realism, m.nq, m.nv, self.base_qpos, self.base_dof, self.joint_qpos,
@@ -130,36 +132,65 @@ class CRunnerSim:
         (compiled: :func:`crunner_gym.fast.tick.drive`)."""
         cmd = np.asarray(tau_m_cmd, dtype=float)
         tau_m = np.empty(6)
+        _, qpos, qvel, _ = self._arrays()
+        pj = self.limit_counts.per_joint
         flags = -1 if cmd.shape != (6,) else kernels.drive(
-            cmd, self.data.qpos, self.data.qvel, self.rotor_qpos, self.rotor_dof, self.joint_qpos,
-            self._torque_max, self._speed_max, self._deflection_max, *self._per_joint, tau_m)
+            cmd, qpos, qvel, self.rotor_qpos, self.rotor_dof, self.joint_qpos, self._torque_max, self._speed_max,
+            self._deflection_max, pj["motor_torque"], pj["motor_speed"], pj["link_torque"], tau_m)
         if flags:
-            if flags < 0:
-                raise ValueError(f"motor torque must be 6 finite numbers, got {tau_m_cmd!r}")
-            counts = self.limit_counts
-            counts.motor_torque += flags & 1
-            counts.motor_speed += (flags >> 1) & 1
-            counts.link_torque += (flags >> 2) & 1
+            self._count(flags, tau_m_cmd)
         return tau_m
 
-    @property
-    def _per_joint(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        pj = self.limit_counts.per_joint
-        return pj["motor_torque"], pj["motor_speed"], pj["link_torque"]
+    def _count(self, flags: int, tau_m_cmd) -> None:
+        """The limit ticks of the drive's ``flags`` (:func:`crunner_gym.fast.tick.drive`); a
+        ValueError for a command that was not finite."""
+        if flags < 0:
+            raise ValueError(f"motor torque must be 6 finite numbers, got {tau_m_cmd!r}")
+        counts = self.limit_counts
+        counts.motor_torque += flags & 1
+        counts.motor_speed += (flags >> 1) & 1
+        counts.link_torque += (flags >> 2) & 1
+
+    def _arrays(self) -> tuple[mujoco.MjData, np.ndarray, np.ndarray, np.ndarray]:
+        """(data, qpos, qvel, ctrl): MjData's arrays as views made once (each attribute access
+        makes a new view, ~0.3 us); made again for another MjData (a copy, an unpickled sim)."""
+        views = self._views
+        if views is None or views[0] is not self.data:
+            d = self.data
+            views = self._views = (d, d.qpos, d.qvel, d.ctrl)
+        return views
 
     def step(self, tau_m_cmd: np.ndarray, n_substeps: int = 1) -> None:
-        """Advance the physics by ``n_substeps`` timesteps holding the motor torque command."""
-        m, d = self.model, self.data
+        """Advance the physics by ``n_substeps`` timesteps holding the motor torque command.
+
+        Without actuator non-idealities and with a split integrator (the default), each step is
+        one compiled call (:func:`crunner_gym.fast.plant.drive_step`: the drive limits of
+        :meth:`drive`, then ``mj_step2`` and ``mj_step1`` through MuJoCo's C API)."""
+        m = self.model
+        d, qpos, qvel, ctrl = self._arrays()
         act = self.actuation
+        if act is None and self._step_split:
+            cmd = np.asarray(tau_m_cmd, dtype=float)
+            if cmd.shape != (6,):
+                raise ValueError(f"motor torque must be 6 finite numbers, got {tau_m_cmd!r}")
+            pj = self.limit_counts.per_joint
+            applied = self.motor_torque_applied
+            for _ in range(n_substeps):
+                flags = plant.drive_step(cmd, qpos, qvel, self.rotor_qpos, self.rotor_dof, self.joint_qpos,
+                                         self._torque_max, self._speed_max, self._deflection_max, pj["motor_torque"],
+                                         pj["motor_speed"], pj["link_torque"], applied, ctrl, m._address, d._address)
+                if flags:
+                    self._count(flags, tau_m_cmd)
+            return
         for _ in range(n_substeps):
             if act is None:
                 applied = self.drive(tau_m_cmd)
             else:               # delay line and torque lag before the drive; friction on the rotors
                 applied = self.drive(act.command(tau_m_cmd))
                 if act.has_friction:
-                    d.qfrc_applied[self.rotor_dof] = act.friction(d.qvel, self.rotor_dof)
+                    d.qfrc_applied[self.rotor_dof] = act.friction(qvel, self.rotor_dof)
             self.motor_torque_applied[:] = applied
-            d.ctrl[:] = applied
+            ctrl[:] = applied
             if self._step_split:
                 mujoco.mj_step2(m, d)
                 mujoco.mj_step1(m, d)
@@ -175,10 +206,10 @@ class CRunnerSim:
     def sensed(self) -> tuple[np.ndarray, np.ndarray]:
         """(qpos, qvel) as the controller's sensors read them: the simulation's own arrays, or
         with sensing non-idealities their measured copies (fresh noise each call: one call a tick)."""
-        d = self.data
+        _, qpos, qvel, _ = self._arrays()
         if self.sensors is None:
-            return d.qpos, d.qvel
-        return self.sensors.read(d.qpos, d.qvel)
+            return qpos, qvel
+        return self.sensors.read(qpos, qvel)
 
     def q(self) -> np.ndarray:
         """Link joint angles [rad]."""
@@ -273,10 +304,10 @@ class CRunnerSim:
         """A fall: a non-foot contact, the base (hip axis) below ``base_height_min_m`` [m]
         (``configs/walking.yaml``'s ``fall``), or a non-finite state (the simulation diverged);
         compiled (:func:`crunner_gym.fast.tick.fallen`)."""
-        d = self.data
+        d, qpos, qvel, _ = self._arrays()
         n = d.ncon
         g = self._contact_geoms(n) if n else self._no_geoms
-        return kernels.fallen(d.qpos, d.qvel, g, n, self._is_body_geom, self._base_z_adr, float(base_height_min_m))
+        return kernels.fallen(qpos, qvel, g, n, self._is_body_geom, self._base_z_adr, float(base_height_min_m))
 
     def _contact_geoms(self, n: int) -> np.ndarray:
         """The geom pairs (n, 2) of the current contacts, without building MuJoCo's contact list
@@ -298,7 +329,8 @@ class CRunnerSim:
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        state["_geom_view"] = None             # a view into this MjData's memory: made again on use
+        state["_geom_view"] = None             # views into this MjData's memory: made again on use
+        state["_views"] = None
         return state
 
     def motor_power(self) -> np.ndarray:
