@@ -22,7 +22,7 @@ def test_env_bench_reports_tick_and_profile(capsys):
     # the per-gait-step env's decisions: one gait step of simulated time each (0.6 - 1.07 s on the 2-D library)
     assert res["step_env"] == "CRunnerFootstep-v1" and 0.5 < res["step_env_decision_dt_s"] < 1.1
     prof = res["profile"]
-    parts = {"pushes", "pattern", "tabulation", "gains", "planner", "balancer", "qp", "sea", "drive", "mj_step",
+    parts = {"pushes", "pattern", "tabulation", "gains", "planner", "balancer", "qp", "sea", "mj_step",
              "fall", "rest", "total"}
     assert set(prof) == parts
     assert prof["total"]["mean_us"] > 0 and prof["mj_step"]["mean_us"] > 0 and prof["qp"]["mean_us"] > 0

@@ -123,11 +123,11 @@ PARTS = (("pushes", "push schedule into xfrc_applied"),
          ("tabulation", "1 ms tables of new step lengths (compiled walking_step)"),
          ("gains", "compliance gains of eq. (25)-(29) on a contact change"),
          ("planner", "step planner at touchdowns (MPC eq. (15)-(16))"),
-         ("balancer", "balancer kernel: kinematics, eq. (17) shift, eq. (18)-(22) glue"),
-         ("qp", "force QP eq. (20)-(21): data built, DAQP, checks"),
+         ("balancer", "balancer, one compiled call: kinematics, eq. (17) shift, eq. (18)-(22), the force QP "
+                      "eq. (20)-(21) built and solved through DAQP's C API"),
+         ("qp", "the force QP's warm-start log and fallback (WrenchQP.settle)"),
          ("sea", "SEA cascade eq. (30)-(31)"),
-         ("drive", "drive limits"),
-         ("mj_step", "mj_step2 + mj_step1"),
+         ("mj_step", "plant, one compiled call: drive limits, mj_step2 + mj_step1 through MuJoCo's C API"),
          ("fall", "fall check"),
          ("rest", "the rest (rollout/walker Python, objects, profiler wrappers)"))
 
@@ -161,8 +161,8 @@ def profile(env, ticks: int, seed: int) -> dict:
         bal = wk.inner.balancer
         for obj, name, key in ((rollout.pushes, "apply", "pushes"), (wk.pattern, "sample", "pattern"),
                                (wk, "plan", "planner"), (bal, "compute_at", "balancer"),
-                               (bal.qp, "solve_checked", "qp"), (wk.inner.sea, "compute_at", "sea"),
-                               (sim, "drive", "drive"), (sim, "step", "step"), (sim, "fallen", "fall")):
+                               (bal.qp, "settle", "qp"), (wk.inner.sea, "compute_at", "sea"),
+                               (sim, "step", "step"), (sim, "fallen", "fall")):
             if name not in vars(obj):
                 setattr(obj, name, timed(key, getattr(obj, name)))
 
@@ -185,8 +185,8 @@ def profile(env, ticks: int, seed: int) -> dict:
     finally:
         Primitive.evaluate, walker_module.compliance_gains = evaluate, gains
     col = {k: np.array([r.get(k, 0.0) for r in rows]) * 1e6 for k in
-           ("total", "step", "drive", "balancer", "qp", "pattern", "tabulation", *dict(PARTS))}
-    col["mj_step"] = col["step"] - col["drive"]
+           ("total", "step", "balancer", "qp", "pattern", "tabulation", *dict(PARTS))}
+    col["mj_step"] = col["step"]
     col["balancer"] = col["balancer"] - col["qp"]
     col["pattern"] = col["pattern"] - col["tabulation"]
     col["rest"] = col["total"] - sum(col[k] for k, _ in PARTS if k != "rest")
