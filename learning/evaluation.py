@@ -82,39 +82,64 @@ class StaleHeldOutError(InputError):
 def violation_fractions(ocp: WalkingOCP, controls: np.ndarray, t: np.ndarray | None = None) -> dict:
     """Largest violation of each constraint group relative to its limit (0: satisfied), on the
     fine grid by default, with the OCP's own constraint rows and true bounds
-    (:func:`optimization.ocp.constraint_values`, :func:`~optimization.ocp.constraint_bounds`).
-
-    Scale of each row (what "its limit" means): box bounds (joint range, |tau|, |tau_m|,
-    |theta-dot|, eq. (7), and the shaping bands of :data:`optimization.ocp.SHAPING_GROUPS` where
-    the OCP has them: the pitch band's half width) half their range, i.e. the limit itself for
-    symmetric bounds, a one-sided bound (the total normal force) the bound itself; the
-    swing-foot height the clearance (20 mm); the contact rows of eq. (6) at the foot's own
-    normal force f_z: friction mu f_z (so |f_x| / (mu f_z) - 1), CoP half the admissible CoP
-    range times f_z (the CoP excursion over that half range), the normal-force row m g. f_z
-    is floored at :data:`UNLOADED_FRACTION` of the weight, where a foot lifts off or touches
-    down and the CoP is undefined."""
+    (:func:`relative_excess` of :meth:`optimization.ocp.WalkingOCP.constrained`)."""
     t = ocp.t_check if t is None else t
-    b = ocp.true_bounds
     out, vals, bounds = ocp.constrained(controls, t)
+    excess = relative_excess(ocp, out, vals, bounds)
+    return {g: float("inf") if np.isnan(e).any() else max(0.0, float(np.max(e))) for g, e in excess.items()}
+
+
+def relative_excess(ocp: WalkingOCP, out: dict, vals: dict, bounds: dict) -> dict:
+    """Per constraint group of ``ocp``, every row's excess over its bound relative to its limit,
+    (rows, len(t)) (negative: the slack; -inf where a row does not apply), from a step
+    evaluation ``out``, its constrained values ``vals`` and their ``bounds`` at the same times
+    (:meth:`optimization.ocp.WalkingOCP.constrained`): :func:`row_excess` over :func:`row_scales`."""
+    excess, scales = row_excess(ocp, vals, bounds), row_scales(ocp, out, vals, bounds)
+    with np.errstate(invalid="ignore"):
+        return {g: excess[g] / scales[g] for g in ocp.groups}
+
+
+def row_excess(ocp: WalkingOCP, vals: dict, bounds: dict) -> dict:
+    """Per constraint group, every row's excess over its bound in the row's own unit,
+    max(lower - v, v - upper), (rows, len(t))."""
+    out = {}
+    for g in ocp.groups:
+        v = np.array(vals[g], dtype=float).reshape(len(vals[g]), -1)
+        lo, hi = bounds[g]
+        with np.errstate(invalid="ignore"):
+            out[g] = np.maximum(lo - v, v - hi)
+    return out
+
+
+def row_scales(ocp: WalkingOCP, out: dict, vals: dict, bounds: dict) -> dict:
+    """Per constraint group, what "its limit" means for every row, (rows, len(t)): box bounds
+    (joint range, |tau|, |tau_m|, |theta-dot|, eq. (7), and the shaping bands of
+    :data:`optimization.ocp.SHAPING_GROUPS` where the OCP has them: the pitch band's half
+    width) half their range, i.e. the limit itself for symmetric bounds, a one-sided bound (the
+    total normal force) the bound itself; the swing-foot height the clearance (20 mm); the
+    contact rows of eq. (6) at the foot's own normal force f_z: friction mu f_z (so
+    |f_x| / (mu f_z) - 1), CoP half the admissible CoP range times f_z (the CoP excursion over
+    that half range), the normal-force row m g. f_z is floored at :data:`UNLOADED_FRACTION` of
+    the weight, where a foot lifts off or touches down and the CoP is undefined."""
+    b = ocp.true_bounds
     weight_N = ocp.robot.model.total_mass * ocp.robot.model.gravity
     c = b.contact
     half_cop_m = 0.5 * (c.cop_max_m - c.cop_min_m)
-    fractions = {}
+    scales = {}
     for g in ocp.groups:
         v = np.array(vals[g], dtype=float).reshape(len(vals[g]), -1)
         lo, hi = bounds[g]
         if g.startswith("contact"):
             f_z = np.array(out["W"][GROUPS.index(g) - GROUPS.index("contact_r_N")][1].c[0], float)
             load = np.maximum(f_z, UNLOADED_FRACTION * weight_N)
-            scale = np.vstack([np.full_like(load, weight_N), c.mu * load, c.mu * load,
-                               half_cop_m * load, half_cop_m * load])
+            scales[g] = np.vstack([np.full_like(load, weight_N), c.mu * load, c.mu * load,
+                                   half_cop_m * load, half_cop_m * load])
         elif g == "swing_z_m":
-            scale = np.full_like(v, b.clearance_m)
+            scales[g] = np.full_like(v, b.clearance_m)
         else:        # a box: half its range; a one-sided bound (the total normal force): the bound
-            scale = np.where(np.isfinite(hi - lo), 0.5 * (hi - lo), np.abs(np.where(np.isfinite(hi), hi, lo)))
-        excess = np.maximum(lo - v, v - hi) / scale
-        fractions[g] = float("inf") if np.isnan(v).any() else max(0.0, float(np.max(excess)))
-    return fractions
+            scales[g] = np.broadcast_to(np.where(np.isfinite(hi - lo), 0.5 * (hi - lo),
+                                                 np.abs(np.where(np.isfinite(hi), hi, lo))), v.shape)
+    return scales
 
 
 MIN_HELDOUT = 20    # the acceptance: at least 20 re-optimized held-out steps
@@ -255,9 +280,7 @@ def load_heldout(data: PrimitiveDataset, path: str | Path | None = None) -> dict
 
 def evaluate(generator, data: PrimitiveDataset, heldout: dict, model_folder: str | Path, repeats: int = 50) -> dict:
     """The metrics of the module docstring for one fitted generator (saved in ``model_folder``)
-    on the held-out optima, with the OCP of each target's duration on its fine grid; also the
-    mean cost increase, the worst violation per constraint group and the per-target figures
-    (``per_step`` over one duration, ``per_pair`` over durations)."""
+    on the held-out optima (:func:`score`)."""
     ks, ss = heldout["step_length_m"], heldout["ssp_s"]
     mid = len(ks) // 2
     times = []
@@ -265,7 +288,39 @@ def evaluate(generator, data: PrimitiveDataset, heldout: dict, model_folder: str
         t0 = time.perf_counter()
         generator.predict(float(ks[mid]), data.ssp_or_none(float(ss[mid])))
         times.append(time.perf_counter() - t0)
-    X_pred = generator.predict(ks, data.ssp_or_none(ss)).reshape(len(ks), -1)
+    scores = score(generator.predict(ks, data.ssp_or_none(ss)).reshape(len(ks), -1), data, heldout)
+    return {**scores, "predict_ms": 1e3 * float(np.median(times)), "size_bytes": generator.size_bytes(model_folder)}
+
+
+def evaluate_corrected(generator, data: PrimitiveDataset, heldout: dict, settings=None) -> dict:
+    """:func:`score` of the generator's predictions corrected by
+    :func:`learning.correction.correct` (``settings``: a :class:`~learning.correction.Correction`,
+    default its defaults), with the time per new primitive (prediction and correction) [ms]:
+    median and worst, and the SQP iterations taken per target."""
+    from learning.correction import Correction, correct
+
+    settings = settings or Correction()
+    sigma = data.x.std(axis=0)
+    ocps, X, times, iterations = {}, [], [], []
+    for k, s in zip(heldout["step_length_m"], heldout["ssp_s"]):
+        ocp = ocps.setdefault(float(s), data.ocp(float(s)))
+        t0 = time.perf_counter()
+        fixed = correct(ocp, float(k), generator.predict(float(k), data.ssp_or_none(float(s))), sigma, settings)
+        times.append(time.perf_counter() - t0)
+        X.append(fixed.x)
+        iterations.append(fixed.iterations)
+    return {**score(np.array(X), data, heldout), "time_per_primitive_ms": 1e3 * float(np.median(times)),
+            "time_per_primitive_ms_max": 1e3 * float(np.max(times)), "iterations": iterations,
+            "correction": dataclasses.asdict(settings)}
+
+
+def score(X_pred: np.ndarray, data: PrimitiveDataset, heldout: dict) -> dict:
+    """The metrics of the module docstring of the predicted free parameters ``X_pred`` (one row
+    per held-out target) against the held-out optima, with the OCP of each target's duration
+    on its fine grid; also the mean and median cost increase, the worst violation per
+    constraint group and the per-target figures (``per_step`` over one duration, ``per_pair``
+    over durations)."""
+    ks, ss = heldout["step_length_m"], heldout["ssp_s"]
     robot = data.grid.nominal.robot
     ocps, dq, cost_pct, viol = {}, [], [], []
     for k, s, x_pred, x_opt, c_opt in zip(ks, ss, X_pred, heldout["x"], heldout["cost"]):
@@ -282,9 +337,8 @@ def evaluate(generator, data: PrimitiveDataset, heldout: dict, model_folder: str
             "joint_rmse_rad": float(np.sqrt(np.mean(np.square(dq)))),
             "cost_increase_pct": float(max(cost_pct)),
             "max_violation_pct": float(max(worst.values())),
-            "predict_ms": 1e3 * float(np.median(times)),
-            "size_bytes": generator.size_bytes(model_folder),
             "cost_increase_pct_mean": float(np.mean(cost_pct)),
+            "cost_increase_pct_median": float(np.median(cost_pct)),
             ("per_pair" if data.over_durations else "per_step"): per,
             "violation_pct_by_group": worst}
 

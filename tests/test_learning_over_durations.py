@@ -126,6 +126,7 @@ def test_shipped_2d_generators_on_the_cached_heldout_pairs_give_the_documented_f
     (["--timing", "--evaluate"], "--timing trains the 2-D generators"),
     (["--recompute-heldout-timing"], "need --evaluate"),
     (["--timing", "--workers", "2"], "need --recompute-heldout"),
+    (["--correct"], "--correct corrects the held-out predictions"),
 ])
 def test_learn_names_bad_2d_arguments(argv, message, capsys):
     from crunner_gym.cli import main
@@ -170,3 +171,71 @@ def test_heldout_pairs_solve_once_per_pair_and_mirror_the_backward_ones(data, mo
         else:
             np.testing.assert_array_equal(x, linear.predict(k, s))  # the stand-in keeps the warm start
     assert np.all(np.diff(out["ssp_s"]) >= 0)
+
+
+def test_the_correction_makes_a_frontier_prediction_feasible_and_keeps_its_cost(data):
+    """The GP's worst held-out pair (0.375 m at 0.675 s, a contact row of eq. (6) violated by
+    ~197 % of its limit where the stance foot unloads) after the SQP correction: within the 5 %
+    bar, its cost within 5 % of the re-optimized optimum, in a few iterations; a feasible
+    prediction is left feasible."""
+    from learning.correction import Correction, correct
+    from learning.evaluation import violation_fractions
+
+    heldout = load_heldout(data, HELDOUT_2D)
+    i = int(np.flatnonzero(np.isclose(heldout["step_length_m"], 0.375) & np.isclose(heldout["ssp_s"], 0.675))[0])
+    k, s = 0.375, 0.675
+    ocp, gp = data.ocp(s), load_generator(GENERATORS_2D / "gp")
+    x0 = gp.predict(k, s)
+
+    def figures(x):
+        controls = ocp.par.full(x, k)
+        return 100 * max(violation_fractions(ocp, controls).values()), 100 * (ocp.check(controls)[1]["cost"] / heldout["cost"][i] - 1)
+
+    before = figures(x0)
+    fixed = correct(ocp, k, x0, data.x.std(axis=0), Correction())
+    after = figures(fixed.x)
+    assert before[0] > 100.0
+    assert after[0] <= 5.0 and abs(after[1]) <= 5.0 and 1 <= fixed.iterations <= Correction().iterations
+    again = correct(ocp, k, fixed.x, data.x.std(axis=0), Correction(iterations=1))
+    assert figures(again.x)[0] <= max(after[0], 2.0)
+
+
+class _OffGrid:
+    """A 2-D library's primitive source that serves every step at one duration between the
+    grid's (the walk's planner asks for steps by length alone), so the generator over (k, ssp)
+    makes every primitive; it records the (k, ssp) it served."""
+
+    def __init__(self, source, ssp_s: float):
+        self.source, self.ssp_s, self.served = source, ssp_s, []
+
+    def __call__(self, k_m, ssp_s=None):
+        ssp = self.ssp_s if ssp_s is None else ssp_s
+        self.served.append((k_m, ssp))
+        return self.source(k_m, ssp)
+
+    def __getattr__(self, name):
+        return getattr(self.source, name)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_walk_on_each_2d_generator_between_the_grid_points(kind):
+    """8 m at 0.235 m/s with every step at 0.625 s (between the 0.6 and 0.65 s files; k about
+    0.195 m, between the 0.15 and 0.2 m entries) on the shipped 2-D generator: no fall, and no
+    limit tick on the baseline and the GP; the network (which does not fit its training
+    entries) walks with motor-speed and link-torque ticks (148 and 27 when measured)."""
+    from crunner_gym.primitives.source import PrimitiveSource
+    from crunner_gym.rollout import Rollout
+    from crunner_gym.system import WalkingSystem
+
+    source = _OffGrid(PrimitiveSource(PRIMITIVE_LIBRARY_2D, generator=GENERATORS_2D / kind), 0.625)
+    system = WalkingSystem(walking={"target_speed_mps": 0.235, "step_planner": "mpc"}, source=source)
+    rollout = Rollout.of(system)
+    rollout.reset()
+    x0 = system.sim.com()[0]
+    rollout.run(until_s=110.0, stop=lambda: system.sim.com()[0] - x0 >= 8.0)
+    assert not rollout.fell and system.sim.com()[0] - x0 >= 8.0
+    ticks = system.sim.limit_counts.as_dict()
+    assert (sum(ticks.values()) > 0) if kind == "nn" else all(v == 0 for v in ticks.values()), ticks
+    k = np.array([k for k, _ in source.served])
+    assert {s for _, s in source.served} == {0.625} and np.median(k) == pytest.approx(0.195, abs=0.01)

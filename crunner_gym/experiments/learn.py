@@ -27,6 +27,12 @@ adds the key ``timing``: the three on the 2-D held-out pairs (``learning/data/he
 :mod:`learning.evaluation`; ``--recompute-heldout-timing`` re-solves them as a sweep, to
 ``out/learn/heldout_timing.npz`` unless ``--heldout-timing`` names the file), the acceptance
 (GP worst cost increase <= 2 %, worst violation <= 5 %) and whether learning beats the baseline.
+
+``--evaluate --correct`` adds, per library, each learned model and the per-branch baseline
+with its predictions corrected by a few SQP steps of the OCP (:mod:`learning.correction`;
+keys ``gp+sqp``, ``nn+sqp`` and ``interp_piecewise+sqp`` / ``linear+sqp``, with the time per
+new primitive); every library's ``table`` lists each model's worst and median cost increase,
+worst violation and time per new primitive (the prediction alone, or prediction and correction).
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from __future__ import annotations
 import argparse
 
 LEARNED = ("gp", "nn")
+CORRECTED = "+sqp"      # the key suffix of a model's corrected predictions (--correct)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,6 +69,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default out/learn/heldout_timing.npz)")
     parser.add_argument("--recompute-heldout-timing", action="store_true",
                         help="with --evaluate: re-optimize the 2-D held-out pairs and rewrite their cache")
+    parser.add_argument("--correct", action="store_true",
+                        help="with --evaluate: also each model corrected by a few SQP steps of the OCP "
+                             "(learning.correction; seconds per held-out target)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     from crunner_gym.sweep import add_arguments as add_sweep_arguments
 
@@ -79,6 +89,8 @@ def run(args: argparse.Namespace) -> dict:
     if args.timing and args.evaluate:
         raise InputError("--timing trains the 2-D generators (with --loo: leaves one duration out); --evaluate "
                          "evaluates both; drop one")
+    if args.correct and not args.evaluate:
+        raise InputError("--correct corrects the held-out predictions: it needs --evaluate")
     if args.loo and args.evaluate:
         raise SystemExit("--loo and --evaluate are two different evaluations; choose one")
     if (args.ray is not None or args.resume or args.workers is not None) and not (
@@ -185,7 +197,7 @@ def _evaluate(args, lib: _Library) -> dict:
     from crunner_gym.errors import InputError
     from crunner_gym.primitives.generators import load_generator
     from crunner_gym.sweep import options_from_args
-    from learning.evaluation import evaluate, load_heldout, save_heldout, solve_heldout
+    from learning.evaluation import evaluate, evaluate_corrected, load_heldout, save_heldout, solve_heldout
 
     t0 = time.perf_counter()
     data, path = lib.data, lib.heldout
@@ -210,22 +222,38 @@ def _evaluate(args, lib: _Library) -> dict:
         with tempfile.TemporaryDirectory() as tmp:
             for name, breaks in (("interp", None), ("interp_piecewise", data.breaks_m)):
                 gen = lib.make("linear", args).fit(**{**data.fit_kwargs(), "breaks_m": breaks})
+                gens[name] = gen
                 results[name] = evaluate(gen, data, heldout, gen.save(Path(tmp) / name))
+    if args.correct:           # the learned models and the per-branch baseline, corrected
+        for name in (*LEARNED, "linear" if data.over_durations else "interp_piecewise"):
+            results[f"{name}{CORRECTED}"] = evaluate_corrected(gens[name], data, heldout)
     meets = {m: r["cost_increase_pct"] <= 2.0 and r["max_violation_pct"] <= 5.0 for m, r in results.items()}
+    table = [{"model": m, "cost_increase_pct": r["cost_increase_pct"],
+              "cost_increase_pct_median": r["cost_increase_pct_median"], "max_violation_pct": r["max_violation_pct"],
+              "time_per_primitive_ms": r.get("time_per_primitive_ms", r.get("predict_ms")), "meets": meets[m]}
+             for m, r in results.items()]
     if data.over_durations:
-        base = results["linear"]
-        beats = {m: results[m]["cost_increase_pct"] < base["cost_increase_pct"]
-                 and results[m]["max_violation_pct"] < base["max_violation_pct"] for m in LEARNED}
+        beats = {}      # each learned model against the baseline, both raw or both corrected
+        for m in (m for m in results if _kind_of(m) in LEARNED):
+            base = results["linear" + m[len(_kind_of(m)):]]
+            beats[m] = (results[m]["cost_increase_pct"] < base["cost_increase_pct"]
+                        and results[m]["max_violation_pct"] < base["max_violation_pct"])
         return {lib.name: str(lib.path), "heldout": str(path), "n_pairs": len(heldout["cost"]),
                 "heldout_step_length_m": heldout["step_length_m"], "heldout_ssp_s": heldout["ssp_s"],
                 "heldout_solve_time_s": heldout["solve_time_s"], "breaks_m": lib.breaks_m,
                 "breaks_note": data.breaks_note, **results, "meets_acceptance": meets, "accepted": meets["gp"],
-                "beats_baseline": beats}
+                "beats_baseline": beats, "table": table,
+                "accepted_learned": any(meets[m] for m in meets if _kind_of(m) in LEARNED)}
     return {lib.name: str(lib.path), "heldout": str(path), "breaks_m": lib.breaks_m,
             "heldout_step_length_m": heldout["step_length_m"], "heldout_cost": heldout["cost"],
             "heldout_backoff": heldout["backoff"],
-            **results, "meets_acceptance": meets, "accepted": any(meets[m] for m in LEARNED),
+            **results, "meets_acceptance": meets, "accepted": any(meets[m] for m in LEARNED), "table": table,
             **({"failed": []} if lib.recompute else {}), "wall_s": time.perf_counter() - t0}
+
+
+def _kind_of(model: str) -> str:
+    """The generator kind of an evaluated model's key (``gp``, ``gp+sqp`` -> ``gp``)."""
+    return model.split("+")[0]
 
 
 def _model_selection(args, lib: _Library) -> dict:
