@@ -193,3 +193,18 @@ def test_pickled_and_copied_qp_continue_bit_for_bit():
             other = twin.solve(G, w, W_des)
             np.testing.assert_array_equal(other.W, res.W)
             assert other.feasible == res.feasible
+
+
+def test_c_workspace_refuses_to_be_copied():
+    """A C workspace's struct points into its own buffers: a copy would solve on freed memory."""
+    import copy
+    import pickle
+
+    from crunner_gym.fast import daqp_c
+
+    ws = daqp_c.Workspace(np.eye(1), np.zeros(1), np.ones((1, 1)), np.ones(1), np.full(1, -1e30),
+                          np.zeros(1, dtype=np.int32))
+    assert ws.solve() == daqp_c.OPTIMAL and ws.x[0] == 0.0
+    for clone in (copy.copy, copy.deepcopy, lambda w: pickle.loads(pickle.dumps(w))):
+        with pytest.raises(TypeError, match="cannot be pickled"):
+            clone(ws)

@@ -82,9 +82,10 @@ class Balancer:
 
     The kinematics, the inverse dynamics of the desired motion and the task-coordinate change
     run compiled on the planar link model read from ``model``
-    (:func:`crunner_gym.fast.planar.balance`); the QP between them
-    (:class:`~crunner_gym.control.wrench_qp.WrenchQP`). State: only the QP's warm-start
-    workspaces.
+    (:func:`crunner_gym.fast.planar.balance`), and in the same compiled call the QP between them
+    (:class:`~crunner_gym.control.wrench_qp.WrenchQP`'s data and its DAQP workspace through the
+    C interface, :func:`crunner_gym.fast.qp.balance_qp`); only the QP's warm-start log and its
+    fallback run in Python. State: only the QP's warm-start workspaces.
     """
 
     def __init__(self, config: ControllerConfig, robot: RobotParams, model: pin.Model):

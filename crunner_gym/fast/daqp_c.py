@@ -104,6 +104,10 @@ class Workspace:
             raise SetupError(f"DAQP setup failed (exit flag {flag})")
         weakref.finalize(self, _release, self._work)
 
+    def __reduce__(self):
+        raise TypeError("a DAQP C workspace points into its own memory and cannot be pickled or copied; "
+                        "set up a new one (crunner_gym.control.wrench_qp.WrenchQP replays its solves)")
+
     def point_at(self, H: np.ndarray | None = None, f: np.ndarray | None = None) -> None:
         """Let the problem read its Hessian or its linear term from another array (kept here),
         as ``daqp.Model.update(H=..., f=...)`` does."""
