@@ -20,6 +20,7 @@ integers (the same registers as pointers in the System V ABI).
 from __future__ import annotations
 
 import ctypes
+import importlib.metadata
 import weakref
 
 import daqp
@@ -34,7 +35,11 @@ OPTIMAL = 1                                                   # exit flag of a s
 WORKSPACE_BYTES = 4096      # >= sizeof(DAQPWorkspace) (its fields, pointers and ints, take well under 1 kB)
 RES_EXITFLAG = 8            # DAQPResult.exitflag as an int32 index
 _PTR = ctypes.c_int64
+LAYOUT_VERSION = "0.11."    # the daqp release whose struct layouts the docstring gives
 
+if not importlib.metadata.version("daqp").startswith(LAYOUT_VERSION):
+    raise ImportError(f"crunner_gym needs daqp {LAYOUT_VERSION}x (its C structs are read at that release's "
+                      f"layout), found {importlib.metadata.version('daqp')}: pip install 'daqp>=0.11,<0.12'")
 _lib = ctypes.CDLL(daqp.__file__)
 
 
