@@ -125,20 +125,23 @@ def make_net(n_out: int, hidden: int = 256, seed: int = 0, n_in: int = 1):
 
 
 def fit_nn(X: np.ndarray, C: np.ndarray, hidden: int = 256, epochs: int = 3000, weight_decay: float = 1e-3,
-           seed: int = 0):
+           seed: int = 0, lbfgs_weight_decay: float = 0.0):
     """(net, piece) for ``C`` (m, n) over the inputs ``X`` (m, d): full-batch AdamW with weight
-    decay, then L-BFGS on the plain mean squared error; each input mapped to [-1, 1] over its
-    range, C scaled per column. ``piece`` is the runtime piece without its layers
-    (:func:`export_nn` fills them)."""
+    decay, then L-BFGS on the mean squared error plus ``lbfgs_weight_decay`` times the sum of the
+    squared weights (not the biases; 0: the plain error, which pins the training points); each
+    input mapped to [-1, 1] over its range, C scaled per column. ``piece`` is the runtime piece
+    without its layers (:func:`export_nn` fills them)."""
     c_std = C.std(axis=0)
     piece = NnPiece([], X.min(axis=0), X.max(axis=0), np.where(c_std > 1e-12, c_std, 1.0))
     net = make_net(C.shape[1], hidden, seed, n_in=X.shape[1])
-    _train_net(net, piece.scale(X), C / piece.c_scale, epochs, weight_decay)
+    _train_net(net, piece.scale(X), C / piece.c_scale, epochs, weight_decay, lbfgs_weight_decay)
     return net, piece
 
 
-def _train_net(net, X: np.ndarray, Y: np.ndarray, epochs: int, weight_decay: float) -> None:
-    """Full-batch AdamW with weight decay, then L-BFGS on the plain mean squared error, on one thread."""
+def _train_net(net, X: np.ndarray, Y: np.ndarray, epochs: int, weight_decay: float,
+               lbfgs_weight_decay: float = 0.0) -> None:
+    """Full-batch AdamW with weight decay, then L-BFGS on the mean squared error plus
+    ``lbfgs_weight_decay`` x the sum of the squared weights, on one thread."""
     import torch
 
     x, y = torch.tensor(X), torch.tensor(Y)
@@ -153,10 +156,13 @@ def _train_net(net, X: np.ndarray, Y: np.ndarray, epochs: int, weight_decay: flo
             opt.step()
         lbfgs = torch.optim.LBFGS(net.parameters(), max_iter=500, tolerance_grad=1e-12,
                                   tolerance_change=1e-15, line_search_fn="strong_wolfe")
+        weights = [m.weight for m in net if isinstance(m, torch.nn.Linear)]
 
         def closure():
             lbfgs.zero_grad()
             loss = torch.mean((net(x) - y) ** 2)
+            if lbfgs_weight_decay:
+                loss = loss + lbfgs_weight_decay * sum(torch.sum(w * w) for w in weights)
             loss.backward()
             return loss
 
@@ -192,10 +198,13 @@ class TorchNnGenerator(_Fitted, NnGenerator):
     interpolant, which suits optima that are not smooth in k; it does not reach it. On the shipped
     library, per piece (``crunner learn --loo``, worst / median): +1696 / +10 % (ReLU 256), and
     worse for ReLU 64 (+4428 / +54 %) and for a network around the piece's least-squares line
-    (+904 / +45 %): between training points 4 to 19 per piece leave it too free."""
+    (+904 / +45 %): between training points 4 to 19 per piece leave it too free. A weight penalty
+    in the L-BFGS phase (``lbfgs_weight_decay``, a smoother instead of an interpolant) was
+    compared by the same leave-one-out and is not the default: the choice (1e-5) misses the
+    held-out bar (learning/data/README.md, issue #26)."""
 
     def _fit(self, X, C):
-        return fit_nn(X, C, self.hidden, self.epochs, self.weight_decay, self.seed)
+        return fit_nn(X, C, self.hidden, self.epochs, self.weight_decay, self.seed, self.lbfgs_weight_decay)
 
     def _export(self, model) -> NnPiece:
         return export_nn(*model)

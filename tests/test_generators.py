@@ -101,7 +101,8 @@ def test_find_breaks_finds_the_jump_and_nothing_in_a_smooth_family():
 
 
 @pytest.mark.parametrize("kind,kwargs", [("gp", {"nu": 0.5}), ("gp", {"nu": 1.5}), ("gp", {"nu": 2.5}),
-                                         ("nn", {"hidden": 32, "epochs": 200})])
+                                         ("nn", {"hidden": 32, "epochs": 200}),
+                                         ("nn", {"hidden": 32, "epochs": 200, "lbfgs_weight_decay": 1e-5})])
 def test_numpy_prediction_equals_sklearn_and_torch(tmp_path, kind, kwargs):
     """The runtime's NumPy GP / network reproduce scikit-learn's / torch's own predict, per piece
     and between them, and a reloaded model (NumPy arrays only, no weights.pt) predicts the same."""
@@ -115,6 +116,8 @@ def test_numpy_prediction_equals_sklearn_and_torch(tmp_path, kind, kwargs):
     assert json.loads((folder / "meta.json").read_text())["format_version"] == K_LAYOUT.version
     loaded = load_generator(folder)
     assert type(loaded) is {"gp": GpGenerator, "nn": NnGenerator}[kind]
+    if kind == "nn":                             # a training setting, kept in meta.json
+        assert loaded.lbfgs_weight_decay == kwargs.get("lbfgs_weight_decay", 0.0)
     np.testing.assert_array_equal(loaded.predict(k), gen.predict(k))
     np.testing.assert_allclose(loaded.predict(k), reference, rtol=0, atol=1e-10)
     with pytest.raises(NotImplementedError, match="learning.generators"):   # the runtime class only predicts

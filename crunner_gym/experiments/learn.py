@@ -9,7 +9,7 @@ given, :func:`optimization.library.find_breaks`) on held-out step lengths agains
 (:mod:`learning.evaluation`; cached in ``learning/data/heldout.npz``,
 ``--recompute-heldout`` re-solves them, minutes of IPOPT). ``crunner learn --loo``
 is the model selection that needs no held-out set: leave-one-out on the library
-(``--gp-nu`` compares GP kernels).
+(``--gp-nu`` compares GP kernels, ``--nn-lbfgs-weight-decay`` the network's weight penalty).
 
 ``--recompute-heldout`` is a sweep (:mod:`crunner_gym.sweep`), one job per held-out step and
 warm start: ``--workers`` local processes (default 2), or ``--ray ADDRESS`` on a Ray
@@ -52,6 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="leave-one-out on the library (model selection, no held-out set) instead of training")
     parser.add_argument("--gp-nu", type=float, default=1.5, choices=(0.5, 1.5, 2.5),
                         help="Matern smoothness of the GP")
+    parser.add_argument("--nn-lbfgs-weight-decay", type=float, default=None,
+                        help="the network's weight penalty in its L-BFGS phase, x the sum of the squared "
+                             "weights (default 0: the plain error, the shipped recipe)")
     parser.add_argument("--library", default=None, help="primitive library (default: the shipped one)")
     parser.add_argument("--models", default=None,
                         help="model folder: training writes there (default out/learn), --evaluate reads there "
@@ -155,7 +158,11 @@ class _Library:
 
 
 def _kwargs(kind: str, args) -> dict:
-    return {"nu": args.gp_nu} if kind == "gp" else {}
+    if kind == "gp":
+        return {"nu": args.gp_nu}
+    if kind == "nn" and args.nn_lbfgs_weight_decay is not None:
+        return {"lbfgs_weight_decay": args.nn_lbfgs_weight_decay}
+    return {}
 
 
 def _train(args, lib: _Library) -> dict:

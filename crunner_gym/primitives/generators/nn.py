@@ -50,9 +50,10 @@ class NnGenerator(Generator):
     TRAIN_TOL_STD = {1: 1e-4, 2: 1e-2}   # over (k, ssp): measured 8e-3 on the first 2-D library (65 entries)
 
     def __init__(self, n_components: int = 6, seed: int = 0, hidden: int = 256, epochs: int = 3000,
-                 weight_decay: float = 1e-3):
+                 weight_decay: float = 1e-3, lbfgs_weight_decay: float = 0.0):
         super().__init__(n_components, seed)
         self.hidden, self.epochs, self.weight_decay = hidden, epochs, weight_decay
+        self.lbfgs_weight_decay = lbfgs_weight_decay
 
     def _fit(self, X, C):
         raise NotImplementedError("training the network needs torch: learning.generators.make_generator('nn')")
@@ -72,13 +73,17 @@ class NnGenerator(Generator):
         return out
 
     def _extra_meta(self):
-        return {"hidden": self.hidden, "epochs": self.epochs, "weight_decay": self.weight_decay}
+        return {"hidden": self.hidden, "epochs": self.epochs, "weight_decay": self.weight_decay,
+                "lbfgs_weight_decay": self.lbfgs_weight_decay}
 
     @classmethod
     def meta_kwargs(cls, meta, path):
         return {"hidden": meta_value(meta, "hidden", path, lambda v: is_int(v) and v >= 1, "a positive integer"),
                 "epochs": meta_value(meta, "epochs", path, is_int, "an integer"),
-                "weight_decay": meta_value(meta, "weight_decay", path)}
+                "weight_decay": meta_value(meta, "weight_decay", path),
+                # absent in the models saved before it was a setting: they were trained without it
+                "lbfgs_weight_decay": meta_value(meta, "lbfgs_weight_decay", path) if "lbfgs_weight_decay" in meta
+                else 0.0}
 
     def _load_pieces(self, a):
         n, h, dim = self._pca.basis.shape[0], self.hidden, self.n_inputs
