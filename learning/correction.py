@@ -32,6 +32,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import daqp
 import numpy as np
 
 from crunner_gym.primitives.jet import Jet
@@ -95,8 +96,6 @@ def correct(ocp: WalkingOCP, k: float, x0: np.ndarray, sigma: np.ndarray,
     """The prediction ``x0`` (free parameters) of a step of length ``k`` [m] corrected by the
     module docstring's SQP iterations on ``ocp`` (the OCP of its duration); ``sigma`` (p,) the
     parameters' spread. An iteration whose quadratic program is infeasible ends the correction."""
-    import daqp
-
     t0 = time.perf_counter()
     grid = np.linspace(0.0, ocp.cfg.duration_s, (len(ocp.t_solve) - 1) * settings.grid_refinement + 1)
     margin = 1.0 - ocp.cfg.margins.solve_backoff
