@@ -29,6 +29,7 @@ programs are solved by daqp (dense, active set).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -37,7 +38,8 @@ import numpy as np
 
 from crunner_gym.primitives.jet import Jet
 from crunner_gym.primitives.parameterization import walking_step
-from learning.evaluation import relative_excess, row_excess, row_scales
+from learning.dataset import PrimitiveDataset
+from learning.evaluation import relative_excess, row_excess, row_scales, score
 from optimization.ocp import CENTERED, WalkingOCP, constraint_bounds, constraint_values, time_mean_weights
 
 SOFT = 8            # daqp's sense flag of a soft constraint
@@ -145,3 +147,25 @@ def _merit(ocp: WalkingOCP, x: np.ndarray, k: float) -> tuple[float, float, np.n
     with np.errstate(invalid="ignore"):
         worst = np.max(np.where(np.isnan(excess), np.inf, excess), axis=0)
     return max(0.0, float(np.max(worst))), ocp.check(controls)[1]["cost"], worst
+
+
+def evaluate_corrected(generator, data: PrimitiveDataset, heldout: dict, settings=None) -> dict:
+    """:func:`~learning.evaluation.score` of the generator's predictions corrected by
+    :func:`correct` (``settings``: a :class:`Correction`,
+    default its defaults), with the time per new primitive (prediction and correction) [ms]:
+    median and worst, and the SQP iterations taken per target."""
+    settings = settings or Correction()
+    sigma = data.x.std(axis=0)
+    ocps, X, times, iterations = {}, [], [], []
+    for k, s in zip(heldout["step_length_m"], heldout["ssp_s"]):
+        if float(s) not in ocps:           # one OCP per duration (built once)
+            ocps[float(s)] = data.ocp(float(s))
+        ocp = ocps[float(s)]
+        t0 = time.perf_counter()
+        fixed = correct(ocp, float(k), generator.predict(float(k), data.ssp_or_none(float(s))), sigma, settings)
+        times.append(time.perf_counter() - t0)
+        X.append(fixed.x)
+        iterations.append(fixed.iterations)
+    return {**score(np.array(X), data, heldout), "time_per_primitive_ms": 1e3 * float(np.median(times)),
+            "time_per_primitive_ms_max": 1e3 * float(np.max(times)), "iterations": iterations,
+            "correction": dataclasses.asdict(settings)}

@@ -292,28 +292,6 @@ def evaluate(generator, data: PrimitiveDataset, heldout: dict, model_folder: str
     return {**scores, "predict_ms": 1e3 * float(np.median(times)), "size_bytes": generator.size_bytes(model_folder)}
 
 
-def evaluate_corrected(generator, data: PrimitiveDataset, heldout: dict, settings=None) -> dict:
-    """:func:`score` of the generator's predictions corrected by
-    :func:`learning.correction.correct` (``settings``: a :class:`~learning.correction.Correction`,
-    default its defaults), with the time per new primitive (prediction and correction) [ms]:
-    median and worst, and the SQP iterations taken per target."""
-    from learning.correction import Correction, correct
-
-    settings = settings or Correction()
-    sigma = data.x.std(axis=0)
-    ocps, X, times, iterations = {}, [], [], []
-    for k, s in zip(heldout["step_length_m"], heldout["ssp_s"]):
-        ocp = ocps.setdefault(float(s), data.ocp(float(s)))
-        t0 = time.perf_counter()
-        fixed = correct(ocp, float(k), generator.predict(float(k), data.ssp_or_none(float(s))), sigma, settings)
-        times.append(time.perf_counter() - t0)
-        X.append(fixed.x)
-        iterations.append(fixed.iterations)
-    return {**score(np.array(X), data, heldout), "time_per_primitive_ms": 1e3 * float(np.median(times)),
-            "time_per_primitive_ms_max": 1e3 * float(np.max(times)), "iterations": iterations,
-            "correction": dataclasses.asdict(settings)}
-
-
 def score(X_pred: np.ndarray, data: PrimitiveDataset, heldout: dict) -> dict:
     """The metrics of the module docstring of the predicted free parameters ``X_pred`` (one row
     per held-out target) against the held-out optima, with the OCP of each target's duration
@@ -324,7 +302,9 @@ def score(X_pred: np.ndarray, data: PrimitiveDataset, heldout: dict) -> dict:
     robot = data.grid.nominal.robot
     ocps, dq, cost_pct, viol = {}, [], [], []
     for k, s, x_pred, x_opt, c_opt in zip(ks, ss, X_pred, heldout["x"], heldout["cost"]):
-        ocp = ocps.setdefault(float(s), data.ocp(float(s)))
+        if float(s) not in ocps:           # one OCP per duration (built once)
+            ocps[float(s)] = data.ocp(float(s))
+        ocp = ocps[float(s)]
         pred, opt = (Primitive(float(k), ocp.par.full(x, float(k)), ocp.par, robot, {}) for x in (x_pred, x_opt))
         dq.append(pred.evaluate(ocp.t_check)["q"] - opt.evaluate(ocp.t_check)["q"])
         _, figs = ocp.check(pred.controls)

@@ -204,7 +204,8 @@ def _evaluate(args, lib: _Library) -> dict:
     from crunner_gym.errors import InputError
     from crunner_gym.primitives.generators import load_generator
     from crunner_gym.sweep import options_from_args
-    from learning.evaluation import evaluate, evaluate_corrected, load_heldout, save_heldout, solve_heldout
+    from learning.correction import evaluate_corrected
+    from learning.evaluation import evaluate, load_heldout, save_heldout, solve_heldout
 
     t0 = time.perf_counter()
     data, path = lib.data, lib.heldout
