@@ -60,7 +60,7 @@ from crunner_gym.planning.capturability import capture_bound, region_capture_bou
 from crunner_gym.paths import PRIMITIVE_LIBRARY
 from crunner_gym.primitives.grid import feasible_region
 from crunner_gym.profiles import DEFAULT as DEFAULT_PROFILE
-from crunner_gym.profiles import load_profile
+from crunner_gym.profiles import LOADERS, load_profile
 from crunner_gym.pushes import Push
 from crunner_gym.robot.realism import load_realism
 from crunner_gym.success_curve import fit_success
@@ -82,7 +82,6 @@ CAPTURE_STEPS = (1, 2, 3, math.inf)
 # episode's length and randomization: the trial runs RECOVERY_S past its push on the nominal robot)
 PROTOCOL_KEYWORDS = ("step_planner", "target_speed_mps", "reset_noise_scale", "library", "realism", "pushes",
                      "terrain", "controller", "walking", "profile", "episode_s", "randomization")
-CONFIGURATIONS = {"controller": load_controller, "walking": load_walking}    # a trial's configurations, their loaders
 # walking.yaml's keys the protocol sets itself (by the controller and by speed_mps)
 WALKING_PROTOCOL_KEYS = {"step_planner": "controllers", "target_speed_mps": "speed_mps"}
 
@@ -159,9 +158,7 @@ class PushProtocol:
             elif not (isinstance(value, str) or (value is None and name != "realism")):
                 raise InputError(f"PushProtocol.{name} must be a path (str){' or None' * (name != 'realism')}, "
                                  f"got {value!r}")
-        if self.profile is not None and not isinstance(self.profile, str):
-            raise InputError(f"PushProtocol.profile must be a profile name (str) or None, got {self.profile!r}")
-        load_profile(self.profile)      # an unknown name: a ConfigError listing the profiles
+        load_profile(self.profile)      # a wrong type or an unknown name: a ConfigError naming it
         put("controller", _overrides("controller", self.controller, DEFAULT_CONTROLLER_YAML, load_controller))
         put("walking", _overrides("walking", self.walking, DEFAULT_WALKING_YAML, load_walking))
         for key, by in WALKING_PROTOCOL_KEYS.items():
@@ -198,7 +195,7 @@ class PushProtocol:
         ``changes`` (None: the protocol's) on top."""
         prof = load_profile(self.profile)
         changes = (getattr(self, key) or None) if changes is None else changes
-        return with_overrides(CONFIGURATIONS[key](), prof.overrides(key, changes), f"PushProtocol.{key}")
+        return with_overrides(LOADERS[key](), prof.overrides(key, changes), f"PushProtocol.{key}")
 
 
 @dataclass(frozen=True)
@@ -246,10 +243,10 @@ class PolicySpec:
         ours = protocol.profile or DEFAULT_PROFILE
         theirs = load_profile(self.profile)
         if any(with_overrides(load(), theirs.overrides(key), "the policy's profile") != protocol.configuration(key, {})
-               for key, load in CONFIGURATIONS.items()):
+               for key, load in LOADERS.items()):
             raise InputError(f"the policy was trained on the profile {self.profile!r}, the protocol runs every "
                              f"controller on {ours!r}: run the protocol on the policy's profile")
-        for key in CONFIGURATIONS:
+        for key in LOADERS:
             trained = self.env_kwargs.get(key)
             if trained is not None and protocol.configuration(key, trained) != protocol.configuration(key):
                 raise InputError(f"the policy was trained on another {key} configuration (its {key}: {trained!r}); "

@@ -22,7 +22,8 @@ from crunner_gym.gait.walker import load_walking
 PROFILES_YAML = CONFIG_DIR / "profiles.yaml"
 DEFAULT = "default"
 PAPER = "paper"
-BLOCKS = ("controller", "walking")
+LOADERS = {"controller": load_controller, "walking": load_walking}    # the files a profile changes, their loaders
+BLOCKS = tuple(LOADERS)
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,7 @@ def load_profile(name: str | None, path: str | Path = PROFILES_YAML) -> Profile:
     unknown = sorted(set(blocks) - set(BLOCKS))
     if unknown:
         raise ConfigError(f"profiles.{name}: unknown key(s) {', '.join(unknown)}; a profile changes {', '.join(BLOCKS)}")
-    for block, load in (("controller", load_controller), ("walking", load_walking)):
+    for block, load in LOADERS.items():
         changes = blocks.get(block) or {}
         if not isinstance(changes, dict):
             raise ConfigError(f"profiles.{name}.{block}: expected a mapping of fields to change")

@@ -13,6 +13,7 @@ from gymnasium.envs.registration import register, registry
 
 from crunner_gym.envs.footstep import CRunnerFootstepEnv
 from crunner_gym.envs.per_tick import CRunnerEnv
+from crunner_gym.profiles import PAPER
 from crunner_gym.pushes import RandomPushes
 
 __all__ = ["CRunnerEnv", "CRunnerFootstepEnv", "ENV_IDS", "FOOTSTEP_ENV_IDS", "ALL_ENV_IDS", "PAPER_ENV_IDS",
@@ -33,7 +34,7 @@ _TASKS = {"CRunner-v3": {}, "CRunnerPush-v3": {"pushes": RandomPushes()},
           # pushes up to 30 N s, beyond what the planners recover alone
           "CRunnerFootstep-v1": {}, "CRunnerFootstepPush-v1": {"pushes": RandomPushes(impulse_max_Ns=30.0)},
           "CRunnerFootstepSeesaw-v1": {"terrain": "seesaw"}}
-ENV_KWARGS = {**_TASKS, **{old: {**_TASKS[new], "profile": "paper"} for old, new in PAPER_ENV_IDS.items()}}
+ENV_KWARGS = {**_TASKS, **{old: {**_TASKS[new], "profile": PAPER} for old, new in PAPER_ENV_IDS.items()}}
 _CLASSES = {**{env_id: "crunner_gym.envs.per_tick:CRunnerEnv" for env_id in ENV_IDS},
             **{env_id: "crunner_gym.envs.footstep:CRunnerFootstepEnv" for env_id in FOOTSTEP_ENV_IDS}}
 ENTRY_POINTS = {**_CLASSES, **{old: _CLASSES[new] for old, new in PAPER_ENV_IDS.items()}}
