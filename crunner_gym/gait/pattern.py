@@ -152,7 +152,8 @@ class PatternGenerator:
         self._t0, self._old, self._new, self.stance = t_s, old, new, stance
         self._anchor_from, self._anchor_to = anchor_from, anchor_to
         self._beta = BlendWeight(0.0, new.t_ssp_s)
-        self._beta_anchor = BlendWeight(0.0, self.anchor_blend_fraction * new.t_ssp_s)
+        self._beta_anchor = self._beta if self.anchor_blend_fraction == 1.0 else \
+            BlendWeight(0.0, self.anchor_blend_fraction * new.t_ssp_s)
         self._rho = None if same_timing else rho
 
     def step_over(self, t_s: float) -> bool:
