@@ -18,12 +18,49 @@ oracle inside ``tests/``):
 The kernels are module-level functions (picklable by reference) on plain arrays, so every
 object that holds their inputs stays picklable. The first call in a fresh checkout compiles
 them (a few seconds, :func:`warm_up` reports it); later processes load them from numba's
-on-disk cache.
+on-disk cache, kept for one version of this package's sources (:func:`drop_stale_kernels`).
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 import time
+from pathlib import Path
+
+SOURCES_STAMP = "kernels.sha256"     # the digest of the sources the cached kernels were compiled from
+
+
+def drop_stale_kernels(package: Path = Path(__file__).parent) -> bool:
+    """Delete numba's cached kernels of ``package`` (``__pycache__/*.nbi``, ``*.nbc``) when its
+    sources (``*.py``) changed since they were cached; returns whether it deleted them.
+
+    numba checks only the file that defines a cached function, so a kernel calling one from
+    another module (``qp.balance_qp`` calls ``planar.balance``) would keep the callee it was
+    compiled with after that module changed (numba's documented cache limitation). The digest of
+    every source is kept beside the caches; a read-only install (no stamp can be written) is left
+    as it is."""
+    cache = package / "__pycache__"
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(package.glob("*.py")))).hexdigest()
+    stamp = cache / SOURCES_STAMP
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass
+    try:
+        cache.mkdir(exist_ok=True)
+        for f in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
+            f.unlink(missing_ok=True)
+        tmp = cache / f"{SOURCES_STAMP}.{os.getpid()}.tmp"
+        tmp.write_text(digest)
+        os.replace(tmp, stamp)
+    except OSError:
+        return False
+    return True
+
+
+drop_stale_kernels()
 
 
 def warm_up() -> float:
