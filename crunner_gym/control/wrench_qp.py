@@ -210,17 +210,10 @@ class WrenchQP:
         and where it was not feasible the fallback (``r`` rewritten for it), returned; None for
         a feasible solve (its x is the workspace's)."""
         ws = self._exact[n]
-        ws.fresh = bool(fresh)
-        if fresh:
-            if ws.log:
-                ws.log.clear()
-            if feasible:
-                return None
-            inputs = None
-        else:
-            inputs = self._log(ws, None, G, w, wd)
-            if feasible:
-                return None
+        ws.settle(fresh)
+        inputs = None if fresh else self._log(ws, None, G, w, wd)
+        if feasible:
+            return None
         d = self._data[n]
         x, flag, f_fb = self._solve_fallback(n, d, G, w, wd)
         if not self._fallback[n].fresh:

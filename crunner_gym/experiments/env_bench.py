@@ -162,7 +162,7 @@ def profile(env, ticks: int, seed: int) -> dict:
         for obj, name, key in ((rollout.pushes, "apply", "pushes"), (wk.pattern, "sample", "pattern"),
                                (wk, "plan", "planner"), (bal, "compute_at", "balancer"),
                                (bal.qp, "settle", "qp"), (wk.inner.sea, "compute_at", "sea"),
-                               (sim, "step", "step"), (sim, "fallen", "fall")):
+                               (sim, "step", "mj_step"), (sim, "fallen", "fall")):
             if name not in vars(obj):
                 setattr(obj, name, timed(key, getattr(obj, name)))
 
@@ -184,9 +184,7 @@ def profile(env, ticks: int, seed: int) -> dict:
                 wrap_episode()
     finally:
         Primitive.evaluate, walker_module.compliance_gains = evaluate, gains
-    col = {k: np.array([r.get(k, 0.0) for r in rows]) * 1e6 for k in
-           ("total", "step", "balancer", "qp", "pattern", "tabulation", *dict(PARTS))}
-    col["mj_step"] = col["step"]
+    col = {k: np.array([r.get(k, 0.0) for r in rows]) * 1e6 for k in ("total", *dict(PARTS))}
     col["balancer"] = col["balancer"] - col["qp"]
     col["pattern"] = col["pattern"] - col["tabulation"]
     col["rest"] = col["total"] - sum(col[k] for k, _ in PARTS if k != "rest")
