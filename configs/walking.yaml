@@ -7,6 +7,8 @@ start_step_length_m: 0.0      # walking starts from rest on the in-place primiti
 max_step_change_m: 0.05       # [tuned] heuristic/none: step length approaches the nominal by this per step
 anchor_blend_fraction: 1.0    # (0, 1]: the reference's x moves from the planned to the landed foothold over
                               # this fraction of the single support (1: with eq. (14)'s blend)
+liftoff_blend_fraction: 0.0   # [0, 1]: the swing foot's target starts at its measured pose at the lift-off and joins
+                              # the primitive's over this fraction of the single support (0: the primitive's at once)
 adjustment:                   # eq. (17): swing-foot landing shifted by b0 dx_CoM + b1 dx_CoM-dot
   b0: 0.5                     # [tuned] [m/m]
   b1: 0.3                     # [tuned] [s] ~ sqrt(h / g), the capture-point time constant

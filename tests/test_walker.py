@@ -62,3 +62,46 @@ def test_walks_on_learned_primitives_between_the_library_steps(library, kind):
     k = system.walker.pattern.current_k                      # ~0.188 m: between the grid's 0.175 and 0.20
     assert np.min(np.abs(library.step_lengths - k)) > 0.01
     assert v == pytest.approx(0.235, rel=0.10) and system.sim.limit_counts.motor_torque == 0
+
+
+def _swing_wrench_after_liftoff(library, fraction):
+    """The swing foot's compliance wrench [N, N, N m] 5 ms after the lift-off that follows a push
+    tipping the stance foot onto its toe (+20 N s at phase 0.25 of the sixth step), and the
+    walker's lift-off error then."""
+    from crunner_gym.pushes import Push
+
+    system = WalkingSystem(walking={"liftoff_blend_fraction": fraction}, library=library)
+    walker, rollout = system.walker, Rollout.of(system)
+    rollout.reset([Push.from_impulse(20.0, 0.1, 4.2)])
+    compute, outputs = walker.inner.compute, []
+
+    def recording(*args, **kwargs):
+        tau_m, out = compute(*args, **kwargs)
+        outputs.append(out.W_int.copy())
+        return tau_m, out
+
+    walker.inner.compute = recording
+    rollout.run(until_s=4.805)
+    assert walker.pattern.step_index == 6 and not walker.pattern.gait(system.sim.time).phase > 0.01
+    return outputs[-1][1], walker._lift_error
+
+
+def test_a_swing_that_starts_where_the_foot_is(library):
+    """With ``liftoff_blend_fraction`` the swing foot's target starts at its measured pose: the
+    tipped foot lifts off far from the primitive's pose, and its compliance no longer yanks it
+    (and, by reaction, the trunk) there."""
+    plain, none = _swing_wrench_after_liftoff(library, 0.0)
+    blended, lifted = _swing_wrench_after_liftoff(library, 0.5)
+    assert none is None
+    np.testing.assert_array_less([0.1, 0.1, 1.0], np.abs(lifted))   # the tipped foot: ~0.2 m, 0.18 m, 1.4 rad off
+    assert abs(plain[0]) > 300.0 and abs(plain[2]) > 100.0          # without: ~430 N, ~140 N m
+    np.testing.assert_array_less(np.abs(blended), 0.1 * np.abs(plain))
+
+
+def test_liftoff_blend_fraction_is_a_share_of_the_single_support():
+    from crunner_gym.config import ConfigError, with_overrides
+    from crunner_gym.gait.walker import load_walking
+
+    for bad in (-0.1, 1.5):
+        with pytest.raises((ConfigError, ValueError), match="liftoff_blend_fraction"):
+            with_overrides(load_walking(), {"liftoff_blend_fraction": bad}, "walking")

@@ -170,6 +170,12 @@ class Balancer:
         """The landing shift [m] the last :meth:`compute_at` computed (0 without ``landing``)."""
         return float(self._out[planar.O_SHIFT])
 
+    def foot_error(self) -> np.ndarray:
+        """The interaction foot's measured sole pose less its reference's, the foot offset not
+        counted, [x, z, pitch] [m, m, rad], as the last :meth:`compute_at` found it (zeros with
+        both feet balancing)."""
+        return self._out[planar.O_FOOT:planar.O_FOOT + 3].copy()
+
 
 _ALL = np.arange(9, dtype=np.int32)      # the sim's index type (MuJoCo's int32)
 _NO_LANDING = np.full(planar.L_SIZE, -1.0)

@@ -25,7 +25,7 @@ import numpy as np
 NB = 7          # bodies: trunk, hip/knee/ankle links right, then left
 NDOF = 9
 # layout of the balancer kernel's flat output (:func:`balance`)
-O_TAU, O_W, O_JL, O_WX, O_ERR, O_XD, O_SHIFT, O_SIZE = 0, 6, 9, 45, 48, 51, 55, 56
+O_TAU, O_W, O_JL, O_WX, O_ERR, O_XD, O_SHIFT, O_FOOT, O_SIZE = 0, 6, 9, 45, 48, 51, 55, 56, 59
 # landing-shift parameters (:func:`balance`'s ``landing``): swing side (-1: none), the blend
 # 3 s^2 - 2 s^3 of the shift,
 # residual [m], b0, b1, upper bound [m], 1 when the planner adjusts landings, lower bound [m]
@@ -180,11 +180,12 @@ def balance(bd, anc, soles, ysrc, dysrc, y_idx, dy_idx, yd, dyd, ddyd, bal0, bal
     ``landing`` (layout L_*): with a swing side >= 0, the eq. (17) landing shift of the swing
     foot, residual + b0 (x_CoM - x_CoM,d) + b1 (v_CoM - v_CoM,d) (the CoM terms only when the
     planner adjusts landings) bounded to [min, max], from this same kinematics pass; its x target
-    moves by landing[L_S] shift (the caller's 3 s^2 - 2 s^3; ``offset`` is updated in place).
+    moves by landing[L_S] shift (the caller's 3 s^2 - 2 s^3), added to ``offset`` in place.
 
     Writes into ``out`` (layout O_*): tau (the link torque without the balancing feet's share),
     w (the CoM wrench the balancing feet must produce), J_l (n x 3 x 6), W_x, x - x_d, the
-    reference's CoM x, z and velocity x, z, and the landing shift; into ``G`` (3, 6) the first
+    reference's CoM x, z and velocity x, z, the landing shift, and the interaction foot's sole pose
+    less its reference's, offset not counted [m, m, rad] (zeros with both feet balancing); into ``G`` (3, 6) the first
     3n columns G = [J_u,1^T ... J_u,n^T] (n balancing feet) and into ``Wint`` (2, 3) the
     interaction wrenches. Returns n."""
     y = np.empty(NDOF)
@@ -245,7 +246,7 @@ def balance(bd, anc, soles, ysrc, dysrc, y_idx, dy_idx, yd, dyd, ddyd, bal0, bal
         if landing[L_ADJUST] != 0.0:
             shift += landing[L_B0] * (cx - cx_d) + landing[L_B1] * (vx - vx_d)
         shift = min(max(shift, landing[L_MIN]), landing[L_MAX])
-        offset[swing, 0] = landing[L_S] * shift        # 0 at lift-off to the full shift
+        offset[swing, 0] += landing[L_S] * shift       # 0 at lift-off to the full shift
     out[O_SHIFT] = shift
     err = out[O_ERR:O_ERR + 3]
     err[0], err[1], err[2] = cx - cx_d, cz - cz_d, y[2] - yd[2]
@@ -259,6 +260,7 @@ def balance(bd, anc, soles, ysrc, dysrc, y_idx, dy_idx, yd, dyd, ddyd, bal0, bal
     w[1] = weight - Wx[1] + W_ff1
     w[2] = -Wx[2] + W_ff2
     Wint[:, :] = 0.0
+    out[O_FOOT:O_FOOT + 3] = 0.0
     Ju = np.empty((3, 3))
     Jl = np.empty((3, 6))
     n = 0
@@ -283,6 +285,8 @@ def balance(bd, anc, soles, ysrc, dysrc, y_idx, dy_idx, yd, dyd, ddyd, bal0, bal
             n += 1
             continue
         _sole(bd, anc, soles, side, ang_d, org_d, Jd, pose_d)
+        for r in range(3):
+            out[O_FOOT + r] = pose[side, r] - pose_d[r]
         e = np.empty(3)
         de = np.empty(3)
         for r in range(3):

@@ -74,6 +74,9 @@ class WalkingConfig:
     start_step_length_m: float
     max_step_change_m: float = positive()
     anchor_blend_fraction: float = positive()   # (0, 1]: PatternGenerator's; 1: the anchor with eq. (14)'s blend
+    liftoff_blend_fraction: float = nonnegative()   # [0, 1]: the swing foot's target starts at its measured pose
+                                                    # and joins the primitive's over this share of the single
+                                                    # support (0: the primitive's from the lift-off on)
     adjustment: Adjustment
     reach: Reach
     fall: Fall
@@ -81,6 +84,8 @@ class WalkingConfig:
     def __post_init__(self) -> None:
         if not self.anchor_blend_fraction <= 1.0:
             raise ValueError(f"anchor_blend_fraction must lie in (0, 1], got {self.anchor_blend_fraction}")
+        if not self.liftoff_blend_fraction <= 1.0:
+            raise ValueError(f"liftoff_blend_fraction must lie in [0, 1], got {self.liftoff_blend_fraction}")
 
 
 def load_walking(path: str | Path = DEFAULT_WALKING_YAML) -> WalkingConfig:
@@ -154,6 +159,7 @@ class Walker:
         self._felt = True          # the foot planned down has felt the floor
         self._t_touchdown = 0.0
         self._shift = 0.0          # landing shift of the current swing foot [m]
+        self._lift_error = None    # the swing foot's pose less its reference's at the lift-off (liftoff_blend_fraction)
         self._balancing = None
         self._gains = self._gains_y = None     # the compliance gains and the posture they were made for
 
@@ -206,6 +212,7 @@ class Walker:
             self.plan(pattern.sample(t), pattern.gait(t), LIFTOFF_DSP_S, self._landed)
         if pattern.advance(t, self._landed):
             self._landed = None
+            self._lift_error = None
             self._bound_landing()
         ref = pattern.sample(t)
         gait = pattern.gait(t)
@@ -236,6 +243,9 @@ class Walker:
         landing = None
         if not in_dsp:      # eq. (17) + residual, from the balancer's kinematics pass (planar.balance)
             s = min(1.0, gait.phase * pattern.current.duration_s / pattern.current.t_ssp_s)
+            if self._lift_error is not None:    # the swing starts where the foot was: that error fades out
+                u = min(1.0, s / self.config.liftoff_blend_fraction)
+                offset[swing] = self._lift_error * (1.0 - u * u * (3.0 - 2.0 * u))
             landing = self._landing
             landing[L_SWING], landing[L_S], landing[L_RESIDUAL] = swing, 3 * s ** 2 - 2 * s ** 3, self.residual_m
         wrenches = ref.wrenches if balancing == ref.balancing else np.where(
@@ -245,6 +255,8 @@ class Walker:
         tau_m, out = self.inner.compute(bref, self._gains, landing)
         if landing is not None:
             self._shift = self.inner.balancer.landing_shift()
+            if self._lift_error is None and self.config.liftoff_blend_fraction > 0.0:     # the lift-off's tick
+                self._lift_error = self.inner.balancer.foot_error()
         return TickInfo(ref, gait, tau_m, out.tau, out.W_bal, out.feasible, self._shift, touchdown)
 
     def _compliance_gains(self, y: np.ndarray, balancing: tuple[bool, bool]):
