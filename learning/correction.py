@@ -124,7 +124,12 @@ def correct(ocp: WalkingOCP, k: float, x0: np.ndarray, sigma: np.ndarray,
         # there would make the program infeasible), every other row kept within the margin or no worse
         target = np.where(r0 > 0.0, 0.0, np.clip(r0, -margin, 0.0))
         sense = np.where(r0 > 0.0, SOFT, 0).astype(np.intc)
-        dx, _, flag, _ = daqp.solve(G, 2.0 * J_e.T @ e, A, (target - r0) / norm, np.full(len(r0), -1e30), sense)
+        # in units of the curvature's mean (trace(H) / p): daqp weighs a soft row's slack against the
+        # objective at a fixed rate, so at the cost's own scale (N^2 m^2 s) it would trade a violated
+        # row for a little cost instead of driving it to its bound
+        unit = p / np.trace(H)
+        dx, _, flag, _ = daqp.solve(unit * G, unit * 2.0 * J_e.T @ e, A, (target - r0) / norm,
+                                    np.full(len(r0), -1e30), sense)
         if flag < 1:          # the linearized constraints admit no step
             break
         for _ in range(settings.halvings + 1):      # backtracking on the fine grid's own check

@@ -118,6 +118,32 @@ def test_evaluate_on_the_cached_heldout_set_prints_the_contract(lib, data, capsy
 
 
 @pytest.mark.slow
+def test_the_correction_drives_a_violated_contact_row_to_its_bound(data):
+    """The network's held-out step at 0.26875 m violates a contact row of eq. (6) by ~65 % of its
+    limit; the SQP correction's soft rows bring it within the 5 % bar at a cost within 2 % of
+    the re-optimized optimum (at the cost's own scale the quadratic program traded that row
+    for cost and stopped at ~35 %)."""
+    from learning.correction import Correction, correct
+    from learning.evaluation import violation_fractions
+
+    heldout = load_heldout(data)
+    i = int(np.argmin(np.abs(heldout["step_length_m"] - 0.26875)))
+    k = float(heldout["step_length_m"][i])
+    ocp = data.ocp(float(heldout["ssp_s"][i]))
+
+    def figures(x):
+        controls = ocp.par.full(x, k)
+        return (100 * max(violation_fractions(ocp, controls).values()),
+                100 * (ocp.check(controls)[1]["cost"] / heldout["cost"][i] - 1))
+
+    x0 = load_generator(DATA_DIR / "nn").predict(k)
+    fixed = correct(ocp, k, x0, data.x.std(axis=0), Correction())
+    before, after = figures(x0), figures(fixed.x)
+    assert before[0] > 50.0
+    assert after[0] <= 5.0 and abs(after[1]) <= 2.0
+
+
+@pytest.mark.slow
 def test_leave_one_out_of_the_library_by_interpolation(lib, data):
     """Model selection without a held-out set: the interior entries, each predicted by linear
     interpolation (between the library's breaks) from the others."""
