@@ -10,5 +10,18 @@ paper:                        # the paper's inner loop, as this benchmark's firs
       speed_command_fraction: 1.0   # [paper] eq. (30)'s velocity command clipped at the drive's limit
   walking:
     anchor_blend_fraction: 1.0      # the reference re-anchored with eq. (14)'s blend over the single support
+    liftoff_blend_fraction: 0.0     # the swing foot's target the primitive's from the lift-off on
     adjustment:
       max_m: 0.10                   # eq. (17)'s bound
+
+v3:                           # the default of the CRunner*-v3 / CRunnerFootstep*-v1 envs (2026-12-24) and of the
+  controller:                 # figures measured on them: the swing planned from the primitive alone
+    balancer:
+      com_damping_ratio: 0.7
+    sea:
+      speed_command_fraction: 0.95
+  walking:
+    anchor_blend_fraction: 1.0
+    liftoff_blend_fraction: 0.0
+    adjustment:
+      max_m: 0.10

@@ -7,12 +7,14 @@ start_step_length_m: 0.0      # walking starts from rest on the in-place primiti
 max_step_change_m: 0.05       # [tuned] heuristic/none: step length approaches the nominal by this per step
 anchor_blend_fraction: 1.0    # (0, 1]: the reference's x moves from the planned to the landed foothold over
                               # this fraction of the single support (1: with eq. (14)'s blend)
-liftoff_blend_fraction: 0.0   # [0, 1]: the swing foot's target starts at its measured pose at the lift-off and joins
-                              # the primitive's over this fraction of the single support (0: the primitive's at once)
+liftoff_blend_fraction: 0.5   # [tuned] [0, 1]: the swing foot's target starts at its measured pose at the lift-off and
+                              # joins the primitive's over this fraction of the single support (0: the primitive's at
+                              # once; profiles paper, v3): with the 0.2 m bound below, +5 N s forward for the planners
+                              # (optimization/data/README.md, the fourth round)
 adjustment:                   # eq. (17): swing-foot landing shifted by b0 dx_CoM + b1 dx_CoM-dot
   b0: 0.5                     # [tuned] [m/m]
   b1: 0.3                     # [tuned] [s] ~ sqrt(h / g), the capture-point time constant
-  max_m: 0.10                 # [tuned] bound on the shift
+  max_m: 0.20                 # [tuned] bound on the shift (profiles paper, v3: 0.10)
 reach:                        # a foot planned down that feels no contact reaches lower (unmodelled step down)
   speed_mps: 0.3              # [tuned]
   max_m: 0.12                 # [tuned] more than the see-saw's 0.10 m

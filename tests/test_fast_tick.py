@@ -63,7 +63,7 @@ def test_compiled_tick_matches_the_numpy_pinocchio_oracle(library):
         shift = None
         if landing is not None:
             shift = oracle_tick.landing_shift(walker, ref.y, ref.dy, inner.model, com_data)
-            offset[int(landing[L_SWING]), 0] = landing[L_S] * shift
+            offset[int(landing[L_SWING]), 0] += landing[L_S] * shift
         seen["interaction"] += not all(ref.balancing)
         tau, W_bal, W_int, W_x, err, feasible = oracle.compute(y, dy, ref.y, ref.dy, ref.ddy, ref.wrenches,
                                                                ref.balancing, offset, gains)

@@ -1,5 +1,5 @@
 """Named configurations (configs/profiles.yaml): loading, errors, and the previous env versions
-as their successors on the paper profile."""
+as their successors on a profile."""
 
 import gymnasium as gym
 import numpy as np
@@ -7,17 +7,18 @@ import pytest
 
 import crunner_gym  # noqa: F401  (registers the env ids)
 from crunner_gym.config import ConfigError
-from crunner_gym.envs import ALL_ENV_IDS, PAPER_ENV_IDS
-from crunner_gym.profiles import DEFAULT, PAPER, load_profile, profile_names
+from crunner_gym.envs import ALL_ENV_IDS, PREVIOUS_ENV_IDS
+from crunner_gym.profiles import DEFAULT, PAPER, V3, load_profile, profile_names
 from crunner_gym.system import WalkingSystem
 
 
 def test_the_paper_profile_is_the_papers_inner_loop_and_default_is_the_files():
-    assert profile_names() == (DEFAULT, PAPER)
+    assert profile_names() == (DEFAULT, PAPER, V3)
     paper, default = WalkingSystem(profile=PAPER), WalkingSystem()
     assert paper.controller.balancer.com_damping_ratio == 0.3
     assert paper.controller.sea.speed_command_fraction == 1.0
     assert paper.walking.anchor_blend_fraction == 1.0 and paper.walking.adjustment.max_m == 0.10
+    assert paper.walking.liftoff_blend_fraction == 0.0
     assert load_profile(None) == load_profile(DEFAULT) and load_profile(None).overrides("controller") is None
     assert WalkingSystem(profile=DEFAULT).controller == default.controller
     # changes given beside a profile apply on top of it
@@ -26,7 +27,7 @@ def test_the_paper_profile_is_the_papers_inner_loop_and_default_is_the_files():
 
 
 def test_bad_profiles_are_named(tmp_path):
-    with pytest.raises(ConfigError, match="unknown profile 'papr'; choose from default, paper"):
+    with pytest.raises(ConfigError, match="unknown profile 'papr'; choose from default, paper, v3"):
         load_profile("papr")
     with pytest.raises(ConfigError, match="profile name"):
         load_profile(3)
@@ -41,19 +42,19 @@ def test_bad_profiles_are_named(tmp_path):
     with pytest.raises(ConfigError, match="reserved"):
         load_profile("default", bad)
     with pytest.raises(ConfigError, match="unknown profile"):
-        gym.make("CRunner-v3", profile="nope")
+        gym.make("CRunner-v4", profile="nope")
     with pytest.raises(TypeError, match="profile must be"):
-        gym.make("CRunner-v3", profile=1)
+        gym.make("CRunner-v4", profile=1)
 
 
-@pytest.mark.parametrize("old", list(PAPER_ENV_IDS))
-def test_each_previous_version_is_its_successor_on_the_paper_profile(old):
-    new = PAPER_ENV_IDS[old]
+@pytest.mark.parametrize("old", list(PREVIOUS_ENV_IDS))
+def test_each_previous_version_is_its_successor_on_its_profile(old):
+    new, profile = PREVIOUS_ENV_IDS[old]
     assert new in ALL_ENV_IDS and gym.spec(old).entry_point == gym.spec(new).entry_point
     with pytest.warns(DeprecationWarning, match="out of date"):
         env_old = gym.make(old)
-    env_new = gym.make(new, profile=PAPER)
-    assert env_old.unwrapped.task.system.profile.name == PAPER
+    env_new = gym.make(new, profile=profile)
+    assert env_old.unwrapped.task.system.profile.name == profile
     rng = np.random.default_rng(0)
     obs_old, _ = env_old.reset(seed=1)
     obs_new, _ = env_new.reset(seed=1)
@@ -64,3 +65,18 @@ def test_each_previous_version_is_its_successor_on_the_paper_profile(old):
         assert np.array_equal(out_old[0], out_new[0]) and out_old[1] == out_new[1]
     env_old.close()
     env_new.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("profile, speed_mps, fallback_ticks", [("v3", 0.17444200613079855, 157), (PAPER, 0.173484, 162)])
+def test_the_profiles_walk_as_their_envs_did(profile, speed_mps, fallback_ticks, capsys):
+    """The 18 m walk at 0.175 m/s on each profile, as measured on the default it stands for when
+    that was the default (``crunner walk --json``: v3 on 2026-12-24, paper on 2026-12-22)."""
+    import json
+
+    from crunner_gym.cli import main
+
+    assert main(["walk", "--json", "--no-plots", "--profile", profile]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert not out["fell"] and out["qp_infeasible_ticks"] == fallback_ticks
+    assert out["mean_speed_mps"] == pytest.approx(speed_mps, rel=1e-6 if profile == PAPER else 1e-12)

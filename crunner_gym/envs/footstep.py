@@ -1,6 +1,6 @@
 """The walking C-Runner deciding once per footstep: :class:`CRunnerFootstepEnv`, registered as
-``CRunnerFootstep-v1``, ``CRunnerFootstepPush-v1`` and ``CRunnerFootstepSeesaw-v1`` (and their
-previous versions ``-v0``, the same on the ``paper`` profile); what is not listed here is as in
+``CRunnerFootstep-v2``, ``CRunnerFootstepPush-v2`` and ``CRunnerFootstepSeesaw-v2`` (and their
+previous versions, the same on a profile: ``-v1`` on ``v3``, ``-v0`` on ``paper``); what is not listed here is as in
 :mod:`crunner_gym.envs.per_tick`.
 
 Description
@@ -21,10 +21,10 @@ Description
     the rest of one after a push: a policy's exploration noise is one landing and one timing per
     step, where the per-tick env re-targets the landing every control period.
 
-    ``CRunnerFootstep-v1`` walks on a flat floor; ``CRunnerFootstepPush-v1`` adds random pushes
+    ``CRunnerFootstep-v2`` walks on a flat floor; ``CRunnerFootstepPush-v2`` adds random pushes
     on the trunk (:class:`~crunner_gym.pushes.RandomPushes` with impulses 5 - 30 N s: one every
     3 s on average after the first 2 s, over 0.1 s, forward or backward; up to 30 N s, beyond
-    what the planner recovers alone); ``CRunnerFootstepSeesaw-v1`` has the see-saw.
+    what the planner recovers alone); ``CRunnerFootstepSeesaw-v2`` has the see-saw.
 
 Action Space
     ``Box(-1, 1, (len(residuals),), float32)``, default ``("landing", "timing")``: the residuals
@@ -113,6 +113,8 @@ Arguments
     frame per decision.
 
 Version History
+    v2: the default configuration of ``CRunner-v4`` (the swing from the measured foot at each
+    lift-off, eq. (17)'s bound 0.2 m); v1 is this env on the ``v3`` profile, bit for bit.
     v1: the default configuration of ``CRunner-v3`` (the ``default`` profile: CoM damping ratio
     0.7, the velocity command at 0.95 of the drive's speed limit); v0 is this env on the
     ``paper`` profile, bit for bit.

@@ -1,6 +1,6 @@
 """The walking C-Runner acting at a fixed control rate: :class:`CRunnerEnv`, registered as
-``CRunner-v3``, ``CRunnerPush-v3`` and ``CRunnerSeesaw-v3`` (and their previous versions, the same
-on the ``paper`` profile: ``CRunner-v2``, ``CRunnerPush-v2``, ``CRunnerSeesaw-v2``).
+``CRunner-v4``, ``CRunnerPush-v4`` and ``CRunnerSeesaw-v4`` (and their previous versions, the same
+on a profile: ``CRunner*-v3`` on ``v3``, ``CRunner*-v2`` on ``paper``).
 
 Description
     The DLR C-Runner SEA biped (67 kg, six series-elastic joints) walks in the sagittal plane
@@ -21,9 +21,9 @@ Description
     support chosen together), the step timing adapts too; steps of different durations are
     blended by the time-warped eq. (14) of :mod:`crunner_gym.gait.pattern`.
 
-    ``CRunner-v3`` walks on a flat floor; ``CRunnerPush-v3`` adds random pushes on the trunk
+    ``CRunner-v4`` walks on a flat floor; ``CRunnerPush-v4`` adds random pushes on the trunk
     (:class:`~crunner_gym.pushes.RandomPushes` defaults: one every 3 s on average after the
-    first 2 s, 5 - 20 N s over 0.1 s, forward or backward); ``CRunnerSeesaw-v3`` puts the
+    first 2 s, 5 - 20 N s over 0.1 s, forward or backward); ``CRunnerSeesaw-v4`` puts the
     see-saw of :mod:`crunner_gym.terrain` (100 mm high, unknown to the controller) in the way.
 
 Action Space
@@ -128,7 +128,7 @@ Info
     - ``push_force_N``: the push on the trunk at ``time_s``, + forward [N].
 
 Arguments
-    ``gym.make("CRunner-v3", **kwargs)`` (or :class:`CRunnerEnv` directly) takes:
+    ``gym.make("CRunner-v4", **kwargs)`` (or :class:`CRunnerEnv` directly) takes:
 
     ========================= ============================================= ===================
     keyword                   meaning                                       default
@@ -145,13 +145,13 @@ Arguments
     ``damping_range``         (xi_lo, xi_hi) of the damping at -1, +1, with (0.1, 1.0)
                               0 < xi_lo <= xi_0 <= xi_hi
     ``episode_s``             episode length [s], > 0                       20
-    ``pushes``                :class:`~crunner_gym.pushes.RandomPushes`, a  None (Push-v3: the
+    ``pushes``                :class:`~crunner_gym.pushes.RandomPushes`, a  None (Push-v4: the
                               mapping of its fields (the others its         defaults)
                               defaults, not the id's), or None
     ``randomization``         :class:`~crunner_gym.envs.randomize.          None
                               Randomization` or None
     ``reset_noise_scale``     start-state noise, >= 0 [m, rad, m/s, rad/s]  5e-3
-    ``terrain``               "flat", "seesaw" or a                         "flat" (Seesaw-v3:
+    ``terrain``               "flat", "seesaw" or a                         "flat" (Seesaw-v4:
                               :class:`~crunner_gym.terrain.Seesaw`          "seesaw")
     ``generator``             a learned primitive generator or its folder   None: interpolation
     ``library``               a PrimitiveLibrary or its .npz file, or a 2-D None: the shipped
@@ -199,6 +199,13 @@ Arguments
     mid-episode continues exactly as the original.
 
 Version History
+    - v4: the swing foot's target starts at its measured pose at each lift-off and joins the
+      primitive's over half the single support (``walking.liftoff_blend_fraction`` 0.5: a stance
+      foot that tipped onto its toe after a push is no longer yanked back flat, and the trunk
+      with it), and eq. (17)'s landing shift is bounded at 0.2 m instead of 0.1 m; with both, the
+      planners recover 5 N s more forward (the push-recovery ablation in
+      ``optimization/data/README.md``). Everything else as v3; v3 is this env on the ``v3``
+      profile (``gym.make("CRunner-v4", profile="v3")``, bit for bit).
     - v3: the default configuration is this benchmark's best at push recovery (the ``default``
       profile; the push-recovery ablation in ``optimization/data/README.md``): the balancer's CoM
       damping ratio 0.7 instead of the paper's 0.3 and the SEA cascade's velocity command held

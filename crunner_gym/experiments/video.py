@@ -1,6 +1,6 @@
 """``crunner video``: an mp4 of the robot walking in one of the envs, rendered headless, true to
 simulated time: a per-tick env (``CRunner*-v2``) runs at ``--fps`` (one frame per env step), a
-footstep env (``CRunnerFootstep*-v1``) collects frames at ``--fps`` inside each decision
+footstep env (``CRunnerFootstep*-v2``) collects frames at ``--fps`` inside each decision
 (``render_mode="rgb_array_list"``). The actions are zero (the model-based system), or a trained
 policy's (``--policy``: by default on the env id and residuals it was trained with, its train.json's)."""
 
@@ -11,7 +11,7 @@ import argparse
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", default=None,
-                   help="env id, per-tick or footstep (None: the --policy's own, else CRunner-v3)")
+                   help="env id, per-tick or footstep (None: the --policy's own, else CRunner-v4)")
     p.add_argument("--policy", default=None,
                    help="a trained policy (policy.zip) to act; default: the zero action. A per-tick policy's "
                         "control rate is --fps")
@@ -36,12 +36,12 @@ def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
     import crunner_gym  # noqa: F401  (registers the envs; headless GL)
-    from crunner_gym.envs import FOOTSTEP_ENV_IDS, PAPER_ENV_IDS, REGISTERED_ENV_IDS
+    from crunner_gym.envs import FOOTSTEP_ENV_IDS, PREVIOUS_ENV_IDS, REGISTERED_ENV_IDS
     from crunner_gym.errors import InputError
 
     if not (args.seconds > 0 and args.fps > 0):
         raise InputError("--seconds and --fps must be > 0")
-    env_id, residuals, trained = args.env or "CRunner-v3", args.residuals, None
+    env_id, residuals, trained = args.env or "CRunner-v4", args.residuals, None
     if args.policy is not None:
         from learning.policy import act, check_policy_spaces, load_policy, policy_env, policy_env_kwargs
 
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> dict:
             residuals = policy_env_kwargs(args.policy).get("residuals")
     if env_id not in REGISTERED_ENV_IDS:
         raise InputError(f"--env must be one of {list(REGISTERED_ENV_IDS)}, got {env_id!r}")
-    footstep = PAPER_ENV_IDS.get(env_id, env_id) in FOOTSTEP_ENV_IDS
+    footstep = PREVIOUS_ENV_IDS.get(env_id, (env_id,))[0] in FOOTSTEP_ENV_IDS
     rate = {"render_fps": float(args.fps)} if footstep else {"control_rate_hz": float(args.fps)}
     residuals = {} if residuals is None else {"residuals": tuple(residuals)}
     try:
