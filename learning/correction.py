@@ -51,11 +51,15 @@ class Correction:
     """The settings of :func:`correct` (module docstring): SQP iterations, the rows kept in each
     quadratic program (excess above ``-near``), the proximal weight ``rho`` (relative to the
     cost's Gauss-Newton curvature), the solve grid's refinement and the step halvings of the
-    backtracking."""
+    backtracking. ``rho`` is the share of the curvature's mean added along every parameter: a
+    direction whose own curvature lies below it moves by only a fraction of its Gauss-Newton
+    step per iteration, and the frontier's optima lie along such directions (at 1e-4 the
+    correction was still lowering the cost after 20 iterations there); the backtracking, not
+    ``rho``, keeps the steps safe."""
 
     iterations: int = 6
     near: float = 0.3
-    rho: float = 1e-4
+    rho: float = 1e-6
     grid_refinement: int = 2
     halvings: int = 3
 

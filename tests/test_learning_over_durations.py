@@ -176,8 +176,8 @@ def test_heldout_pairs_solve_once_per_pair_and_mirror_the_backward_ones(data, mo
 def test_the_correction_makes_a_frontier_prediction_feasible_and_keeps_its_cost(data):
     """The GP's worst held-out pair (0.375 m at 0.675 s, a contact row of eq. (6) violated by
     ~197 % of its limit where the stance foot unloads) after the SQP correction: within the 5 %
-    bar, its cost within 5 % of the re-optimized optimum, in a few iterations; a feasible
-    prediction is left feasible."""
+    bar, its cost within the 2 % bar of the re-optimized optimum (+4.0 % with the proximal weight
+    at 1e-4 of the curvature), in a few iterations; a feasible prediction is left feasible."""
     from learning.correction import Correction, correct
     from learning.evaluation import violation_fractions
 
@@ -195,7 +195,7 @@ def test_the_correction_makes_a_frontier_prediction_feasible_and_keeps_its_cost(
     fixed = correct(ocp, k, x0, data.x.std(axis=0), Correction())
     after = figures(fixed.x)
     assert before[0] > 100.0
-    assert after[0] <= 5.0 and abs(after[1]) <= 5.0 and 1 <= fixed.iterations <= Correction().iterations
+    assert after[0] <= 5.0 and abs(after[1]) <= 2.0 and 1 <= fixed.iterations <= Correction().iterations
     again = correct(ocp, k, fixed.x, data.x.std(axis=0), Correction(iterations=1))
     assert figures(again.x)[0] <= max(after[0], 2.0)
 
