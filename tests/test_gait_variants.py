@@ -186,3 +186,25 @@ def test_the_normal_force_variants_hold_their_lower_bound_where_the_baseline_unl
     assert min(e["min_f_z_total_bw"] for e in lib["entries"]) >= bound_bw - 1e-3
     assert min(e["min_f_z_total_bw"] for e in base["entries"]) < 0.1      # the paper's optimum all but unloads
     assert lib["cost_at"] > base["cost_at"]
+
+
+@pytest.mark.slow
+def test_the_full_normal_force_library_keeps_its_bound_and_lets_the_mpc_hold_a_touchdown_push():
+    """``variants/fzmin03_full.npz``, the shipped library's procedure with f_z >= 0.3 m g: the
+    shipped range of step lengths (0 - 0.375 m, 18 entries), every entry at its bound on the 1 ms grid, and +25 N s pushed at the
+    touchdown (phase 0.75 of the protocol's first pushed step), which the MPC on the shipped
+    library does not hold, held on it."""
+    from crunner_gym.benchmark import PushProtocol, push_trial, trial_env
+    from crunner_gym.experiments.gait_variants import library_figures
+
+    path = PRIMITIVE_LIBRARY.parent / "variants" / "fzmin03_full.npz"
+    lib, shipped = library_figures(path), library_figures(PRIMITIVE_LIBRARY)
+    assert lib["shaping"]["normal_force_min_bw"] == 0.3 and shipped["shaping"]["normal_force_min_bw"] == 0.0
+    ks, ks_shipped = ([e["step_length_m"] for e in x["entries"]] for x in (lib, shipped))
+    assert (ks[0], ks[-1], len(ks)) == (ks_shipped[0], ks_shipped[-1], len(ks_shipped)) == (0.0, 0.375, 18)
+    assert min(e["min_f_z_total_bw"] for e in lib["entries"]) >= 0.3 - 1e-3
+    held = {}
+    for library in (None, str(path)):
+        env_id, kwargs = trial_env("mpc", PushProtocol(library=library))
+        held[library] = push_trial(env_id, kwargs, 25.0, 0.75, 0, 0.1)["recovered"]
+    assert held == {None: False, str(path): True}
