@@ -53,9 +53,8 @@ class Correction:
     cost's Gauss-Newton curvature), the solve grid's refinement and the step halvings of the
     backtracking. ``rho`` is the share of the curvature's mean added along every parameter: a
     direction whose own curvature lies below it moves by only a fraction of its Gauss-Newton
-    step per iteration, and the frontier's optima lie along such directions (at 1e-4 the
-    correction was still lowering the cost after 20 iterations there); the backtracking, not
-    ``rho``, keeps the steps safe."""
+    step per iteration, so a large ``rho`` slows the correction where the optimum lies along
+    weakly curved directions; the backtracking, not ``rho``, keeps the steps safe."""
 
     iterations: int = 6
     near: float = 0.3

@@ -191,9 +191,9 @@ def test_the_normal_force_variants_hold_their_lower_bound_where_the_baseline_unl
 @pytest.mark.slow
 def test_the_full_normal_force_library_keeps_its_bound_and_lets_the_mpc_hold_a_touchdown_push():
     """``variants/fzmin03_full.npz``, the shipped library's procedure with f_z >= 0.3 m g: the
-    shipped range of step lengths (0 - 0.375 m, 18 entries), every entry at its bound on the 1 ms grid, and +25 N s pushed at the
-    touchdown (phase 0.75 of the protocol's first pushed step), which the MPC on the shipped
-    library does not hold, held on it."""
+    shipped range of step lengths (0 - 0.375 m, 18 entries), every entry at its bound on the
+    1 ms grid, and +25 N s pushed at the touchdown (phase 0.75 of the protocol's first pushed
+    step), which the MPC on the shipped library does not hold, held on it."""
     from crunner_gym.benchmark import PushProtocol, push_trial, trial_env
     from crunner_gym.experiments.gait_variants import library_figures
 
