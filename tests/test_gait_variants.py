@@ -208,3 +208,22 @@ def test_the_full_normal_force_library_keeps_its_bound_and_lets_the_mpc_hold_a_t
         env_id, kwargs = trial_env("mpc", PushProtocol(library=library))
         held[library] = push_trial(env_id, kwargs, 25.0, 0.75, 0, 0.1)["recovered"]
     assert held == {None: False, str(path): True}
+
+
+@pytest.mark.slow
+def test_the_2d_normal_force_library_keeps_its_bound_at_every_duration():
+    """``variants/timing_fzmin03/``, ``crunner optimize --durations`` with f_z >= 0.3 m g: the
+    shipped 2-D library's durations, every entry of every file at its bound on the 1 ms grid,
+    each file's steps symmetric about 0 (the backward ones the forward ones reversed)."""
+    from crunner_gym.experiments.gait_variants import library_figures
+    from crunner_gym.paths import PRIMITIVE_LIBRARY_2D
+
+    folder = PRIMITIVE_LIBRARY.parent / "variants" / "timing_fzmin03"
+    files = sorted(folder.glob("ssp_*.npz"))
+    assert [f.name for f in files] == sorted(f.name for f in PRIMITIVE_LIBRARY_2D.glob("ssp_*.npz"))
+    for f in files:
+        lib = library_figures(f)
+        ks = np.array([e["step_length_m"] for e in lib["entries"]])
+        assert lib["shaping"]["normal_force_min_bw"] == 0.3
+        assert min(e["min_f_z_total_bw"] for e in lib["entries"]) >= 0.3 - 1e-3, f.name
+        np.testing.assert_allclose(np.sort(ks), np.sort(-ks), atol=1e-9)
