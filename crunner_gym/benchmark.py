@@ -49,9 +49,9 @@ from typing import Any, Callable, Mapping, Sequence
 import gymnasium as gym
 import numpy as np
 
-import crunner_gym.envs  # noqa: F401  (registers the env ids)
 from crunner_gym.config import with_overrides
 from crunner_gym.control.params import DEFAULT_CONTROLLER_YAML, load_controller
+from crunner_gym.envs import ENV_IDS  # (the import registers the env ids)
 from crunner_gym.envs.task import default_timing_library
 from crunner_gym.errors import InputError
 from crunner_gym.failures import CAUSES, FailureWatch
@@ -71,7 +71,7 @@ PLANNER_CONTROLLERS = ("none", "heuristic", "mpc", "mpc-timing")
 RL = "+rl"                  # a planner with the residual policy
 CONTROLLERS = PLANNER_CONTROLLERS + tuple(c + RL for c in PLANNER_CONTROLLERS)
 TIMING_PLANNERS = ("mpc-timing",)     # the planners choosing step durations: they walk the 2-D library
-ZERO_ACTION_ENV = "CRunner-v4"     # the per-tick env a planner alone walks (the zero action), on either library
+ZERO_ACTION_ENV = ENV_IDS[0]        # the per-tick env a planner alone walks (the zero action), on either library
 FIRST_PUSHED_STEP = 5       # trial i pushes during gait step FIRST_PUSHED_STEP + i
 RECOVERY_S = 4.0            # a trial succeeds if not fallen this long after its push [s]
 SUCCESS_RATE_MIN = 0.9      # the largest impulse "recovered": every one up to it at this rate or more

@@ -14,7 +14,7 @@ import pytest
 from crunner_gym.cli import main
 from crunner_gym.config import ConfigError, from_mapping, load_yaml
 from crunner_gym.errors import InputError
-from crunner_gym.paths import PRIMITIVE_LIBRARY
+from crunner_gym.paths import PRIMITIVE_LIBRARY, PRIMITIVE_LIBRARY_2D
 from crunner_gym.primitives.library import PrimitiveLibrary
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, Shaping, load_ocp_config, parameterization
 
@@ -216,7 +216,6 @@ def test_the_2d_normal_force_library_keeps_its_bound_at_every_duration():
     shipped 2-D library's durations, every entry of every file at its bound on the 1 ms grid,
     each file's steps symmetric about 0 (the backward ones the forward ones reversed)."""
     from crunner_gym.experiments.gait_variants import library_figures
-    from crunner_gym.paths import PRIMITIVE_LIBRARY_2D
 
     folder = PRIMITIVE_LIBRARY.parent / "variants" / "timing_fzmin03"
     files = sorted(folder.glob("ssp_*.npz"))

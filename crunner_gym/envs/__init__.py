@@ -25,12 +25,9 @@ FOOTSTEP_ENV_IDS = ("CRunnerFootstep-v2", "CRunnerFootstepPush-v2", "CRunnerFoot
 ALL_ENV_IDS = ENV_IDS + FOOTSTEP_ENV_IDS
 # the previous versions, kept for their results and the policies trained on them: {old id: (its
 # successor, the profile on which the successor is the old id bit for bit)}
-PREVIOUS_ENV_IDS = {
-    **{f"{task}-v{old}": (f"{task}-v4", profile) for task in ("CRunner", "CRunnerPush", "CRunnerSeesaw")
-       for old, profile in ((2, PAPER), (3, V3))},
-    **{f"{task}-v{old}": (f"{task}-v2", profile)
-       for task in ("CRunnerFootstep", "CRunnerFootstepPush", "CRunnerFootstepSeesaw")
-       for old, profile in ((0, PAPER), (1, V3))}}
+_PREVIOUS = {ENV_IDS: ((2, PAPER), (3, V3)), FOOTSTEP_ENV_IDS: ((0, PAPER), (1, V3))}
+PREVIOUS_ENV_IDS = {f"{new.rsplit('-v', 1)[0]}-v{old}": (new, profile)
+                    for ids, previous in _PREVIOUS.items() for new in ids for old, profile in previous}
 REGISTERED_ENV_IDS = ALL_ENV_IDS + tuple(PREVIOUS_ENV_IDS)
 _TASKS = {"CRunner-v4": {}, "CRunnerPush-v4": {"pushes": RandomPushes()},
           "CRunnerSeesaw-v4": {"terrain": "seesaw"},

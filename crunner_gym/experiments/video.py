@@ -36,12 +36,12 @@ def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
     import crunner_gym  # noqa: F401  (registers the envs; headless GL)
-    from crunner_gym.envs import FOOTSTEP_ENV_IDS, PREVIOUS_ENV_IDS, REGISTERED_ENV_IDS
+    from crunner_gym.envs import ENV_IDS, FOOTSTEP_ENV_IDS, PREVIOUS_ENV_IDS, REGISTERED_ENV_IDS
     from crunner_gym.errors import InputError
 
     if not (args.seconds > 0 and args.fps > 0):
         raise InputError("--seconds and --fps must be > 0")
-    env_id, residuals, trained = args.env or "CRunner-v4", args.residuals, None
+    env_id, residuals, trained = args.env or ENV_IDS[0], args.residuals, None
     if args.policy is not None:
         from learning.policy import act, check_policy_spaces, load_policy, policy_env, policy_env_kwargs
 
