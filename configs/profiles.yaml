@@ -13,6 +13,8 @@ paper:                        # the paper's inner loop, as this benchmark's firs
     liftoff_blend_fraction: 0.0     # the swing foot's target the primitive's from the lift-off on
     adjustment:
       max_m: 0.10                   # eq. (17)'s bound
+    hold:
+      band_m: 0.0                   # the double support as the primitive times it
 
 v3:                           # the default of the CRunner*-v3 / CRunnerFootstep*-v1 envs (2026-12-24) and of the
   controller:                 # figures measured on them: the swing planned from the primitive alone
@@ -25,3 +27,10 @@ v3:                           # the default of the CRunner*-v3 / CRunnerFootstep
     liftoff_blend_fraction: 0.0
     adjustment:
       max_m: 0.10
+    hold:
+      band_m: 0.0
+
+v4:                           # the default of the CRunner*-v4 / CRunnerFootstep*-v2 envs (2026-12-24, night) and of
+  walking:                    # the figures measured on them: the double support as the primitive times it
+    hold:
+      band_m: 0.0

@@ -1,6 +1,6 @@
 # Non-idealities of the real C-Runner that the default benchmark leaves out, as named profiles
 # (crunner_gym/robot/realism.py; `crunner walk|rigid-compare|push-eval --realism PROFILE`,
-# gym.make("CRunner-v4", realism=PROFILE)). A block a profile leaves out is off; every value 0
+# gym.make("CRunner-v5", realism=PROFILE)). A block a profile leaves out is off; every value 0
 # (drive_efficiency 1) is off. Torques, rotor speeds and angles are link-side referred, as in
 # configs/robot.yaml.
 # Provenance:

@@ -18,5 +18,9 @@ adjustment:                   # eq. (17): swing-foot landing shifted by b0 dx_Co
 reach:                        # a foot planned down that feels no contact reaches lower (unmodelled step down)
   speed_mps: 0.3              # [tuned]
   max_m: 0.12                 # [tuned] more than the see-saw's 0.10 m
+hold:                         # the double support held while the robot lags its reference (the pattern's clock slowed;
+                              # crunner_gym.gait.walker.Hold); band_m 0: off (profiles paper, v3, v4)
+  band_m: 0.03                # [tuned] capture-point lag over the dead band that stops the clock [m]
+  dead_band_m: 0.03           # [tuned] lag ignored [m]: undisturbed walking never holds
 fall:                         # the one fall criterion (rollouts, envs, every command)
   base_height_min_m: 0.55     # [tuned] hip axis below this: fallen (standing ~0.8 m, walking 0.75-0.8 m)

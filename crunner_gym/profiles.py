@@ -5,7 +5,8 @@ A profile is a set of changes to ``configs/controller.yaml`` and ``configs/walki
 configuration that earlier results were measured on stays one keyword away: ``default`` is the
 files as they are (no change), ``paper`` the controller as the paper gives it and as the first
 releases of this benchmark walked (:data:`PAPER`), ``v3`` the default of the ``CRunner*-v3`` and
-``CRunnerFootstep*-v1`` envs (:data:`V3`). :class:`crunner_gym.system.WalkingSystem`,
+``CRunnerFootstep*-v1`` envs (:data:`V3`), ``v4`` that of ``CRunner*-v4`` and ``CRunnerFootstep*-v2``
+(:data:`V4`). :class:`crunner_gym.system.WalkingSystem`,
 the envs (``gym.make(..., profile="paper")``) and the commands (``--profile``) take one; changes
 given beside a profile apply on top of it.
 """
@@ -24,6 +25,7 @@ PROFILES_YAML = CONFIG_DIR / "profiles.yaml"
 DEFAULT = "default"
 PAPER = "paper"
 V3 = "v3"
+V4 = "v4"
 LOADERS = {"controller": load_controller, "walking": load_walking}    # the files a profile changes, their loaders
 BLOCKS = tuple(LOADERS)
 

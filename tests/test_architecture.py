@@ -104,7 +104,7 @@ def test_gym_make_without_the_offline_libraries():
     code = ("import sys\n"
             f"for name in {OFFLINE_LIBRARIES!r}: sys.modules[name] = None\n"
             "import gymnasium as gym, numpy as np, crunner_gym\n"
-            "env = gym.make('CRunner-v4'); env.reset(seed=0)\n"
+            "env = gym.make('CRunner-v5'); env.reset(seed=0)\n"
             "print(env.step(np.zeros(1, dtype=np.float32))[0].shape)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd="/")
     assert out.returncode == 0, out.stderr

@@ -62,19 +62,19 @@ def test_protocol_refuses_bad_fields_by_name(kwargs, message):
 def test_which_env_and_library_each_controller_walks():
     p = PushProtocol(library="1d.npz", timing_library="2d", controller={"balancer": {"com_damping_ratio": 0.7}})
     env_id, kw = trial_env("mpc", p)
-    assert env_id == "CRunner-v4" and kw["library"] == "1d.npz" and kw["step_planner"] == "mpc"
+    assert env_id == "CRunner-v5" and kw["library"] == "1d.npz" and kw["step_planner"] == "mpc"
     assert kw["pushes"] is None and kw["reset_noise_scale"] == 0.0 and kw["terrain"] == "flat"
     assert kw["controller"] == {"balancer": {"com_damping_ratio": 0.7}} and kw["walking"] is None
     env_id, kw = trial_env("mpc-timing", p)
-    assert env_id == "CRunner-v4" and kw["library"] == "2d" and kw["step_planner"] == "mpc-timing"
+    assert env_id == "CRunner-v5" and kw["library"] == "2d" and kw["step_planner"] == "mpc-timing"
     # a policy's env: the library kind its env walks, its acting keywords, the protocol's own replaced
-    tick = PolicySpec("CRunnerPush-v4", zero_policy, {"max_residual_m": 0.05, "episode_s": 8.0, "pushes": {}})
+    tick = PolicySpec("CRunnerPush-v5", zero_policy, {"max_residual_m": 0.05, "episode_s": 8.0, "pushes": {}})
     env_id, kw = trial_env("heuristic+rl", PushProtocol(), tick)
-    assert env_id == "CRunnerPush-v4" and kw["library"] == str(PRIMITIVE_LIBRARY) and kw["step_planner"] == "heuristic"
+    assert env_id == "CRunnerPush-v5" and kw["library"] == str(PRIMITIVE_LIBRARY) and kw["step_planner"] == "heuristic"
     assert kw["max_residual_m"] == 0.05 and "episode_s" not in kw and kw["pushes"] is None
-    step = PolicySpec("CRunnerFootstepPush-v2", zero_policy)
+    step = PolicySpec("CRunnerFootstepPush-v3", zero_policy)
     env_id, kw = trial_env("mpc+rl", PushProtocol(timing_library="2d"), step)
-    assert env_id == "CRunnerFootstepPush-v2" and kw["library"] == "2d" and kw["step_planner"] == "mpc"
+    assert env_id == "CRunnerFootstepPush-v3" and kw["library"] == "2d" and kw["step_planner"] == "mpc"
     with pytest.raises(InputError, match=r"unknown controller 'mpc\+ml'"):
         trial_env("mpc+ml", p)
     with pytest.raises(InputError, match="needs a policy"):
@@ -86,8 +86,8 @@ def test_policy_spec_is_checked_and_a_policy_on_another_config_refused():
     with pytest.raises(InputError, match="registered env id"):
         PolicySpec("CRunnerNope-v9", zero_policy)
     with pytest.raises(InputError, match="factory must be callable"):
-        PolicySpec("CRunnerPush-v4", None)
-    spec = PolicySpec("CRunnerPush-v4", zero_policy, {"controller": {"balancer": {"com_damping_ratio": 0.5}}})
+        PolicySpec("CRunnerPush-v5", None)
+    spec = PolicySpec("CRunnerPush-v5", zero_policy, {"controller": {"balancer": {"com_damping_ratio": 0.5}}})
     with pytest.raises(InputError, match="trained on another controller configuration"):
         spec.check_configs(PushProtocol())
     spec.check_configs(PushProtocol(controller={"balancer": {"com_damping_ratio": 0.5}}))     # repeated: accepted
@@ -101,7 +101,7 @@ def test_policy_spec_is_checked_and_a_policy_on_another_config_refused():
     with pytest.raises(InputError, match="unknown profile"):
         PushProtocol(profile="nope")
     with pytest.raises(InputError, match="trained on another walking configuration"):
-        PolicySpec("CRunnerPush-v4", zero_policy, {"walking": {"adjustment": {"b0": 0}}}).check_configs(PushProtocol())
+        PolicySpec("CRunnerPush-v5", zero_policy, {"walking": {"adjustment": {"b0": 0}}}).check_configs(PushProtocol())
     with pytest.raises(InputError, match="need a policy"):
         push_recovery(["mpc+rl"], PushProtocol(impulse_max_Ns=0, phases=[0.5], trials=1), sweep=INLINE)
     with pytest.raises(InputError, match="unknown controllers"):
@@ -207,13 +207,13 @@ def test_overrides_reach_every_trial_and_a_zero_policy_is_its_planner(monkeypatc
     protocol = PushProtocol(impulse_max_Ns=25, impulse_step_Ns=25, phases=[0.25], trials=1,
                             controller={"balancer": {"com_damping_ratio": 0.7}},
                             walking={"adjustment": {"b0": 0, "b1": 0}})
-    res = push_recovery(["mpc", "mpc+rl"], protocol, PolicySpec("CRunnerPush-v4", zero_policy), sweep=INLINE)
+    res = push_recovery(["mpc", "mpc+rl"], protocol, PolicySpec("CRunnerPush-v5", zero_policy), sweep=INLINE)
     trials = [m for m in made if m[1] is not None]
-    assert len(trials) == 6 and {m[0] for m in trials} == {"CRunner-v4", "CRunnerPush-v4"}
+    assert len(trials) == 6 and {m[0] for m in trials} == {"CRunner-v5", "CRunnerPush-v5"}
     assert all(c == {"balancer": {"com_damping_ratio": 0.7}} and w == {"adjustment": {"b0": 0, "b1": 0}}
                for _, c, w in trials)
     assert res.controllers["mpc+rl"].success_rate == res.controllers["mpc"].success_rate
-    assert res.policy_env == "CRunnerPush-v4" and res.policy_env_kwargs == {}
+    assert res.policy_env == "CRunnerPush-v5" and res.policy_env_kwargs == {}
 
 
 def test_push_eval_command_names_a_bad_option_before_any_trial(capsys, tmp_path):

@@ -20,7 +20,7 @@ def test_env_bench_reports_tick_and_profile(capsys):
                 "step_env_decisions_per_s", "step_env_decisions_per_cpu_s"):
         assert res[key] > 0, key
     # the per-gait-step env's decisions: one gait step of simulated time each (0.6 - 1.07 s on the 2-D library)
-    assert res["step_env"] == "CRunnerFootstep-v2" and 0.5 < res["step_env_decision_dt_s"] < 1.1
+    assert res["step_env"] == "CRunnerFootstep-v3" and 0.5 < res["step_env_decision_dt_s"] < 1.1
     prof = res["profile"]
     parts = {"pushes", "pattern", "tabulation", "gains", "planner", "balancer", "qp", "sea", "mj_step",
              "fall", "rest", "total"}
@@ -40,8 +40,8 @@ def test_env_bench_vector_envs(capsys):
 
 def test_env_bench_on_a_footstep_env(capsys):
     """A footstep env's step is a gait step: its simulated time per step is summed step by step."""
-    res = _bench(capsys, "--env", "CRunnerFootstep-v2", "--steps", "2", "--ticks", "50")
-    assert res["env"] == "CRunnerFootstep-v2" and 0.55 < res["env_dt_s"] < 1.1
+    res = _bench(capsys, "--env", "CRunnerFootstep-v3", "--steps", "2", "--ticks", "50")
+    assert res["env"] == "CRunnerFootstep-v3" and 0.55 < res["env_dt_s"] < 1.1
     assert res["env_rtf"] == pytest.approx(res["env_steps_per_s"] * res["env_dt_s"])
     for key in KEPT:
         assert res[key] > 0, key

@@ -45,13 +45,13 @@ def _dim(env_id):
 
 # ---- every registered id: Gymnasium's and SB3's checks, determinism, copies, vectors, wrappers ----
 def test_the_registered_ids():
-    assert ENV_IDS == ("CRunner-v4", "CRunnerPush-v4", "CRunnerSeesaw-v4")
-    assert FOOTSTEP_ENV_IDS == ("CRunnerFootstep-v2", "CRunnerFootstepPush-v2", "CRunnerFootstepSeesaw-v2")
+    assert ENV_IDS == ("CRunner-v5", "CRunnerPush-v5", "CRunnerSeesaw-v5")
+    assert FOOTSTEP_ENV_IDS == ("CRunnerFootstep-v3", "CRunnerFootstepPush-v3", "CRunnerFootstepSeesaw-v3")
     assert ALL_ENV_IDS == ENV_IDS + FOOTSTEP_ENV_IDS
     for old in ("CRunner-v0", "CRunner-v1", "CRunnerStep-v1", "CRunnerStepPush-v2"):
         assert old not in gym.registry
-    assert gym.spec("CRunnerFootstepPush-v2").kwargs["pushes"].impulse_max_Ns == 30.0
-    assert gym.spec("CRunnerPush-v4").kwargs["pushes"] == RandomPushes()
+    assert gym.spec("CRunnerFootstepPush-v3").kwargs["pushes"].impulse_max_Ns == 30.0
+    assert gym.spec("CRunnerPush-v5").kwargs["pushes"] == RandomPushes()
 
 
 @pytest.mark.parametrize("env_id", ALL_ENV_IDS)
@@ -109,7 +109,7 @@ def test_same_seed_same_rollout_and_copies_go_on_alike(env_id):
 
 
 def test_seeds_matter_without_perturbations_and_a_reset_forgets_the_last_episode():
-    env = gym.make("CRunner-v4")
+    env = gym.make("CRunner-v5")
     first = [env.reset(seed=s)[0] for s in (0, 1)]
     assert not np.array_equal(*first)                   # the reset noise is seeded
     env.reset(seed=0)
@@ -118,7 +118,7 @@ def test_seeds_matter_without_perturbations_and_a_reset_forgets_the_last_episode
     env.reset(seed=0)                                    # same seed after another episode: the same one
     assert same(a, run(env, _actions(5)))
     env.close()
-    exact = gym.make("CRunner-v4", reset_noise_scale=0.0)
+    exact = gym.make("CRunner-v5", reset_noise_scale=0.0)
     assert np.array_equal(exact.reset(seed=0)[0], exact.reset(seed=1)[0])
     exact.close()
 
@@ -144,7 +144,7 @@ def test_sync_vector_env_and_wrappers(env_id):
 
 
 def test_async_vector_env():
-    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("crunner_gym:CRunnerFootstep-v2")] * 2, context="spawn")
+    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("crunner_gym:CRunnerFootstep-v3")] * 2, context="spawn")
     obs, _ = envs.reset(seed=1)
     assert obs.shape == (2, 48) and not np.array_equal(obs[0], obs[1])
     obs, reward, term, trunc, info = envs.step(np.zeros((2, 2), dtype=np.float32))
@@ -193,7 +193,7 @@ def test_the_per_tick_env_at_1_khz_passes_through_the_footstep_envs_states():
     footstep rewards are the per-tick rewards summed."""
     kwargs = dict(episode_s=2.5, pushes=RandomPushes(interval_s=1.0, impulse_min_Ns=2.0, impulse_max_Ns=6.0,
                                                      start_after_s=0.5))
-    step_env = gym.make("CRunnerFootstep-v2", **kwargs)
+    step_env = gym.make("CRunnerFootstep-v3", **kwargs)
     tick_env = CRunnerEnv(residuals=("landing", "timing"), step_planner="mpc-timing",
                           library=task.default_timing_library(), control_rate_hz=1000.0, **kwargs)
     obs_s, _ = step_env.reset(seed=2)
@@ -260,7 +260,7 @@ def test_episode_truncates_at_episode_s(env_id, rate):
 
 @pytest.mark.slow
 def test_random_pushes_act_inside_an_episode_at_100_hz():
-    env = gym.make("CRunnerPush-v4", control_rate_hz=100.0, reset_noise_scale=0.0)
+    env = gym.make("CRunnerPush-v5", control_rate_hz=100.0, reset_noise_scale=0.0)
     u = env.unwrapped
     seed = next(s for s in range(50) if env.reset(seed=s) and u.pushes.pushes and u.pushes.pushes[0].start_s < 3.0)
     push = u.pushes.pushes[0]
@@ -272,7 +272,7 @@ def test_random_pushes_act_inside_an_episode_at_100_hz():
     assert max(forces, key=abs) == pytest.approx(push.force_N)
     assert u.data.xfrc_applied[u.sim.trunk_body, 0] == 0.0                # taken back after the push
     # the same seed without pushes walks differently after the push
-    calm = gym.make("CRunner-v4", control_rate_hz=100.0, reset_noise_scale=0.0)
+    calm = gym.make("CRunner-v5", control_rate_hz=100.0, reset_noise_scale=0.0)
     calm.reset(seed=seed)
     assert not np.array_equal(run(calm, [ZERO] * len(steps))[-1][0], steps[-1][0])
     env.close()
@@ -282,7 +282,7 @@ def test_random_pushes_act_inside_an_episode_at_100_hz():
 def test_a_users_force_on_the_trunk_acts_and_stays():
     """A force written into data.xfrc_applied acts; pushes add and take back only their own."""
     def walk(force_N):
-        env = gym.make("CRunner-v4")
+        env = gym.make("CRunner-v5")
         env.reset(seed=0, options={"pushes": [Push(150.0, 0.1, start_s=0.1)]})
         u = env.unwrapped
         u.data.xfrc_applied[u.sim.trunk_body, 0] = force_N
@@ -294,7 +294,7 @@ def test_a_users_force_on_the_trunk_acts_and_stays():
 
 
 def test_scheduled_push_moves_the_robot_and_renders_headless(tmp_path):
-    env = gym.make("CRunner-v4", render_mode="rgb_array", width=320, height=200)
+    env = gym.make("CRunner-v5", render_mode="rgb_array", width=320, height=200)
     with pytest.raises(ResetNeeded):
         env.unwrapped.schedule_push(Push(10.0, 0.1, 0.0))
     env.reset(seed=0, options={"pushes": [Push.from_impulse(15.0, 0.1, start_s=0.2)]})
@@ -324,7 +324,7 @@ def test_scheduled_push_moves_the_robot_and_renders_headless(tmp_path):
 
 
 def test_rgb_array_list_through_gymnasiums_render_collection():
-    env = gym.make("CRunner-v4", render_mode="rgb_array_list", control_rate_hz=25.0, width=32, height=24)
+    env = gym.make("CRunner-v5", render_mode="rgb_array_list", control_rate_hz=25.0, width=32, height=24)
     env.reset(seed=0)
     for _ in range(2):
         env.step(ZERO)
@@ -334,7 +334,7 @@ def test_rgb_array_list_through_gymnasiums_render_collection():
 
 
 def test_randomized_resets_build_other_robots():
-    env = gym.make("CRunner-v4", randomization=Randomization(mass_spread=0.1))
+    env = gym.make("CRunner-v5", randomization=Randomization(mass_spread=0.1))
     masses = []
     for seed in (0, 1, 0):
         env.reset(seed=seed)
@@ -346,7 +346,7 @@ def test_randomized_resets_build_other_robots():
 @pytest.mark.slow
 def test_default_reset_noise_still_walks():
     """10 s of the zero action at the default noise, seeds 0 - 4: no fall."""
-    env = gym.make("CRunner-v4", episode_s=10.0)
+    env = gym.make("CRunner-v5", episode_s=10.0)
     for seed in range(5):
         env.reset(seed=seed)
         steps = run(env, [ZERO] * 200)
@@ -357,7 +357,7 @@ def test_default_reset_noise_still_walks():
 
 # ---- the interface -------------------------------------------------------------------------
 def test_info_keys_are_the_documented_ones_and_rewards_sum():
-    env = gym.make("CRunner-v4")
+    env = gym.make("CRunner-v5")
     _, info = env.reset(seed=0)
     assert tuple(info) == task.INFO_KEYS
     obs, reward, _, _, info = env.step(np.array([0.3], dtype=np.float32))
@@ -377,7 +377,7 @@ def test_docstring_has_gymnasiums_sections_and_documents_every_info_key(module):
 
 
 def test_bad_actions_and_clipping():
-    env = gym.make("CRunner-v4")
+    env = gym.make("CRunner-v5")
     with pytest.raises(ResetNeeded):
         env.step(ZERO)
     with pytest.raises(ResetNeeded, match="reset"):
@@ -437,7 +437,7 @@ def test_bad_arguments_are_named_at_construction(kwargs, error, match):
 
 
 def test_bad_reset_options_are_named():
-    env = gym.make("CRunner-v4")
+    env = gym.make("CRunner-v5")
     with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['push'\]; allowed: \['pushes'\]"):
         env.reset(seed=0, options={"push": []})
     with pytest.raises(TypeError, match="list of crunner_gym.pushes.Push"):
@@ -460,7 +460,7 @@ def test_configuration_arguments_reach_the_walking_system():
 
 
 def test_pushes_as_a_mapping_and_the_speed_range_in_the_walking_system():
-    env = gym.make("CRunnerPush-v4", pushes={"impulse_max_Ns": 12.0, "max_pushes": 1})
+    env = gym.make("CRunnerPush-v5", pushes={"impulse_max_Ns": 12.0, "max_pushes": 1})
     assert env.unwrapped.task.random_pushes == RandomPushes(impulse_max_Ns=12.0, max_pushes=1)
     env.close()
     for v in (3.0, -0.2):

@@ -15,11 +15,11 @@ from crunner_gym.config import CONFIG_DIR
 @pytest.mark.slow
 def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_path, monkeypatch):
     hp = tmp_path / "ppo.yml"
-    block = yaml.safe_load((CONFIG_DIR / "rl" / "ppo.yml").read_text())["CRunnerFootstepPush-v2"]
+    block = yaml.safe_load((CONFIG_DIR / "rl" / "ppo.yml").read_text())["CRunnerFootstepPush-v3"]
     block["env_kwargs"]["max_residual_m"] = 0.05         # an action scale: push-eval must act with it too
-    hp.write_text(yaml.safe_dump({"CRunnerFootstepPush-v2": {**block, "n_steps": 32, "batch_size": 32}}))
+    hp.write_text(yaml.safe_dump({"CRunnerFootstepPush-v3": {**block, "n_steps": 32, "batch_size": 32}}))
     out = tmp_path / "run"
-    assert main(["train", "--json", "--algo", "ppo", "--env", "CRunnerFootstepPush-v2", "--steps", "64", "--n-envs", "1", "--hyperparams",
+    assert main(["train", "--json", "--algo", "ppo", "--env", "CRunnerFootstepPush-v3", "--steps", "64", "--n-envs", "1", "--hyperparams",
                  str(hp), "--eval-freq", "64", "--eval-episodes", "1", "--no-tensorboard", "--no-progress",
                  "--out", str(out)]) == 0
     figures = json.loads(capsys.readouterr().out)
@@ -31,10 +31,10 @@ def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_p
                  "--workers", "1", "--out", str(tmp_path / "pe")]) == 0
     res = json.loads(capsys.readouterr().out)
     assert set(res["controllers"]) == {"mpc-timing+rl", "heuristic+rl"} and not res["skipped"]
-    assert res["policy_env"] == "CRunnerFootstepPush-v2"
+    assert res["policy_env"] == "CRunnerFootstepPush-v3"
     # the training keywords less the protocol's own (its push, the env's 20 s)
     assert res["policy_env_kwargs"] == {"max_residual_m": 0.05}
-    trials = [kw for env_id, kw in made if env_id == "CRunnerFootstepPush-v2" and "step_planner" in kw]
+    trials = [kw for env_id, kw in made if env_id == "CRunnerFootstepPush-v3" and "step_planner" in kw]
     assert len(trials) == 2 and all(kw["max_residual_m"] == 0.05 and kw["pushes"] is None and "episode_s" not in kw
                                     for kw in trials)
     monkeypatch.undo()
@@ -42,7 +42,7 @@ def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_p
     assert main(["evaluate", "--json", "--no-progress", "--policy", str(out / "best" / "policy.zip"),
                  "--episodes", "1", "--workers", "1", "--out", str(tmp_path / "ev")]) == 0
     ev = json.loads(capsys.readouterr().out)
-    assert ev["env"] == "CRunnerFootstepPush-v2" and ev["policy_falls"] is not None and ev["zero_falls"] is not None
+    assert ev["env"] == "CRunnerFootstepPush-v3" and ev["policy_falls"] is not None and ev["zero_falls"] is not None
     # on the block's env_kwargs, as trained (8 s episodes, one push), not the id's 20 s defaults
     assert ev["env_kwargs"]["episode_s"] == 8.0 and ev["env_kwargs"]["pushes"]["max_pushes"] == 1
     # --env-set: undisturbed on the trained action scale (1e-6: a number, though YAML 1.1 reads a string)

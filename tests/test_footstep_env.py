@@ -22,14 +22,14 @@ def _actions(n, seed=0):
 
 
 def _episode(episode_s, pushes=(), seed=0, **kwargs):
-    """A zero-action episode of CRunnerFootstep-v2 (exact start): (env, reset result, steps)."""
-    env = gym.make("CRunnerFootstep-v2", episode_s=episode_s, reset_noise_scale=0.0, **kwargs)
+    """A zero-action episode of CRunnerFootstep-v3 (exact start): (env, reset result, steps)."""
+    env = gym.make("CRunnerFootstep-v3", episode_s=episode_s, reset_noise_scale=0.0, **kwargs)
     reset = env.reset(seed=seed, options={"pushes": list(pushes)})
     return env, reset, run(env, [ZERO] * 1000)
 
 
 def test_info_keys_and_rewards_per_decision():
-    env = gym.make("CRunnerFootstep-v2")
+    env = gym.make("CRunnerFootstep-v3")
     _, info = env.reset(seed=0)
     assert tuple(info) == footstep.INFO_KEYS and info["duration_s"] == 0.0 and info["decision"] == "lift-off"
     _, reward, _, _, info = env.step(np.array([0.2, -0.3], dtype=np.float32))
@@ -42,7 +42,7 @@ def test_info_keys_and_rewards_per_decision():
 
 
 def test_wrong_inputs_are_named():
-    env = gym.make("CRunnerFootstep-v2")
+    env = gym.make("CRunnerFootstep-v3")
     with pytest.raises(ResetNeeded):
         env.unwrapped.step(ZERO)
     env.reset(seed=0)
@@ -59,7 +59,7 @@ def test_wrong_inputs_are_named():
         env.reset(seed=0, options={"push": []})
     env.close()
     with pytest.raises(TypeError, match="control_rate_hz is not an argument"):
-        gym.make("CRunnerFootstep-v2", control_rate_hz=10.0)
+        gym.make("CRunnerFootstep-v3", control_rate_hz=10.0)
     with pytest.raises(ValueError, match="render_fps must be in .* whole ticks"):
         CRunnerFootstepEnv(render_fps=30.0)
     with pytest.raises(ValueError, match="render_mode must be one of"):
@@ -108,7 +108,7 @@ def test_sb3_subprocess_env():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    venv = make_vec_env("crunner_gym:CRunnerFootstepPush-v2", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
+    venv = make_vec_env("crunner_gym:CRunnerFootstepPush-v3", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
                         vec_env_kwargs={"start_method": "spawn"})
     venv.reset()
     obs, reward, done, infos = venv.step(np.zeros((2, 2), dtype=np.float32))
@@ -121,7 +121,7 @@ def test_a_touchdown_with_the_com_below_the_landed_sole_keeps_the_nominal_step()
     """A tumbling robot (seen once in training: the landed sole 0.65 m above the CoM, before the
     fall criterion) is no state for the MPC (its com_z_m > 0 check): the walker keeps the nominal
     step and counts a planner failure instead of raising."""
-    env = gym.make("CRunnerFootstep-v2")
+    env = gym.make("CRunnerFootstep-v3")
     env.reset(seed=0)
     walker, t = env.unwrapped.walker, env.unwrapped.sim.time
     landed = np.array([0.0, env.unwrapped.sim.com()[1] + 0.65])
@@ -142,7 +142,7 @@ def test_a_zero_damping_is_the_undamped_system_and_the_damping_reaches_the_gains
     configured gains."""
     kwargs = dict(episode_s=3.0, pushes=RandomPushes(interval_s=1.0, impulse_min_Ns=2.0, impulse_max_Ns=6.0,
                                                      start_after_s=0.5))
-    env1, env2 = gym.make("CRunnerFootstepPush-v2", **kwargs), gym.make("CRunnerFootstepPush-v2", residuals=DAMPED,
+    env1, env2 = gym.make("CRunnerFootstepPush-v3", **kwargs), gym.make("CRunnerFootstepPush-v3", residuals=DAMPED,
                                                                           **kwargs)
     r1, r2 = env1.reset(seed=5), env2.reset(seed=5)
     at = CRunnerFootstepEnv.observation_structure["damping_ratio"]
@@ -170,8 +170,8 @@ def test_a_zero_damping_is_the_undamped_system_and_the_damping_reaches_the_gains
 
 def test_wrong_damping_inputs_are_named():
     with pytest.raises(ValueError, match=r"damping_range must satisfy 0 < xi_lo <= 0.7"):
-        gym.make("CRunnerFootstep-v2", residuals=DAMPED, damping_range=(0.8, 1.0))
-    env = gym.make("CRunnerFootstep-v2", residuals=DAMPED)
+        gym.make("CRunnerFootstep-v3", residuals=DAMPED, damping_range=(0.8, 1.0))
+    env = gym.make("CRunnerFootstep-v3", residuals=DAMPED)
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"action must have shape \(3,\)"):
         env.step(ZERO)
@@ -182,7 +182,7 @@ def test_wrong_damping_inputs_are_named():
 
 # ---- frames at a fixed simulated rate ---------------------------------------------------------
 def test_rgb_array_list_frames_are_true_to_simulated_time(tmp_path):
-    env = gym.make("CRunnerFootstep-v2", render_mode="rgb_array_list", render_fps=50, width=64, height=48,
+    env = gym.make("CRunnerFootstep-v3", render_mode="rgb_array_list", render_fps=50, width=64, height=48,
                    episode_s=1.5)
     assert env.metadata["render_fps"] == 50 and type(env.unwrapped).metadata["render_fps"] == 25
     env.reset(seed=0)
@@ -195,7 +195,7 @@ def test_rgb_array_list_frames_are_true_to_simulated_time(tmp_path):
     *_, truncated, info = env.step(np.zeros(2, dtype=np.float32))
     assert truncated and len(env.render()) == 75 - len(frames)          # 1.5 s at 50 Hz in all
     env.close()
-    single = gym.make("CRunnerFootstep-v2", render_mode="rgb_array", width=64, height=48)
+    single = gym.make("CRunnerFootstep-v3", render_mode="rgb_array", width=64, height=48)
     single.reset(seed=0)
     assert single.render().shape == (48, 64, 3)
     single.close()
@@ -203,7 +203,7 @@ def test_rgb_array_list_frames_are_true_to_simulated_time(tmp_path):
 
 def test_record_video_writes_an_mp4(tmp_path):
     pytest.importorskip("moviepy")
-    env = gym.make("CRunnerFootstep-v2", render_mode="rgb_array_list", width=64, height=48, episode_s=1.0)
+    env = gym.make("CRunnerFootstep-v3", render_mode="rgb_array_list", width=64, height=48, episode_s=1.0)
     env = gym.wrappers.RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda e: True)
     env.reset(seed=0)
     truncated = False
@@ -219,7 +219,7 @@ def test_crunner_video_of_a_footstep_env_is_true_to_simulated_time(capsys, tmp_p
     from crunner_gym.cli import main
 
     out = tmp_path / "step.mp4"
-    assert main(["video", "--json", "--env", "CRunnerFootstep-v2", "--residuals", "damping", "--seconds", "1.2",
+    assert main(["video", "--json", "--env", "CRunnerFootstep-v3", "--residuals", "damping", "--seconds", "1.2",
                  "--width", "96", "--height", "64", "--out", str(out)]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["frames"] == 30 and res["fps"] == 25 and res["steps"] == 2 and not res["fell"]

@@ -1,19 +1,22 @@
 """Named configurations (configs/profiles.yaml): loading, errors, and the previous env versions
 as their successors on a profile."""
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import crunner_gym  # noqa: F401  (registers the env ids)
+from crunner_gym.cli import main
 from crunner_gym.config import ConfigError
 from crunner_gym.envs import ALL_ENV_IDS, PREVIOUS_ENV_IDS
-from crunner_gym.profiles import DEFAULT, PAPER, V3, load_profile, profile_names
+from crunner_gym.profiles import DEFAULT, PAPER, V3, V4, load_profile, profile_names
 from crunner_gym.system import WalkingSystem
 
 
 def test_the_paper_profile_is_the_papers_inner_loop_and_default_is_the_files():
-    assert profile_names() == (DEFAULT, PAPER, V3)
+    assert profile_names() == (DEFAULT, PAPER, V3, V4)
     paper, default = WalkingSystem(profile=PAPER), WalkingSystem()
     assert paper.controller.balancer.com_damping_ratio == 0.3
     assert paper.controller.sea.speed_command_fraction == 1.0
@@ -42,9 +45,9 @@ def test_bad_profiles_are_named(tmp_path):
     with pytest.raises(ConfigError, match="reserved"):
         load_profile("default", bad)
     with pytest.raises(ConfigError, match="unknown profile"):
-        gym.make("CRunner-v4", profile="nope")
+        gym.make("CRunner-v5", profile="nope")
     with pytest.raises(TypeError, match="profile must be"):
-        gym.make("CRunner-v4", profile=1)
+        gym.make("CRunner-v5", profile=1)
 
 
 @pytest.mark.parametrize("old", list(PREVIOUS_ENV_IDS))
@@ -68,14 +71,11 @@ def test_each_previous_version_is_its_successor_on_its_profile(old):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("profile, speed_mps, fallback_ticks", [("v3", 0.17444200613079855, 157), (PAPER, 0.173484, 162)])
+@pytest.mark.parametrize("profile, speed_mps, fallback_ticks", [(V4, 0.1747179388081394, 158), (V3, 0.17444200613079855, 157),
+                                                                (PAPER, 0.173484, 162)])
 def test_the_profiles_walk_as_their_envs_did(profile, speed_mps, fallback_ticks, capsys):
     """The 18 m walk at 0.175 m/s on each profile, as measured on the default it stands for when
-    that was the default (``crunner walk --json``: v3 on 2026-12-24, paper on 2026-12-22)."""
-    import json
-
-    from crunner_gym.cli import main
-
+    that was the default (``crunner walk --json``: v4 and v3 on 2026-12-24, paper on 2026-12-22)."""
     assert main(["walk", "--json", "--no-plots", "--profile", profile]) == 0
     out = json.loads(capsys.readouterr().out)
     assert not out["fell"] and out["qp_infeasible_ticks"] == fallback_ticks

@@ -50,9 +50,9 @@ def test_bad_realism_is_a_named_config_error(value, match):
 
 def test_env_checks_the_realism_argument():
     with pytest.raises(TypeError, match="realism must be"):
-        gym.make("CRunner-v4", realism=3)
+        gym.make("CRunner-v5", realism=3)
     with pytest.raises(ConfigError, match="unknown profile"):
-        gym.make("CRunner-v4", realism="nope")
+        gym.make("CRunner-v5", realism="nope")
 
 
 def test_commands_name_an_unknown_profile(capsys):
@@ -195,7 +195,7 @@ def _steps(env, n):
 
 @pytest.mark.slow
 def test_env_with_realism_is_seeded_and_pickles_mid_episode():
-    env = gym.make("CRunner-v4", realism="realistic", reset_noise_scale=0.0)
+    env = gym.make("CRunner-v5", realism="realistic", reset_noise_scale=0.0)
     env.reset(seed=3)
     a = _steps(env, 5)
     env.reset(seed=3)
@@ -207,7 +207,7 @@ def test_env_with_realism_is_seeded_and_pickles_mid_episode():
     copy = pickle.loads(pickle.dumps(env))
     rest = _steps(env, 8)
     assert all(np.array_equal(x, y) for x, y in zip(_steps(copy, 8), rest))
-    default, ideal = gym.make("CRunner-v4"), gym.make("CRunner-v4", realism="ideal")
+    default, ideal = gym.make("CRunner-v5"), gym.make("CRunner-v5", realism="ideal")
     assert np.array_equal(default.reset(seed=1)[0], ideal.reset(seed=1)[0])
     assert all(np.array_equal(x, y) for x, y in zip(_steps(default, 3), _steps(ideal, 3)))
     for e in (env, copy, default, ideal):

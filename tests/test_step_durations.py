@@ -198,7 +198,7 @@ def test_timing_planner_replans_at_lift_off_and_recovers_without_a_feasible_qp(g
 
 @pytest.mark.slow
 def test_per_tick_env_walks_with_the_timing_residual(grid_folder):
-    env = gym.make("CRunner-v4", residuals=("landing", "timing"), step_planner="mpc-timing", library=str(grid_folder),
+    env = gym.make("CRunner-v5", residuals=("landing", "timing"), step_planner="mpc-timing", library=str(grid_folder),
                    reset_noise_scale=0.0)
     obs, _ = env.reset(seed=0)
     assert env.action_space.shape == (2,) and obs.shape == (43,) and obs[41] == pytest.approx(0.8)

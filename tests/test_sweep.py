@@ -310,7 +310,7 @@ def test_train_seeds_one_run_per_seed_each_in_its_folder_and_resumes(tmp_path, c
     from crunner_gym.cli import main
     from learning.rollouts import EVAL_SEED0, episode, summarize
 
-    argv = ["train", "--json", "--no-progress", "--algo", "ppo", "--env", "CRunnerPush-v4", "--seeds", "3", "4",
+    argv = ["train", "--json", "--no-progress", "--algo", "ppo", "--env", "CRunnerPush-v5", "--seeds", "3", "4",
             "--steps", "1", "--n-envs", "1", "--eval-freq", "2500",
             "--checkpoint-steps", "512", "--eval-episodes", "1", "--workers", "2", "--out", str(tmp_path)]
     assert main(argv) == 0
@@ -319,13 +319,13 @@ def test_train_seeds_one_run_per_seed_each_in_its_folder_and_resumes(tmp_path, c
     for s in (3, 4):
         meta = json.loads((tmp_path / f"seed_{s}" / "train.json").read_text())
         assert meta["seed"] == s and meta["steps"] == 512 and (tmp_path / f"seed_{s}" / "policy.zip").is_file()
-        assert meta["command"] == (f"crunner train --algo ppo --env CRunnerPush-v4 --seed {s} "
+        assert meta["command"] == (f"crunner train --algo ppo --env CRunnerPush-v5 --seed {s} "
                                    f"--out {tmp_path / f'seed_{s}'} --steps 1 --n-envs 1 --checkpoint-steps 512 "
                                    f"--eval-freq 2500 --eval-episodes 1")
         assert meta["final_eval"]["steps"] == 512
     assert res["best_seed"] in (3, 4) and (tmp_path / "curves.png").is_file()
     # the zero action on the same held-out seed, a job beside the runs (the curves' dashed level)
-    assert res["zero_eval"] == summarize([episode("CRunnerPush-v4", None, EVAL_SEED0)])
+    assert res["zero_eval"] == summarize([episode("CRunnerPush-v5", None, EVAL_SEED0)])
     assert res["jobs_run"] == 3 and res["jobs_reused"] == 0          # two runs and the zero action
     assert main([*argv, "--resume"]) == 0
     resumed = json.loads(capsys.readouterr().out)

@@ -27,7 +27,7 @@ from learning.policy import (SHIPPED_POLICY, PolicyFromBytes, act, check_policy_
 from learning.rollouts import EVAL_SEED0, SUMMARY_KEYS, evaluate, summarize
 from learning.training import train
 
-ENV = "CRunnerPush-v4"
+ENV = "CRunnerPush-v5"
 IDS = REGISTERED_ENV_IDS
 TICK_POLICY = SHIPPED_POLICY.parent.parent / "residual_tick_v0" / "policy.zip"
 SHORT = {"max_episode_steps": 16}                        # 1.6 s episodes: a short run completes some

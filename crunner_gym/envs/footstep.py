@@ -1,6 +1,6 @@
 """The walking C-Runner deciding once per footstep: :class:`CRunnerFootstepEnv`, registered as
-``CRunnerFootstep-v2``, ``CRunnerFootstepPush-v2`` and ``CRunnerFootstepSeesaw-v2`` (and their
-previous versions, the same on a profile: ``-v1`` on ``v3``, ``-v0`` on ``paper``); what is not listed here is as in
+``CRunnerFootstep-v3``, ``CRunnerFootstepPush-v3`` and ``CRunnerFootstepSeesaw-v3`` (and their
+previous versions, the same on a profile: ``-v2`` on ``v4``, ``-v1`` on ``v3``, ``-v0`` on ``paper``); what is not listed here is as in
 :mod:`crunner_gym.envs.per_tick`.
 
 Description
@@ -21,10 +21,10 @@ Description
     the rest of one after a push: a policy's exploration noise is one landing and one timing per
     step, where the per-tick env re-targets the landing every control period.
 
-    ``CRunnerFootstep-v2`` walks on a flat floor; ``CRunnerFootstepPush-v2`` adds random pushes
+    ``CRunnerFootstep-v3`` walks on a flat floor; ``CRunnerFootstepPush-v3`` adds random pushes
     on the trunk (:class:`~crunner_gym.pushes.RandomPushes` with impulses 5 - 30 N s: one every
     3 s on average after the first 2 s, over 0.1 s, forward or backward; up to 30 N s, beyond
-    what the planner recovers alone); ``CRunnerFootstepSeesaw-v2`` has the see-saw.
+    what the planner recovers alone); ``CRunnerFootstepSeesaw-v3`` has the see-saw.
 
 Action Space
     ``Box(-1, 1, (len(residuals),), float32)``, default ``("landing", "timing")``: the residuals
@@ -113,6 +113,8 @@ Arguments
     frame per decision.
 
 Version History
+    v3: the default configuration of ``CRunner-v5`` (the double support held while the robot
+    lags its reference, ``walking.hold``); v2 is this env on the ``v4`` profile, bit for bit.
     v2: the default configuration of ``CRunner-v4`` (the swing from the measured foot at each
     lift-off, eq. (17)'s bound 0.2 m); v1 is this env on the ``v3`` profile, bit for bit.
     v1: the default configuration of ``CRunner-v3`` (the ``default`` profile: CoM damping ratio
@@ -233,7 +235,7 @@ class CRunnerFootstepEnv(gym.Env):
         task = self.task
         sim, walker = task.sim, task.walker
         pattern = walker.pattern
-        gait = pattern.gait(sim.time)
+        gait = walker.gait()
         com, vcom = sim.com(), sim.com_velocity()
         stance = sim.foot_pose(gait.stance)
         swing = sim.foot_pose(1 - gait.stance)                    # sides 0 right, 1 left

@@ -1,6 +1,6 @@
 """The walking C-Runner acting at a fixed control rate: :class:`CRunnerEnv`, registered as
-``CRunner-v4``, ``CRunnerPush-v4`` and ``CRunnerSeesaw-v4`` (and their previous versions, the same
-on a profile: ``CRunner*-v3`` on ``v3``, ``CRunner*-v2`` on ``paper``).
+``CRunner-v5``, ``CRunnerPush-v5`` and ``CRunnerSeesaw-v5`` (and their previous versions, the same
+on a profile: ``CRunner*-v4`` on ``v4``, ``CRunner*-v3`` on ``v3``, ``CRunner*-v2`` on ``paper``).
 
 Description
     The DLR C-Runner SEA biped (67 kg, six series-elastic joints) walks in the sagittal plane
@@ -21,9 +21,9 @@ Description
     support chosen together), the step timing adapts too; steps of different durations are
     blended by the time-warped eq. (14) of :mod:`crunner_gym.gait.pattern`.
 
-    ``CRunner-v4`` walks on a flat floor; ``CRunnerPush-v4`` adds random pushes on the trunk
+    ``CRunner-v5`` walks on a flat floor; ``CRunnerPush-v5`` adds random pushes on the trunk
     (:class:`~crunner_gym.pushes.RandomPushes` defaults: one every 3 s on average after the
-    first 2 s, 5 - 20 N s over 0.1 s, forward or backward); ``CRunnerSeesaw-v4`` puts the
+    first 2 s, 5 - 20 N s over 0.1 s, forward or backward); ``CRunnerSeesaw-v5`` puts the
     see-saw of :mod:`crunner_gym.terrain` (100 mm high, unknown to the controller) in the way.
 
 Action Space
@@ -128,7 +128,7 @@ Info
     - ``push_force_N``: the push on the trunk at ``time_s``, + forward [N].
 
 Arguments
-    ``gym.make("CRunner-v4", **kwargs)`` (or :class:`CRunnerEnv` directly) takes:
+    ``gym.make("CRunner-v5", **kwargs)`` (or :class:`CRunnerEnv` directly) takes:
 
     ========================= ============================================= ===================
     keyword                   meaning                                       default
@@ -199,6 +199,11 @@ Arguments
     mid-episode continues exactly as the original.
 
 Version History
+    - v5: the double support is held while the robot lags its reference (``walking.hold``,
+      :class:`~crunner_gym.gait.walker.Hold`: the pattern's clock slows in the double support
+      by the capture point's lag, so that a robot pushed back keeps both feet down until it has
+      caught up): HOLD_FIGURES. Everything else as v4; v4 is this env on the ``v4`` profile
+      (``gym.make("CRunner-v5", profile="v4")``, bit for bit).
     - v4: the swing foot's target starts at its measured pose at each lift-off and joins the
       primitive's over half the single support (``walking.liftoff_blend_fraction`` 0.5: a stance
       foot that tipped onto its toe after a push is no longer yanked back flat, and the trunk

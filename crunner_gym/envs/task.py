@@ -293,7 +293,7 @@ class WalkingTask:
         """The :data:`OBS_SIZE` entries of :data:`OBSERVATION_STRUCTURE`."""
         sim, walker = self.sim, self.walker
         pattern = walker.pattern
-        gait = pattern.gait(sim.time)
+        gait = walker.gait()
         com, vcom = sim.com(), sim.com_velocity()
         foot = sim.foot_pose(gait.stance)
         phase = 2 * np.pi * gait.phase

@@ -1,11 +1,11 @@
 """``crunner env-bench``: env steps per second and real-time factor on one core, beside
-Gymnasium's ``Walker2d-v5`` measured in the same run (a per-tick id, default ``CRunner-v4``, or
+Gymnasium's ``Walker2d-v5`` measured in the same run (a per-tick id, default ``CRunner-v5``, or
 a footstep id, whose env step is a gait step: ``env_dt_s`` is then the mean simulated time per
 step), and the median 1 kHz control tick
 (``tick_us``: the whole controller, physics and fall check, timed tick by tick on the same
 core; ``tick_us_mean`` beside it); the per-gait-step env's decisions per second
 (``step_env_decisions_per_s``, ``step_env_decisions_per_cpu_s``: ``--step-env``, default
-``CRunnerFootstep-v2`` with its planner, the zero action, ``--decisions`` of them);
+``CRunnerFootstep-v3`` with its planner, the zero action, ``--decisions`` of them);
 ``--profile``: the per-part breakdown of the tick [us per tick]; ``--workers N``: a
 vector env of N workers (Gymnasium's ``AsyncVectorEnv`` and SB3's ``SubprocVecEnv``) against
 one worker (``vector_speedup``); ``--soak N``: N env steps with resets and random pushes,
@@ -27,7 +27,7 @@ import time
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--env", default="CRunner-v4", help="env id, per-tick or footstep (default %(default)s)")
+    p.add_argument("--env", default="CRunner-v5", help="env id, per-tick or footstep (default %(default)s)")
     p.add_argument("--steps", type=int, default=200, help="env steps timed")
     p.add_argument("--control-rate", type=float, default=None, help="control_rate_hz of the env")
     p.add_argument("--soak", type=int, default=0, help="run a soak of this many env steps instead")
@@ -37,7 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="soak with uniform random residuals (default: zero, the model-based system)")
     p.add_argument("--seed", type=int, default=0, help="seed of the resets, the random pushes and actions")
     p.add_argument("--ticks", type=int, default=3000, help="control ticks timed one by one for tick_us")
-    p.add_argument("--step-env", default="CRunnerFootstep-v2",
+    p.add_argument("--step-env", default="CRunnerFootstep-v3",
                    help="per-gait-step env id whose zero-action decisions are timed (default %(default)s)")
     p.add_argument("--decisions", type=int, default=20, help="decisions of --step-env timed")
     p.add_argument("--profile", action="store_true", help="time the parts of the tick (printed, and under 'profile')")

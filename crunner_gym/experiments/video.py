@@ -11,7 +11,7 @@ import argparse
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", default=None,
-                   help="env id, per-tick or footstep (None: the --policy's own, else CRunner-v4)")
+                   help="env id, per-tick or footstep (None: the --policy's own, else CRunner-v5)")
     p.add_argument("--policy", default=None,
                    help="a trained policy (policy.zip) to act; default: the zero action. A per-tick policy's "
                         "control rate is --fps")

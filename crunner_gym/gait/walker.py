@@ -4,7 +4,9 @@ Per tick (the physics rate, 1 kHz): the pattern generator's reference
 (primitives, eq. (14)), the swing-foot adjustment of eq. (17) plus an
 optional external residual (the RL action), the balancer of eq. (18)-(22)
 with its QP, and the SEA cascade of eq. (30)-(31). At each touchdown the
-step planner (:mod:`crunner_gym.planning.planners`) chooses the next step task k.
+step planner (:mod:`crunner_gym.planning.planners`) chooses the next step task k. The
+pattern is sampled at its own clock (:attr:`Walker.clock_s`): the simulation's, but held back
+while a double support is held for a robot that lags its reference (:class:`Hold`).
 
 The per-tick arithmetic runs in compiled kernels (:mod:`crunner_gym.fast`): the pattern
 sample, the balancer's kinematics pass (which also gives eq. (17)'s CoM terms, so the
@@ -39,6 +41,7 @@ from crunner_gym.primitives.reference import Reference
 from crunner_gym.robot.sim import CRunnerSim
 
 DEFAULT_WALKING_YAML = CONFIG_DIR / "walking.yaml"
+HOLD_HEIGHT_MIN_M = 0.3   # [m] the CoM height Hold's omega assumes at least (a robot already falling)
 LIFTOFF_DSP_S = 0.01    # [s] the double support a lift-off re-plan tells the planner (none left: a short one)
 
 
@@ -57,6 +60,24 @@ class Reach:
 
     speed_mps: float = positive()   # its target descends at this speed below the planned sole
     max_m: float = positive()       # by at most this much
+
+
+@dataclass(frozen=True)
+class Hold:
+    """The double support held while the robot lags its reference: the pattern's clock (the time
+    at which the primitives are sampled) runs at a rate r in [0, 1] in the double support, 1 in the
+    single support. With the measured capture point xi = x + x-dot / omega (omega = sqrt(g / h), h
+    the CoM's height above the stance sole) and the reference's at rate r, xi_ref(r) = x_ref +
+    r v_ref / omega (its velocity scaled with the clock), the lag e(r) = xi_ref(r) - xi sets
+    r = clip(1 - (e(r) - dead_band_m) / band_m, 0, 1), solved for r in closed form; x_ref moves by
+    the landed foot's error against its planned foothold (eq. (17)'s shift with it), as the next
+    step's anchor (eq. (14)) will move it. A robot pushed back (or landed short) so stays in the
+    double support, both feet down and its balancer pulling towards the paused reference, until
+    its capture point has caught up; then the rear foot lifts. The reference's velocities scale
+    with r, its accelerations with r^2; its wrenches stay the primitive's."""
+
+    band_m: float = nonnegative()        # lag over the dead band that stops the clock [m]; 0: off
+    dead_band_m: float = nonnegative()   # lag the clock ignores [m]
 
 
 @dataclass(frozen=True)
@@ -79,6 +100,7 @@ class WalkingConfig:
                                                     # support (0: the primitive's from the lift-off on)
     adjustment: Adjustment
     reach: Reach
+    hold: Hold
     fall: Fall
 
     def __post_init__(self) -> None:
@@ -162,6 +184,7 @@ class Walker:
         self._lift_error = None    # the swing foot's pose less its reference's at the lift-off (liftoff_blend_fraction)
         self._balancing = None
         self._gains = self._gains_y = None     # the compliance gains and the posture they were made for
+        self.held_s = 0.0          # simulated time the pattern's clock stood still (Hold) [s]
 
     def set_residual(self, dx_m: float) -> None:
         """An external shift [m] of the current swing foot's landing (added to eq. (17))."""
@@ -202,10 +225,20 @@ class Walker:
         lo, hi = self.planner.landing_bounds_m(cur.step_length_m, cur.t_ssp_s, self.config.adjustment.max_m)
         self._landing[L_MIN], self._landing[L_MAX] = lo, hi
 
+    @property
+    def clock_s(self) -> float:
+        """The pattern's clock [s]: the simulation time less the time the double support was held
+        (:class:`Hold`); the primitives are sampled at it."""
+        return self.sim.time - self.held_s
+
+    def gait(self) -> GaitPhase:
+        """Stance leg, phase and step index now (at the pattern's clock)."""
+        return self.pattern.gait(self.clock_s)
+
     # ---- per tick ------------------------------------------------------------------------
     def tick(self) -> TickInfo:
         sim, pattern = self.sim, self.pattern
-        t = sim.time
+        t = self.clock_s
         if self.planner.replans_at_liftoff and self._landed is not None and pattern.step_over(t):
             # the step that begins now, decided again from the state at its lift-off (a push in the
             # double support, which the touchdown's decision did not know)
@@ -218,13 +251,20 @@ class Walker:
         gait = pattern.gait(t)
         swing = 1 - gait.stance
         in_dsp = all(ref.balancing)
+        if in_dsp and self.config.hold.band_m > 0.0:
+            rate = self._hold_rate(ref)
+            if rate < 1.0:
+                self.held_s += (1.0 - rate) * sim.model.opt.timestep
+                ref = reference(ref.y, ref.dy * rate, ref.ddy * rate ** 2, ref.wrenches, ref.balancing,
+                                dtau=None if ref.dtau is None else ref.dtau * rate,
+                                ddtau=None if ref.ddtau is None else ref.ddtau * rate ** 2)
         touchdown = in_dsp and not self._in_dsp
         self._in_dsp = in_dsp
         offset = np.zeros((2, 3))
         balancing = ref.balancing
         if touchdown:
             self._landed = sim.foot_pose(swing)[:2]
-            self._t_touchdown, self._felt = t, False
+            self._t_touchdown, self._felt = sim.time, False
             cur = pattern.current
             self.plan(ref, gait, cur.duration_s - cur.t_ssp_s, self._landed)
         if in_dsp and not self._felt:
@@ -236,7 +276,7 @@ class Walker:
             else:
                 r = self.config.reach
                 balancing = (True, False) if swing == 1 else (False, True)
-                offset[swing] = [self._shift, -min(r.speed_mps * (t - self._t_touchdown), r.max_m), 0.0]
+                offset[swing] = [self._shift, -min(r.speed_mps * (sim.time - self._t_touchdown), r.max_m), 0.0]
         if balancing != self._balancing:       # contact state changed: gains of eq. (25)-(29)
             self._balancing, self._gains_y = balancing, ref.y
             self._gains = self._compliance_gains(ref.y, balancing)
@@ -258,6 +298,18 @@ class Walker:
             if self._lift_error is None and self.config.liftoff_blend_fraction > 0.0:     # the lift-off's tick
                 self._lift_error = self.inner.balancer.foot_error()
         return TickInfo(ref, gait, tau_m, out.tau, out.W_bal, out.feasible, self._shift, touchdown)
+
+    def _hold_rate(self, ref: Reference) -> float:
+        """The pattern clock's rate in the double support (:class:`Hold`)."""
+        h = self.config.hold
+        sim = self.sim
+        c_ref, v_ref = self.reference_com(ref)
+        com, vcom = sim.com(), sim.com_velocity()
+        omega = np.sqrt(-sim.model.opt.gravity[2] / max(com[1] - self.pattern.anchor_z_m, HOLD_HEIGHT_MIN_M))
+        lag0 = c_ref[0] - (com[0] + vcom[0] / omega)       # e(0) [m]
+        if self._landed is not None:      # the reference as the landed foot will re-anchor it
+            lag0 += self._landed[0] - (self.pattern.anchor_x_m + self.pattern.current_k)
+        return float(np.clip((h.band_m + h.dead_band_m - lag0) / (h.band_m + max(v_ref, 0.0) / omega), 0.0, 1.0))
 
     def _compliance_gains(self, y: np.ndarray, balancing: tuple[bool, bool]):
         return compliance_gains(self.controller.balancer, self.inner.model, y, balancing, self.sim.stiffness,
