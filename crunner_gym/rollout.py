@@ -108,6 +108,7 @@ CHANNELS: dict[str, Callable[[WalkingSystem, EnergyMeter, TickInfo], object]] = 
     "com_m": lambda s, m, i: s.sim.com(),                   # [x, z]
     "com_ref_m": lambda s, m, i: s.walker.reference_com(i.reference)[0],
     "feet_x_m": lambda s, m, i: [s.sim.foot_pose(0)[0], s.sim.foot_pose(1)[0]],   # right, left soles
+    "held_s": lambda s, m, i: s.walker.held_s,              # time the pattern's clock stood still (Hold)
     "power_W": lambda s, m, i: m.powers(s.sim.dq(), s.sim.spring_torque(), s.sim.dtheta(),
                                         s.sim.motor_torque_applied),   # link, mechanical, electric (metrics)
 }

@@ -75,6 +75,13 @@ def test_push_trace_draws_one_trial_headless(capsys, tmp_path):
     assert res["push_s"] == pytest.approx(4.2) and res["end_s"] > res["push_s"]
 
 
+def test_push_trace_reports_the_held_double_support(capsys, tmp_path):
+    args = ("push-trace", "--json", "--controller", "mpc", "--impulse", "-25", "--phase", "0.75", "--out", str(tmp_path))
+    held, v4 = _run(capsys, *args), _run(capsys, *args, "--profile", "v4")
+    assert held["recovered"] and held["held_s"] > 0.05
+    assert not v4["recovered"] and v4["held_s"] == 0.0
+
+
 def test_push_trace_runs_the_protocols_profile_and_changes(capsys, tmp_path):
     args = ("push-trace", "--json", "--controller", "none", "--impulse", "25", "--phase", "0.5", "--trial", "1",
             "--out", str(tmp_path), "--profile", "paper")

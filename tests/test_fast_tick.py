@@ -57,7 +57,7 @@ def test_compiled_tick_matches_the_numpy_pinocchio_oracle(library):
         seen["left"] += pattern.stance == 1
         return ref
 
-    def checked_compute(ref, gains, landing=None):
+    def checked_compute(ref, gains, landing=None, sensed=None):
         y, dy = sim.y(), sim.dy()
         offset = ref.foot_offset.copy()
         shift = None
@@ -72,7 +72,7 @@ def test_compiled_tick_matches_the_numpy_pinocchio_oracle(library):
         tau_m = oracle_tick.sea(s.gains, s.K, s.B, s.torque_max, s.speed_max, s.dt, integral, tau, sim.q(), sim.dq(),
                                 sim.theta(), sim.dtheta(), ref.dtau, ref.ddtau,
                                 None if ref.ddtau is None else ref.ddy[3:])
-        fast_tau_m, out = compute(ref, gains, landing)
+        fast_tau_m, out = compute(ref, gains, landing, sensed)
         if shift is not None:
             _close(worst, "shift", bal.landing_shift(), shift, 1e-9)
         _close(worst, "foot_offset", ref.foot_offset, offset, 1e-9)

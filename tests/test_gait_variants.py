@@ -11,12 +11,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from crunner_gym.benchmark import PushProtocol, push_trial, trial_env
 from crunner_gym.cli import main
 from crunner_gym.config import ConfigError, from_mapping, load_yaml
 from crunner_gym.errors import InputError
+from crunner_gym.experiments.gait_variants import library_figures
 from crunner_gym.paths import PRIMITIVE_LIBRARY, PRIMITIVE_LIBRARY_2D
 from crunner_gym.primitives.library import PrimitiveLibrary
 from crunner_gym.primitives.ocp_config import DEFAULT_OCP_YAML, OcpConfig, Shaping, load_ocp_config, parameterization
+from crunner_gym.profiles import V4
 
 PITCH_BAND_RAD = 0.1745      # the shipped gait's band (10 deg)
 
@@ -176,8 +179,6 @@ def test_gait_variants_json_contract(capsys, library):
 
 @pytest.mark.parametrize("name, bound_bw", [("fzmin03", 0.3), ("fzmin05", 0.5)])
 def test_the_normal_force_variants_hold_their_lower_bound_where_the_baseline_unloads(name, bound_bw):
-    from crunner_gym.experiments.gait_variants import library_figures
-
     variants = Path(__file__).resolve().parent.parent / "optimization" / "data" / "variants"
     base, lib = (library_figures(variants / f"{n}.npz") for n in ("pitch10_margin", name))
     assert lib["shaping"]["normal_force_min_bw"] == bound_bw and base["shaping"]["normal_force_min_bw"] == 0.0
@@ -193,10 +194,8 @@ def test_the_full_normal_force_library_keeps_its_bound_and_lets_the_mpc_hold_a_t
     """``variants/fzmin03_full.npz``, the shipped library's procedure with f_z >= 0.3 m g: the
     shipped range of step lengths (0 - 0.375 m, 18 entries), every entry at its bound on the
     1 ms grid, and +25 N s pushed at the touchdown (phase 0.75 of the protocol's first pushed
-    step), which the MPC on the shipped library does not hold, held on it."""
-    from crunner_gym.benchmark import PushProtocol, push_trial, trial_env
-    from crunner_gym.experiments.gait_variants import library_figures
-
+    step), which the MPC on the shipped library does not hold, held on it (on profile v4, where
+    the library was measured: with the default's held double support both hold it)."""
     path = PRIMITIVE_LIBRARY.parent / "variants" / "fzmin03_full.npz"
     lib, shipped = library_figures(path), library_figures(PRIMITIVE_LIBRARY)
     assert lib["shaping"]["normal_force_min_bw"] == 0.3 and shipped["shaping"]["normal_force_min_bw"] == 0.0
@@ -205,7 +204,7 @@ def test_the_full_normal_force_library_keeps_its_bound_and_lets_the_mpc_hold_a_t
     assert min(e["min_f_z_total_bw"] for e in lib["entries"]) >= 0.3 - 1e-3
     held = {}
     for library in (None, str(path)):
-        env_id, kwargs = trial_env("mpc", PushProtocol(library=library))
+        env_id, kwargs = trial_env("mpc", PushProtocol(library=library, profile=V4))
         held[library] = push_trial(env_id, kwargs, 25.0, 0.75, 0, 0.1)["recovered"]
     assert held == {None: False, str(path): True}
 
@@ -215,8 +214,6 @@ def test_the_2d_normal_force_library_keeps_its_bound_at_every_duration():
     """``variants/timing_fzmin03/``, ``crunner optimize --durations`` with f_z >= 0.3 m g: the
     shipped 2-D library's durations, every entry of every file at its bound on the 1 ms grid,
     each file's steps symmetric about 0 (the backward ones the forward ones reversed)."""
-    from crunner_gym.experiments.gait_variants import library_figures
-
     folder = PRIMITIVE_LIBRARY.parent / "variants" / "timing_fzmin03"
     files = sorted(folder.glob("ssp_*.npz"))
     assert [f.name for f in files] == sorted(f.name for f in PRIMITIVE_LIBRARY_2D.glob("ssp_*.npz"))

@@ -3,6 +3,7 @@
 default), undisturbed walking never holds, and a backward push at the touchdown that the
 previous default (profile ``v4``) falls from is held in the double support and recovered."""
 
+import numpy as np
 import pytest
 
 from crunner_gym.benchmark import PushProtocol, push_trial, trial_env
@@ -60,3 +61,26 @@ def test_a_backward_push_at_the_touchdown_is_held_and_recovered():
         else:
             assert _HeldWatch.held_s == 0.0
     assert recovered == {None: True, V4: False}
+
+
+def test_the_compiled_capture_lag_is_the_capture_points_difference():
+    """:func:`crunner_gym.fast.planar.capture_lag` against MuJoCo's CoM of the simulated robot and
+    the link model's CoM of the reference, in a double support of the walk."""
+    system = WalkingSystem()
+    rollout = Rollout.of(system)
+    rollout.reset()
+    walker, sim = system.walker, system.sim
+    checked = 0
+    for _ in range(2000):
+        info = rollout.tick()
+        ref = info.reference
+        if not all(ref.balancing):
+            continue
+        lag, v_term = walker.inner.capture_lag(sim.sensed(), ref, walker.pattern.anchor_z_m, 0.3)
+        com, vcom = sim.com(), sim.com_velocity()
+        omega = np.sqrt(9.81 / (com[1] - walker.pattern.anchor_z_m))
+        c_ref, v_ref = walker.reference_com(ref)
+        assert lag == pytest.approx(c_ref[0] - (com[0] + vcom[0] / omega), abs=1e-9)
+        assert v_term == pytest.approx(max(v_ref, 0.0) / omega, abs=1e-9)
+        checked += 1
+    assert checked > 300

@@ -94,7 +94,8 @@ class Balancer:
         planar_model = PlanarModel.from_pinocchio(model)
         self._bodies, self._ancestry, self._soles = planar.pack_model(planar_model)
         self.mass_kg = float(sum(inertia.mass for inertia in model.inertias))
-        self.weight_N = -self.mass_kg * float(model.gravity.linear[2])      # m g [N]
+        self.gravity_m_s2 = -float(model.gravity.linear[2])                 # g [m/s^2]
+        self.weight_N = self.mass_kg * self.gravity_m_s2                    # m g [N]
         self.soles = tuple(frame_id(model, name) for name in SOLE_FRAMES)
         c = config.contact
         self.contact = c.model(robot.foot)
@@ -110,6 +111,15 @@ class Balancer:
     def reference_com(self, y: np.ndarray, dy: np.ndarray) -> tuple[float, float, float, float]:
         """CoM x, z [m] and its velocity x, z [m/s] of the link model at (y, dy)."""
         return planar.com_state(self._bodies, self._ancestry, np.asarray(y, dtype=float), np.asarray(dy, dtype=float))
+
+    def capture_lag(self, ysrc: np.ndarray, dysrc: np.ndarray, y_idx: np.ndarray, dy_idx: np.ndarray,
+                    ref: Reference, floor_z_m: float, h_min_m: float) -> tuple[float, float]:
+        """The reference's capture point at rest less the measured one at y = ysrc[y_idx], dy =
+        dysrc[dy_idx], and the reference's (forward) velocity term v_ref / omega [m], omega from
+        the measured CoM's height above ``floor_z_m`` (at least ``h_min_m``): link model
+        (:func:`crunner_gym.fast.planar.capture_lag`)."""
+        return planar.capture_lag(self._bodies, self._ancestry, ysrc, dysrc, y_idx, dy_idx, ref.y, ref.dy,
+                                  self.gravity_m_s2, floor_z_m, h_min_m)
 
     def compute(self, y: np.ndarray, dy: np.ndarray, ref: Reference, gains: ComplianceGains) -> BalancerOutput:
         """Desired link torques for the measured state (y, dy) [SI] and the reference sample."""

@@ -32,17 +32,25 @@ class InnerLoop:
                               config.sea.speed_command_fraction * a.motor_speed_max_rad_s, p.simulation.timestep_s)
         self._y_adr = np.concatenate([sim.base_qpos, sim.joint_qpos])     # y of eq. (1) in qpos
 
-    def compute(self, ref: Reference, gains: ComplianceGains,
-                landing: np.ndarray | None = None) -> tuple[np.ndarray, BalancerOutput]:
+    def capture_lag(self, sensed: tuple[np.ndarray, np.ndarray], ref: Reference, floor_z_m: float,
+                    h_min_m: float) -> tuple[float, float]:
+        """:meth:`Balancer.capture_lag` at the sensed state ``sensed`` (``sim.sensed()``'s)."""
+        qpos, qvel = sensed
+        return self.balancer.capture_lag(qpos, qvel, self._y_adr, self.sim.link_dof, ref, floor_z_m, h_min_m)
+
+    def compute(self, ref: Reference, gains: ComplianceGains, landing: np.ndarray | None = None,
+                sensed: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, BalancerOutput]:
         """Motor torques tau_m (6,) [N m] for this tick, and the balancer's output.
 
         ``ref.dtau``, ``ref.ddtau``: the planned link torque's derivatives (a primitive's), fed
         forward to the SEA cascade with the reference acceleration (eq. (30): theta_d-dot,
         theta_d-ddot); None at rest. The reference is not validated per tick (build it with
         :meth:`Reference.validate` or :meth:`Reference.hold` where it comes from outside).
-        ``landing``: the eq. (17) landing shift, see :meth:`Balancer.compute_at`."""
+        ``landing``: the eq. (17) landing shift, see :meth:`Balancer.compute_at`. ``sensed``: this
+        tick's ``sim.sensed()`` where the caller read it already (None: read here; the sensors'
+        noise is fresh each read, so one read a tick)."""
         s = self.sim
-        qpos, qvel = s.sensed()
+        qpos, qvel = s.sensed() if sensed is None else sensed
         out = self.balancer.compute_at(qpos, qvel, self._y_adr, s.link_dof, ref, gains, landing)
         ddtau_d = ref.ddtau
         tau_m = self.sea.compute_at(out.tau, qpos, qvel, qpos, qvel, s.joint_qpos, s.joint_dof, s.rotor_qpos,

@@ -202,7 +202,9 @@ Version History
     - v5: the double support is held while the robot lags its reference (``walking.hold``,
       :class:`~crunner_gym.gait.walker.Hold`: the pattern's clock slows in the double support
       by the capture point's lag, so that a robot pushed back keeps both feet down until it has
-      caught up): HOLD_FIGURES. Everything else as v4; v4 is this env on the ``v4`` profile
+      caught up): on push-eval's protocol every controller recovers 5 N s more backward, the MPC
+      25 / 25 N s instead of 15 / 20 (``optimization/data/README.md``, the sixth round); undisturbed
+      the clock never stops. Everything else as v4; v4 is this env on the ``v4`` profile
       (``gym.make("CRunner-v5", profile="v4")``, bit for bit).
     - v4: the swing foot's target starts at its measured pose at each lift-off and joins the
       primitive's over half the single support (``walking.liftoff_blend_fraction`` 0.5: a stance

@@ -9,13 +9,16 @@ records every tick and draws, headless, into ``--out``
 
 1. CoM x and capture point x (x + v / omega, omega = sqrt(g / z_CoM)) against the feet's sole
    points and the measured CoP (while a foot carries more than :data:`COP_LOAD_MIN_N`), the planned
-   landings (the pattern's anchor plus the step length, at each touchdown) and the landed soles;
+   landings (the pattern's anchor plus the step length, at each touchdown), the landed soles, and
+   the ticks at which the double support was held (the pattern's clock slowed:
+   :class:`~crunner_gym.gait.walker.Hold`) shaded;
 2. the normal force per foot [N];
 3. the trunk (base) pitch [rad] and the actuator-limit ticks (markers);
 
 every panel with the push's window shaded and the first failure cause (or, recovered, the first
 cause seen) marked at its onset. Prints ``recovered``, ``cause``, ``causes`` {cause: onset [s after
-the push]}, ``push_s``, ``end_s`` and ``plot``.
+the push]}, ``push_s``, ``end_s``, ``held_s`` (the simulated time the pattern's clock stood
+still in the trial [s]) and ``plot``.
 """
 
 from __future__ import annotations
@@ -57,7 +60,8 @@ class _Trace:
 
     def __init__(self, task):
         self.task = task
-        self.rows: dict[str, list] = {k: [] for k in ("t", "com", "cp", "feet", "cop", "fz", "pitch", "limits")}
+        self.rows: dict[str, list] = {k: [] for k in ("t", "com", "cp", "feet", "cop", "fz", "pitch", "limits",
+                                                                   "held")}
         self.planned: list[tuple[float, float]] = []       # (t [s], planned landing x [m]) at touchdowns
         self.landed: list[tuple[float, float]] = []        # (t [s], landed sole x [m])
 
@@ -72,7 +76,7 @@ class _Trace:
         r = self.rows
         for key, value in (("t", t), ("com", com[0]), ("cp", com[0] + v[0] / np.sqrt(GRAVITY_M_S2 / com[1])),
                            ("feet", feet), ("cop", cop), ("fz", W[:, 1].copy()), ("pitch", sim.base_pose()[2]),
-                           ("limits", c.motor_torque + c.motor_speed + c.link_torque)):
+                           ("limits", c.motor_torque + c.motor_speed + c.link_torque), ("held", walker.held_s)):
             r[key].append(value)
         if info.touchdown:
             swing = 1 - info.gait.stance
@@ -104,6 +108,7 @@ def run(args: argparse.Namespace) -> dict:
 
     result = push_trial(env_id, kwargs, args.impulse, protocol.phases[0], args.trial, protocol.duration_s,
                         observers=[record])
+    result["held_s"] = float(traces[0].rows["held"][-1]) if traces[0].rows["held"] else 0.0
     title = f"{args.controller}, {args.impulse:+g} N s at phase {protocol.phases[0]:g}, trial {args.trial}"
     result["plot"] = _plot(traces[0], result, protocol.duration_s, title, Path(args.out))
     return {"controller": args.controller, "impulse_Ns": args.impulse, "phase": protocol.phases[0],
@@ -131,6 +136,10 @@ def _plot(trace: _Trace, result: dict, duration_s: float, title: str, out: Path)
         shown = [(tt, x) for tt, x in points if tt >= t0 - BEFORE_PUSH_S]
         if shown:
             ax.plot(*zip(*shown), marker, ls="none", color="C3", mfc="none", label=name)
+    held = np.diff(a["held"][keep], prepend=a["held"][keep][:1]) > 0
+    if held.any():
+        ax.fill_between(t, 0.0, 1.0, where=held, transform=ax.get_xaxis_transform(), color="C9", alpha=0.25,
+                        lw=0, label="double support held")
     ax.set_ylabel("x [m]")
     ax.legend(loc="upper left", fontsize=7, ncol=2)
     axes[1].plot(t, a["fz"][keep, 0], color="C0", label="right f_z")

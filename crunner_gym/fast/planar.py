@@ -171,6 +171,24 @@ def com_state(bd, anc, y, dy):
 
 
 @nb.njit(cache=True)
+def capture_lag(bd, anc, ysrc, dysrc, y_idx, dy_idx, yd, dyd, gravity, floor_z, h_min):
+    """(xi_ref - xi, v_ref / omega) [m]: the capture point x + x-dot / omega of the reference
+    (yd, dyd) at rest (its velocity term apart) less the measured one at (ysrc[y_idx],
+    dysrc[dy_idx]), and the reference's velocity term (forward only, >= 0), omega = sqrt(gravity
+    / h) with h the measured CoM's height above ``floor_z``, at least ``h_min`` [m]
+    (:class:`crunner_gym.gait.walker.Hold`)."""
+    y = np.empty(NDOF)
+    dy = np.empty(NDOF)
+    for k in range(NDOF):
+        y[k] = ysrc[y_idx[k]]
+        dy[k] = dysrc[dy_idx[k]]
+    cx, cz, vx, _ = com_state(bd, anc, y, dy)
+    rx, _, rvx, _ = com_state(bd, anc, yd, dyd)
+    omega = np.sqrt(gravity / max(cz - floor_z, h_min))
+    return rx - (cx + vx / omega), max(rvx, 0.0) / omega
+
+
+@nb.njit(cache=True)
 def balance(bd, anc, soles, ysrc, dysrc, y_idx, dy_idx, yd, dyd, ddyd, bal0, bal1, offset, gains, weight,
             landing, out, G, Wint):
     """Eq. (18)-(22) up to the QP, for the measured (y, dy) = (ysrc[y_idx], dysrc[dy_idx]) and the
@@ -340,6 +358,7 @@ def warm_up() -> None:
     out = np.zeros(O_SIZE)
     com_state(bd, anc, y, y)
     idx = np.arange(9, dtype=np.int32)
+    capture_lag(bd, anc, y, y, idx, idx, y, y, 9.81, 0.0, 0.3)
     lnd = np.zeros(L_SIZE)
     lnd[L_SWING] = 1.0
     n = balance(bd, anc, soles, y, y, idx, idx, y, y, y, True, False, np.zeros((2, 3)), np.zeros((4, 3, 3)), 1.0, lnd,

@@ -251,8 +251,9 @@ class Walker:
         gait = pattern.gait(t)
         swing = 1 - gait.stance
         in_dsp = all(ref.balancing)
+        sensed = sim.sensed()
         if in_dsp and self.config.hold.band_m > 0.0:
-            rate = self._hold_rate(ref)
+            rate = self._hold_rate(sensed, ref)
             if rate < 1.0:
                 self.held_s += (1.0 - rate) * sim.model.opt.timestep
                 ref = reference(ref.y, ref.dy * rate, ref.ddy * rate ** 2, ref.wrenches, ref.balancing,
@@ -292,24 +293,20 @@ class Walker:
             np.array(balancing)[:, None], ref.wrenches, 0.0)
         bref = reference(ref.y, ref.dy, ref.ddy, wrenches, balancing, dtau=ref.dtau, ddtau=ref.ddtau,
                          foot_offset=offset)
-        tau_m, out = self.inner.compute(bref, self._gains, landing)
+        tau_m, out = self.inner.compute(bref, self._gains, landing, sensed)
         if landing is not None:
             self._shift = self.inner.balancer.landing_shift()
             if self._lift_error is None and self.config.liftoff_blend_fraction > 0.0:     # the lift-off's tick
                 self._lift_error = self.inner.balancer.foot_error()
         return TickInfo(ref, gait, tau_m, out.tau, out.W_bal, out.feasible, self._shift, touchdown)
 
-    def _hold_rate(self, ref: Reference) -> float:
-        """The pattern clock's rate in the double support (:class:`Hold`)."""
+    def _hold_rate(self, sensed: tuple[np.ndarray, np.ndarray], ref: Reference) -> float:
+        """The pattern clock's rate in the double support (:class:`Hold`), at the sensed state."""
         h = self.config.hold
-        sim = self.sim
-        c_ref, v_ref = self.reference_com(ref)
-        com, vcom = sim.com(), sim.com_velocity()
-        omega = np.sqrt(-sim.model.opt.gravity[2] / max(com[1] - self.pattern.anchor_z_m, HOLD_HEIGHT_MIN_M))
-        lag0 = c_ref[0] - (com[0] + vcom[0] / omega)       # e(0) [m]
+        lag0, v_term = self.inner.capture_lag(sensed, ref, self.pattern.anchor_z_m, HOLD_HEIGHT_MIN_M)   # e(0) [m]
         if self._landed is not None:      # the reference as the landed foot will re-anchor it
             lag0 += self._landed[0] - (self.pattern.anchor_x_m + self.pattern.current_k)
-        return float(np.clip((h.band_m + h.dead_band_m - lag0) / (h.band_m + max(v_ref, 0.0) / omega), 0.0, 1.0))
+        return float(np.clip((h.band_m + h.dead_band_m - lag0) / (h.band_m + v_term), 0.0, 1.0))
 
     def _compliance_gains(self, y: np.ndarray, balancing: tuple[bool, bool]):
         return compliance_gains(self.controller.balancer, self.inner.model, y, balancing, self.sim.stiffness,
