@@ -43,8 +43,11 @@ def test_walks_at_the_target_speed(library, planner):
 def test_landing_residual_moves_the_foot(library):
     _, _, plain = _walk(library, 4.0, planner="none")
     _, _, shifted = _walk(library, 4.0, planner="none", residual=0.04)
-    # the swing foot lands ~4 cm further than without (relative to the stance foot)
-    assert np.mean(shifted[1:] - plain[1:]) == pytest.approx(0.04, abs=0.015)
+    # the swing foot lands ~4 cm further than without (relative to the stance foot); each time the
+    # double support is held a little (the landed foot's reference ahead of the capture point), so
+    # fewer steps fit in the 4 s
+    n = min(len(plain), len(shifted))
+    assert n >= 4 and np.mean(shifted[1:n] - plain[1:n]) == pytest.approx(0.04, abs=0.015)
 
 
 def test_same_start_same_walk(library):

@@ -28,10 +28,12 @@ CRunnerSeesaw-v2: *tick
 CRunner-v3: *tick              # the successors (configs/profiles.yaml's v3 and default): the same hyperparameters
 CRunnerPush-v3: *tick
 CRunnerSeesaw-v3: *tick
+CRunner-v4: *tick
 CRunner-v5: *tick
+CRunnerPush-v4: *tick
 CRunnerPush-v5: *tick
+CRunnerSeesaw-v4: *tick
 CRunnerSeesaw-v5: *tick
-
 # One decision per gait step (a semi-MDP): an env step is one gait step of ~0.6 - 1.07 s (or
 # the rest of one after a push), ~25 per 20 s episode; the env ids' own residuals (landing, timing).
 CRunnerFootstep-v0: &footstep
@@ -53,7 +55,9 @@ CRunnerFootstep-v0: &footstep
 CRunnerFootstepSeesaw-v0: *footstep
 CRunnerFootstep-v1: *footstep
 CRunnerFootstepSeesaw-v1: *footstep
+CRunnerFootstep-v2: *footstep
 CRunnerFootstep-v3: *footstep
+CRunnerFootstepSeesaw-v2: *footstep
 CRunnerFootstepSeesaw-v3: *footstep
 # Trained as push-eval tests (a trial: one 0.1 s push, not fallen 4 s later): 8 s episodes with
 # one push 2 - ~4 s in (2 s + an exponential gap of mean 0.5 s: a random gait phase; 2 % after
@@ -67,4 +71,5 @@ CRunnerFootstepPush-v0: &push
     pushes: {interval_s: 0.5, start_after_s: 2.0, impulse_min_Ns: 10.0, impulse_max_Ns: 35.0,
              duration_s: 0.1, max_pushes: 1}
 CRunnerFootstepPush-v1: *push
+CRunnerFootstepPush-v2: *push
 CRunnerFootstepPush-v3: *push

@@ -22,10 +22,12 @@ CRunnerSeesaw-v2: *tick
 CRunner-v3: *tick              # the successors (configs/profiles.yaml's v3 and default): the same hyperparameters
 CRunnerPush-v3: *tick
 CRunnerSeesaw-v3: *tick
+CRunner-v4: *tick
 CRunner-v5: *tick
+CRunnerPush-v4: *tick
 CRunnerPush-v5: *tick
+CRunnerSeesaw-v4: *tick
 CRunnerSeesaw-v5: *tick
-
 # One decision per gait step (a semi-MDP; see ppo.yml); the env ids' own residuals (landing, timing).
 CRunnerFootstep-v0: &footstep
   n_envs: 2
@@ -45,7 +47,9 @@ CRunnerFootstep-v0: &footstep
 CRunnerFootstepSeesaw-v0: *footstep
 CRunnerFootstep-v1: *footstep
 CRunnerFootstepSeesaw-v1: *footstep
+CRunnerFootstep-v2: *footstep
 CRunnerFootstep-v3: *footstep
+CRunnerFootstepSeesaw-v2: *footstep
 CRunnerFootstepSeesaw-v3: *footstep
 # The shipped policy's recipe (learning/data/residual, `crunner train` with no arguments): the
 # balancer's CoM damping ratio alone, once per gait step, trained as push-eval tests: one push per
@@ -63,4 +67,5 @@ CRunnerFootstepPush-v0: &push
     pushes: {interval_s: 0.5, start_after_s: 2.0, impulse_min_Ns: 12.0, impulse_max_Ns: 28.0,
              duration_s: 0.1, max_pushes: 1}
 CRunnerFootstepPush-v1: *push
+CRunnerFootstepPush-v2: *push
 CRunnerFootstepPush-v3: *push

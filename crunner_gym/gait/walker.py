@@ -73,8 +73,10 @@ class Hold:
     the landed foot's error against its planned foothold (eq. (17)'s shift with it), as the next
     step's anchor (eq. (14)) will move it. A robot pushed back (or landed short) so stays in the
     double support, both feet down and its balancer pulling towards the paused reference, until
-    its capture point has caught up; then the rear foot lifts. The reference's velocities scale
-    with r, its accelerations with r^2; its wrenches stay the primitive's."""
+    its capture point has caught up; then the rear foot lifts. A foot landed ahead of its plan (eq.
+    (17) after a forward push, or a landing residual) holds it too, until the capture point has
+    reached the landed foot's reference. The reference's velocities scale with r, its
+    accelerations with r^2; its wrenches stay the primitive's."""
 
     band_m: float = nonnegative()        # lag over the dead band that stops the clock [m]; 0: off
     dead_band_m: float = nonnegative()   # lag the clock ignores [m]
