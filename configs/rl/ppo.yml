@@ -34,6 +34,7 @@ CRunnerPush-v4: *tick
 CRunnerPush-v5: *tick
 CRunnerSeesaw-v4: *tick
 CRunnerSeesaw-v5: *tick
+
 # One decision per gait step (a semi-MDP): an env step is one gait step of ~0.6 - 1.07 s (or
 # the rest of one after a push), ~25 per 20 s episode; the env ids' own residuals (landing, timing).
 CRunnerFootstep-v0: &footstep

@@ -28,6 +28,7 @@ CRunnerPush-v4: *tick
 CRunnerPush-v5: *tick
 CRunnerSeesaw-v4: *tick
 CRunnerSeesaw-v5: *tick
+
 # One decision per gait step (a semi-MDP; see ppo.yml); the env ids' own residuals (landing, timing).
 CRunnerFootstep-v0: &footstep
   n_envs: 2

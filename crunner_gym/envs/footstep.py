@@ -1,7 +1,7 @@
 """The walking C-Runner deciding once per footstep: :class:`CRunnerFootstepEnv`, registered as
 ``CRunnerFootstep-v3``, ``CRunnerFootstepPush-v3`` and ``CRunnerFootstepSeesaw-v3`` (and their
-previous versions, the same on a profile: ``-v2`` on ``v4``, ``-v1`` on ``v3``, ``-v0`` on ``paper``); what is not listed here is as in
-:mod:`crunner_gym.envs.per_tick`.
+previous versions, the same on a profile: ``-v2`` on ``v4``, ``-v1`` on ``v3``, ``-v0`` on
+``paper``); what is not listed here is as in :mod:`crunner_gym.envs.per_tick`.
 
 Description
     The walking system of :class:`~crunner_gym.envs.per_tick.CRunnerEnv` (by default the

@@ -333,8 +333,9 @@ class Walker:
 
     def plan(self, ref: Reference, gait: GaitPhase, dsp_s: float, landed_m: np.ndarray) -> None:
         """The next step task from the planner, given the measured and the planned state with the
-        double support of ``dsp_s`` [s] ahead and the landed sole at ``landed_m`` (x, z) [m]: at the touchdown (the whole DSP) and, for a planner
-        that ``replans_at_liftoff``, again at the lift-off (:data:`LIFTOFF_DSP_S`). A state with
+        double support of ``dsp_s`` [s] ahead and the landed sole at ``landed_m`` (x, z) [m]: at
+        the touchdown (the whole DSP) and, for a planner that ``replans_at_liftoff``, again at the
+        lift-off (:data:`LIFTOFF_DSP_S`). A state with
         the CoM not above the landed sole (the robot tumbling, before the fall criterion sees
         it) is no state to plan from: the nominal step, counted as a planner failure."""
         sim = self.sim
