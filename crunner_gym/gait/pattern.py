@@ -239,11 +239,11 @@ def time_warp(t_s: float, t_ssp_s: float, rho: float) -> tuple[float, float, flo
 
 def _row(prim, t_step: float) -> tuple[np.ndarray, bool]:
     """A primitive's packed row at ``t_step`` and whether it carries torques: a
-    :class:`~crunner_gym.primitives.primitive.Primitive`'s table row, or any StepPrimitive's
-    sample packed."""
+    :class:`~crunner_gym.primitives.primitive.Primitive`'s table row (linear between its rows off
+    the 1 ms grid), or any StepPrimitive's sample packed."""
     row = getattr(prim, "row", None)
     if row is not None:
-        return row(t_step), True
+        return row(t_step, interpolate=True), True
     s = prim.sample(t_step)
     torques = s.tau is not None and s.dtau is not None and s.ddtau is not None
     z = np.zeros(6)

@@ -61,13 +61,21 @@ class Primitive:
                 [s["y"], s["dy"], s["ddy"], s["wrench"].reshape(-1, 6), s["tau"], s["dtau"], s["ddtau"]], axis=1))
         return self._packed
 
-    def row(self, t_s: float) -> np.ndarray:
-        """The packed row at ``t_s`` [s]: the table's on grid instants, else evaluated exactly."""
+    def row(self, t_s: float, interpolate: bool = False) -> np.ndarray:
+        """The packed row at ``t_s`` [s]: the table's on grid instants; between them evaluated
+        exactly, or with ``interpolate`` linear between the neighbouring table rows
+        (:func:`crunner_gym.fast.tabulate.table_row`: ~1 us against ~1 ms, error ~1e-7 of a
+        quantity; the pattern generator's, whose clock leaves the grid while a double support is
+        held)."""
         table = self.table
         i = t_s / self.TABLE_DT_S
         j = int(round(i))
         if abs(i - j) < 1e-6 and 0 <= j < len(table):
             return table[j]
+        if interpolate and 0.0 <= t_s <= (len(table) - 1) * self.TABLE_DT_S:
+            out = np.empty(table.shape[1])
+            tabulate.table_row(table, self.TABLE_DT_S, t_s, out)
+            return out
         return pack(self.evaluate(t_s))
 
     def sample(self, t_s: float) -> Reference:
