@@ -64,9 +64,9 @@ class Primitive:
     def row(self, t_s: float, interpolate: bool = False) -> np.ndarray:
         """The packed row at ``t_s`` [s]: the table's on grid instants; between them evaluated
         exactly, or with ``interpolate`` linear between the neighbouring table rows
-        (:func:`crunner_gym.fast.tabulate.table_row`: ~1 us against ~1 ms, error ~1e-7 of a
-        quantity; the pattern generator's, whose clock leaves the grid while a double support is
-        held)."""
+        (:func:`crunner_gym.fast.tabulate.table_row`: ~3 us against ~1 ms; the error is dt^2 / 8
+        times the second derivative, e.g. at most 1.3e-5 in y over the 0.14 m step): the pattern
+        generator's, whose clock leaves the grid while a double support is held."""
         table = self.table
         i = t_s / self.TABLE_DT_S
         j = int(round(i))
