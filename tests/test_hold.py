@@ -36,30 +36,16 @@ def test_undisturbed_walking_never_holds_and_the_clock_is_the_simulations():
     assert walker.held_s == 0.0 and not rollout.fell
 
 
-class _HeldWatch:
-    """A push trial's observer: the most simulated time the pattern's clock has stood still [s]."""
-
-    held_s = 0.0
-
-    def __init__(self, task):
-        self.walker = task.walker
-
-    def __call__(self, info) -> None:
-        _HeldWatch.held_s = max(_HeldWatch.held_s, self.walker.held_s)
-
-
 def test_a_backward_push_at_the_touchdown_is_held_and_recovered():
     """-25 N s at phase 0.75 (the touchdown) of the protocol's first pushed step, the MPC: the
     robot falls without the hold (the QP infeasible), recovers with it, its clock held back."""
-    recovered = {}
+    recovered, held = {}, {}
     for profile in (None, V4):
         env_id, kwargs = trial_env("mpc", PushProtocol(profile=profile))
-        _HeldWatch.held_s = 0.0
-        recovered[profile] = push_trial(env_id, kwargs, -25.0, 0.75, 0, 0.1, observers=[_HeldWatch])["recovered"]
-        if profile is None:
-            assert _HeldWatch.held_s > 0.05
-        else:
-            assert _HeldWatch.held_s == 0.0
+        seen = held[profile] = []
+        watch = lambda task: (lambda info: seen.append(task.walker.held_s))  # noqa: E731
+        recovered[profile] = push_trial(env_id, kwargs, -25.0, 0.75, 0, 0.1, observers=[watch])["recovered"]
+    assert max(held[None]) > 0.05 and max(held[V4]) == 0.0
     assert recovered == {None: True, V4: False}
 
 

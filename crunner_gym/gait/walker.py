@@ -308,7 +308,7 @@ class Walker:
         lag0, v_term = self.inner.capture_lag(sensed, ref, self.pattern.anchor_z_m, HOLD_HEIGHT_MIN_M)   # e(0) [m]
         if self._landed is not None:      # the reference as the landed foot will re-anchor it
             lag0 += self._landed[0] - (self.pattern.anchor_x_m + self.pattern.current_k)
-        return float(np.clip((h.band_m + h.dead_band_m - lag0) / (h.band_m + v_term), 0.0, 1.0))
+        return min(max((h.band_m + h.dead_band_m - lag0) / (h.band_m + v_term), 0.0), 1.0)   # scalar: no np.clip
 
     def _compliance_gains(self, y: np.ndarray, balancing: tuple[bool, bool]):
         return compliance_gains(self.controller.balancer, self.inner.model, y, balancing, self.sim.stiffness,
