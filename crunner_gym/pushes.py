@@ -110,7 +110,7 @@ class PushSchedule:
     def __init__(self, body_id: int, pushes: list[Push] | tuple[Push, ...] = ()):
         self.body_id = body_id
         self.pushes = sorted(_pushes(pushes), key=lambda p: p.start_s)
-        self._applied_N = 0.0     # the force this schedule has in xfrc_applied now
+        self.applied_N = 0.0      # the force this schedule has in xfrc_applied now [N]
 
     def add(self, push: Push) -> None:
         self.pushes = sorted([*self.pushes, *_pushes([push])], key=lambda p: p.start_s)
@@ -122,7 +122,15 @@ class PushSchedule:
         """Make this schedule's share of the body's horizontal force the push at ``t_s`` [s];
         returns it [N]."""
         f = self.force_at(t_s)
-        if f != self._applied_N:
-            data.xfrc_applied[self.body_id, 0] += f - self._applied_N
-            self._applied_N = f
+        if f != self.applied_N:
+            data.xfrc_applied[self.body_id, 0] += f - self.applied_N
+            self.applied_N = f
         return f
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """The pushes as the compiled loop applies them (:func:`crunner_gym.fast.loop.run`'s
+        ``push_start`` to ``push_body``): start [s], duration [s], force [N], in this order, and
+        the body."""
+        return (np.array([p.start_s for p in self.pushes], dtype=float),
+                np.array([p.duration_s for p in self.pushes], dtype=float),
+                np.array([p.force_N for p in self.pushes], dtype=float), self.body_id)

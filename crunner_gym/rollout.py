@@ -14,12 +14,15 @@ rigid-compare, stand, push-eval, ...) run through it.
 
 from __future__ import annotations
 
+import math
+import sys
 from typing import Any, Callable, Iterable, Protocol, Sequence
 
 import numpy as np
 from tqdm import tqdm
 
 from crunner_gym.errors import NotResetError
+from crunner_gym.fast import loop
 from crunner_gym.gait.walker import Fall, TickInfo
 from crunner_gym.metrics import EnergyMeter
 from crunner_gym.pushes import Push, PushSchedule
@@ -69,23 +72,72 @@ class Rollout:
         :class:`~crunner_gym.errors.NotResetError` before the first :meth:`reset`."""
         if not self.started:
             raise NotResetError("call Rollout.reset() before tick() or run(): it sets the controller's start state")
-        sim = self.sim
-        d = sim.data
+        d = self.sim.data
         self.pushes.apply(d, d.time)
         info = self.controller.tick()
+        self._plant(info)
+        return info
+
+    def _plant(self, info: Any) -> None:
+        """The tick's end: the plant steps with the controller's command, the effort and the QP
+        fallbacks are counted, the fall checked."""
+        sim = self.sim
         tau_m = info.tau_m
         sim.step(tau_m)
         self.effort_Nm2s += float(tau_m @ tau_m) * self._dt
         self.qp_infeasible_ticks += int(not info.qp_feasible)
         self.fell = sim.fallen(self.fall.base_height_min_m)
-        return info
+
+    def advance(self, max_ticks: int, until_s: float = math.inf) -> tuple[int, Any]:
+        """Up to ``max_ticks`` (>= 1) ticks while the simulated time is below ``until_s`` [s] (at
+        least one), ending after a fall and after a tick that ran in Python; returns (ticks run,
+        the last tick's info). The ticks between events run compiled
+        (:func:`crunner_gym.fast.loop.run`: the same states as :meth:`tick`'s, bit for bit) for
+        a :class:`~crunner_gym.gait.walker.Walker` on a sim that steps compiled
+        (:meth:`~crunner_gym.robot.sim.CRunnerSim.loop_views`); an event's tick (a touchdown, a
+        new step, a contact change, a QP fallback, ...) and every tick of another controller run
+        in Python, :meth:`tick`."""
+        if not self.started:
+            raise NotResetError("call Rollout.reset() before tick() or run(): it sets the controller's start state")
+        sim, walker = self.sim, self.controller
+        plant = sim.loop_views() if hasattr(walker, "loop_arguments") else None
+        state = np.zeros(loop.S_SIZE)
+        args = None if plant is None or not sim.time < until_s else walker.loop_arguments(state)
+        if args is None:
+            return 1, self.tick()
+        state[loop.S_EFFORT], state[loop.S_PUSH] = self.effort_Nm2s, self.pushes.applied_N
+        n, why = loop.run(max_ticks, until_s, state, *plant, self.fall.base_height_min_m, self._dt, *sim.loop_drive(),
+                          *self.pushes.arrays(), *args)
+        self.effort_Nm2s = float(state[loop.S_EFFORT])
+        self.pushes.applied_N = float(state[loop.S_PUSH])
+        sim.add_limit_ticks(int(state[loop.S_LIM_TORQUE]), int(state[loop.S_LIM_SPEED]), int(state[loop.S_LIM_LINK]))
+        if why == loop.FALLBACK:
+            info = walker.loop_fallback(state, args)
+            self._plant(info)
+            return n + 1, info
+        info = walker.loop_returned(state, n, args)
+        if why == loop.BAD_COMMAND:
+            sim.step(args[loop.WALKER_ARGS.index("tau_m")])      # the drive's error for a command that is not finite
+        if why == loop.FELL:
+            self.fell = True
+        elif why == loop.EVENT:
+            return n + 1, self.tick()
+        return n, info
 
     def run(self, max_ticks: int | None = None, until_s: float | None = None,
             stop: Callable[[], bool] | None = None, observers: Sequence[Observer] = ()) -> int:
         """Tick until a fall, ``max_ticks`` ticks, the simulated time ``until_s`` [s], or
         ``stop()``; after each tick that did not fall the observers see it, then ``stop()`` is
-        asked. Returns the ticks run."""
+        asked. Returns the ticks run. Without observers and ``stop`` the ticks :meth:`advance`."""
         sim, n = self.sim, 0
+        if not observers and stop is None:
+            limit = math.inf if until_s is None else until_s
+            while (max_ticks is None or n < max_ticks) and sim.time < limit:
+                k, _ = self.advance(sys.maxsize if max_ticks is None else max_ticks - n, limit)
+                n += k
+                if self.fell:
+                    break
+            return n
         while (max_ticks is None or n < max_ticks) and (until_s is None or sim.time < until_s):
             info = self.tick()
             n += 1

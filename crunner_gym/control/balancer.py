@@ -106,7 +106,7 @@ class Balancer:
         self._gains_packed = np.zeros((4, 3, 3))
         self._out = np.zeros(planar.O_SIZE)
         self._G = np.zeros((3, 6))          # G of eq. (21), written by the kernel: its first 3 n columns
-        self._qp_args: dict[int, tuple] = {}     # per number of balancing feet (_qp_arguments)
+        self._qp_args: dict[int, tuple] = {}     # per number of balancing feet (qp_arguments)
 
     def reference_com(self, y: np.ndarray, dy: np.ndarray) -> tuple[float, float, float, float]:
         """CoM x, z [m] and its velocity x, z [m/s] of the link model at (y, dy)."""
@@ -135,40 +135,68 @@ class Balancer:
         and qvel, no copies). ``landing`` (:data:`crunner_gym.fast.planar.L_SIZE`): the eq. (17)
         landing shift of a swing foot from this tick's kinematics (its x target moves in
         ``ref.foot_offset``; the shift is :meth:`landing_shift` afterwards)."""
-        if gains is not self._gains:
-            self._gains = gains
-            self._gains_packed = np.stack([gains.K_com, gains.D_com, gains.K_foot, gains.D_foot]).astype(float)
         out = np.empty(planar.O_SIZE)
         W_int = np.empty((2, 3))
         W_bal = np.empty((2, 3))
         r = np.empty(3)
-        self._out = out
         bal = ref.balancing
-        n = 1 + (bal[0] and bal[1])
-        qp_args = self._qp_args.get(n)
-        if qp_args is None:
-            qp_args = self._qp_arguments(n)
+        qp_args = self.qp_arguments(1 + (bal[0] and bal[1]))
         code = qp_kernels.balance_qp(self._bodies, self._ancestry, self._soles, ysrc, dysrc, y_idx, dy_idx, ref.y,
-                                     ref.dy, ref.ddy, bal[0], bal[1], ref.foot_offset, self._gains_packed,
-                                     self.weight_N, _NO_LANDING if landing is None else landing, ref.wrenches, out,
+                                     ref.dy, ref.ddy, bal[0], bal[1], ref.foot_offset, self.packed_gains(gains),
+                                     self.weight_N, NO_LANDING if landing is None else landing, ref.wrenches, out,
                                      self._G, W_int, *qp_args, r, W_bal)
+        return self.settle(code, bal, out, W_int, W_bal, r)
+
+    def settle(self, code: int, balancing: tuple[bool, bool], out: np.ndarray, W_int: np.ndarray,
+               W_bal: np.ndarray, r: np.ndarray) -> BalancerOutput:
+        """The output of the balancer's kernel (:func:`crunner_gym.fast.qp.balance_qp`, ``code``
+        its result, on :meth:`qp_arguments` and these buffers): the QP's warm-start log, and where
+        the exact QP was not feasible its fallback (:meth:`WrenchQP.settle`)."""
+        self._out = out
         if code == 0:
             raise ValueError("wrench QP data must be finite")
+        n = 1 + (balancing[0] and balancing[1])
         feasible = code & qp_kernels.FEASIBLE
         res = self.qp.settle(n, code & qp_kernels.FRESH, feasible, self._G if n == 2 else self._G[:, :3],
-                             out[planar.O_W:planar.O_W + 3], qp_args[5], r)
+                             out[planar.O_W:planar.O_W + 3], self.qp_arguments(n)[5], r)
         if res is not None:        # the fallback's wrenches
-            planar.finish(out, n, res.W, bal[0], W_bal)
+            planar.finish(out, n, res.W, balancing[0], W_bal)
         return BalancerOutput(out[:6], W_bal, W_int, out[planar.O_WX:planar.O_WX + 3],
                               out[planar.O_ERR:planar.O_ERR + 3], bool(feasible), r)
 
-    def _qp_arguments(self, n: int) -> tuple:
+    @property
+    def model_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The packed link model (bodies, ancestry, soles) of :func:`crunner_gym.fast.planar.pack_model`."""
+        return self._bodies, self._ancestry, self._soles
+
+    @property
+    def G(self) -> np.ndarray:
+        """G of eq. (21) as the kernel writes it, (3, 6): its first 3 n columns for n balancing feet."""
+        return self._G
+
+    def keep_output(self, out: np.ndarray) -> None:
+        """The kernel's output of the last tick, where the compiled loop computed it
+        (:meth:`landing_shift`, :meth:`foot_error` read it)."""
+        self._out = out
+
+    def packed_gains(self, gains: ComplianceGains) -> np.ndarray:
+        """``gains`` as the kernels take them, (4, 3, 3): K_CoM, D_CoM, K_F, D_F (packed once per
+        gains object)."""
+        if gains is not self._gains:
+            self._gains = gains
+            self._gains_packed = np.stack([gains.K_com, gains.D_com, gains.K_foot, gains.D_foot]).astype(float)
+        return self._gains_packed
+
+    def qp_arguments(self, n: int) -> tuple:
         """The QP's buffers and C workspace for ``n`` feet as :func:`crunner_gym.fast.qp.balance_qp`
-        takes them (kept: not pickled, made again for the unpickled QP's new workspaces)."""
-        d = self.qp.buffers(n)
-        ws, first_inequality = self.qp.exact_workspace(n)
-        args = self._qp_args[n] = (d["q"], d["A"], d["bu"], d["bl"], d["f"], d["wd"], ws.ptrs, ws.x, ws.lam,
-                                   ws.res32, first_inequality)
+        takes them, from ``q`` to ``first_mutable`` (kept: not pickled, made again for the
+        unpickled QP's new workspaces)."""
+        args = self._qp_args.get(n)
+        if args is None:
+            d = self.qp.buffers(n)
+            ws, first_inequality = self.qp.exact_workspace(n)
+            args = self._qp_args[n] = (d["q"], d["A"], d["bu"], d["bl"], d["f"], d["wd"], ws.ptrs, ws.x, ws.lam,
+                                       ws.res32, first_inequality)
         return args
 
     def __getstate__(self) -> dict:
@@ -188,7 +216,7 @@ class Balancer:
 
 
 _ALL = np.arange(9, dtype=np.int32)      # the sim's index type (MuJoCo's int32)
-_NO_LANDING = np.full(planar.L_SIZE, -1.0)
+NO_LANDING = np.full(planar.L_SIZE, -1.0)      # the kernels' landing argument without a swing foot
 
 
 def compliance_gains(config: BalancerConfig, model: pin.Model, y: np.ndarray,

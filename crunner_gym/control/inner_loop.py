@@ -30,13 +30,13 @@ class InnerLoop:
         self.balancer = Balancer(config, p, self.model)
         self.sea = SeaCascade(config.sea, sim.stiffness, sim.motor_inertia, a.motor_torque_max_Nm,
                               config.sea.speed_command_fraction * a.motor_speed_max_rad_s, p.simulation.timestep_s)
-        self._y_adr = np.concatenate([sim.base_qpos, sim.joint_qpos])     # y of eq. (1) in qpos
+        self.y_adr = np.concatenate([sim.base_qpos, sim.joint_qpos])     # y of eq. (1) in qpos
 
     def capture_lag(self, sensed: tuple[np.ndarray, np.ndarray], ref: Reference, floor_z_m: float,
                     h_min_m: float) -> tuple[float, float]:
         """:meth:`Balancer.capture_lag` at the sensed state ``sensed`` (``sim.sensed()``'s)."""
         qpos, qvel = sensed
-        return self.balancer.capture_lag(qpos, qvel, self._y_adr, self.sim.link_dof, ref, floor_z_m, h_min_m)
+        return self.balancer.capture_lag(qpos, qvel, self.y_adr, self.sim.link_dof, ref, floor_z_m, h_min_m)
 
     def compute(self, ref: Reference, gains: ComplianceGains, landing: np.ndarray | None = None,
                 sensed: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, BalancerOutput]:
@@ -50,12 +50,18 @@ class InnerLoop:
         tick's ``sim.sensed()`` where the caller read it already (None: read here; the sensors'
         noise is fresh each read, so one read a tick)."""
         s = self.sim
-        qpos, qvel = s.sensed() if sensed is None else sensed
-        out = self.balancer.compute_at(qpos, qvel, self._y_adr, s.link_dof, ref, gains, landing)
+        qpos, qvel = sensed = s.sensed() if sensed is None else sensed
+        out = self.balancer.compute_at(qpos, qvel, self.y_adr, s.link_dof, ref, gains, landing)
+        return self.motor_torque(out.tau, ref, sensed), out
+
+    def motor_torque(self, tau_d: np.ndarray, ref: Reference, sensed: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """The SEA cascade's motor torques tau_m (6,) [N m] for the balancer's link torques
+        ``tau_d`` at the sensed state, with the reference's feedforward (:meth:`compute`)."""
+        s = self.sim
+        qpos, qvel = sensed
         ddtau_d = ref.ddtau
-        tau_m = self.sea.compute_at(out.tau, qpos, qvel, qpos, qvel, s.joint_qpos, s.joint_dof, s.rotor_qpos,
-                                    s.rotor_dof, ref.dtau, ddtau_d, None if ddtau_d is None else ref.ddy[3:])
-        return tau_m, out
+        return self.sea.compute_at(tau_d, qpos, qvel, qpos, qvel, s.joint_qpos, s.joint_dof, s.rotor_qpos,
+                                   s.rotor_dof, ref.dtau, ddtau_d, None if ddtau_d is None else ref.ddy[3:])
 
     def precompensate(self, ref: Reference, gains: ComplianceGains) -> None:
         """Put the robot at the reference posture at rest with the springs pre-loaded to the

@@ -231,6 +231,17 @@ class WrenchQP:
         kernels.residual(G, x, w, r)
         return WrenchQPResult(x.reshape(n, 3), False, r)
 
+    def extend_log(self, n: int, cleared: bool, rows: np.ndarray, fresh: bool) -> None:
+        """The exact problem's warm-start log for ``n`` feet after solves that :meth:`settle` did
+        not see (the compiled loop's, all feasible): cleared where one of them was fresh, then
+        ``rows`` (what the non-fresh ones since were built from, as :meth:`settle` logs it)
+        appended; ``fresh``: the last solve's."""
+        ws = self._exact[n]
+        if cleared:
+            ws.log.clear()
+        ws.log.extend(row.copy() for row in rows)
+        ws.fresh = fresh
+
     @staticmethod
     def _log(ws: _Workspace, inputs: np.ndarray | None, G: np.ndarray, w: np.ndarray, wd: np.ndarray) -> np.ndarray:
         """Append what this solve was built from to ``ws``'s log (packed once per solve)."""

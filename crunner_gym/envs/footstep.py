@@ -129,6 +129,7 @@ Version History
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -206,11 +207,17 @@ class CRunnerFootstepEnv(gym.Env):
         collect = self.render_mode == "rgb_array_list"
         n = 0
         while True:
-            info = task.tick()
-            n += 1
-            self._ticks += 1
-            if collect and self._ticks % self.frame_ticks == 0:
-                self._frames.append(task.frame())
+            if collect:
+                task.tick()
+                n += 1
+                self._ticks += 1
+                if self._ticks % self.frame_ticks == 0:
+                    self._frames.append(task.frame())
+            else:       # the ticks up to the next tick that can be a decision point: an event, a push's end, the limit
+                k = task.advance(sys.maxsize, min([task.episode_s, *push_ends[:1]]) - TIME_TOL_S)
+                n += k
+                self._ticks += k
+            info = task.last_tick
             t = sim.time
             if rollout.fell:
                 decision = "fall"

@@ -281,10 +281,9 @@ class CRunnerEnv(gym.Env):
         task = self.task
         task.act(action)
         start = task.progress()
-        for n in range(1, self.ticks_per_step + 1):     # the 1 kHz loop of one env step, or less on a fall
-            task.tick()
-            if task.rollout.fell:
-                break
+        n = 0
+        while n < self.ticks_per_step and not task.rollout.fell:     # the 1 kHz loop of one env step, or less on a fall
+            n += task.advance(self.ticks_per_step - n)
         fell = bool(task.rollout.fell)
         self._elapsed_steps += 1
         reward, terms = task.reward(start, fell, n * task.timestep_s)

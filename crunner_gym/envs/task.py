@@ -13,6 +13,8 @@ spaces, the reward and the arguments.
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -273,6 +275,18 @@ class WalkingTask:
         for observe in self.observers:
             observe(self.last_tick)
         return self.last_tick
+
+    def advance(self, max_ticks: int, until_s: float = math.inf) -> int:
+        """Up to ``max_ticks`` ticks while the simulated time is below ``until_s`` [s] (at least
+        one), ending after a fall and after a tick that ran in Python (an event's: a touchdown, a
+        new step, ...); returns the ticks run. Without :attr:`observers` the ticks between events
+        run compiled (:meth:`crunner_gym.rollout.Rollout.advance`), with them one :meth:`tick`
+        per call; the states are the same."""
+        if self.observers:
+            self.tick()
+            return 1
+        n, self.last_tick = self.rollout.advance(max_ticks, until_s)
+        return n
 
     def progress(self) -> tuple[float, float]:
         """(CoM x [m], effort integral [N^2 m^2 s]) now: where an env step's reward starts."""

@@ -13,7 +13,9 @@ oracle inside ``tests/``):
 - :mod:`crunner_gym.fast.plant`: the drive limits and MuJoCo's step through its C API, one call;
 - :mod:`crunner_gym.fast.tick`: pattern sampling on packed primitive tables with the eq. (14)
   blend weight, the SEA cascade of eq. (30)-(31), the drive limits and the fall check;
-- :mod:`crunner_gym.fast.tabulate`: a primitive's 1 ms table (Taylor arithmetic per sample).
+- :mod:`crunner_gym.fast.tabulate`: a primitive's 1 ms table (Taylor arithmetic per sample);
+- :mod:`crunner_gym.fast.loop`: the closed loop's ticks between events in one call (the walker,
+  its inner loop and the plant, through the kernels above).
 
 The kernels are module-level functions (picklable by reference) on plain arrays, so every
 object that holds their inputs stays picklable. The first call in a fresh checkout compiles
@@ -66,7 +68,7 @@ drop_stale_kernels()
 def warm_up() -> float:
     """Compile (or load from the cache) every kernel once; returns the seconds it took."""
     t0 = time.perf_counter()
-    from crunner_gym.fast import daqp_c, planar, plant, qp, tabulate, tick  # noqa: F401
+    from crunner_gym.fast import daqp_c, loop, planar, plant, qp, tabulate, tick  # noqa: F401
 
     daqp_c.warm_up()
     plant.warm_up()
@@ -74,4 +76,5 @@ def warm_up() -> float:
     qp.warm_up()
     tick.warm_up()
     tabulate.warm_up()
+    loop.warm_up()
     return time.perf_counter() - t0

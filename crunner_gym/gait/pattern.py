@@ -211,6 +211,20 @@ class PatternGenerator:
                          dtau=out[P_DTAU:P_DTAU + 6], ddtau=out[P_DDTAU:P_DDTAU + 6])
 
 
+    def loop_arguments(self) -> tuple | None:
+        """The current step as the compiled loop samples it (:func:`crunner_gym.fast.loop.run`'s
+        ``t0`` to ``table_dt``: the step's start [s], the new primitive's table, duration, single
+        support and length, the old one's table and duration, one primitive, the warp's ratio (NaN:
+        the same timing), left stance, the blend's and the anchor's splines, the anchors), or None
+        where a primitive has no 1 ms table (a learned generator's)."""
+        new, old = self._new, self._old
+        new_table, old_table = getattr(new, "table", None), getattr(old, "table", None)
+        if new_table is None or old_table is None or new.TABLE_DT_S != old.TABLE_DT_S:
+            return None
+        return (self._t0, new_table, new.duration_s, new.t_ssp_s, new.step_length_m, old_table, old.duration_s,
+                old is new, np.nan if self._rho is None else self._rho, self.stance == LEFT, self._beta._spl,
+                self._beta_anchor._spl, self._anchor_to, self._anchor_from, new.TABLE_DT_S)
+
     def _warped_old(self, t_step: float) -> tuple[np.ndarray, bool]:
         """The old primitive's row at tau(t_step) with its derivatives in t (module docstring)."""
         old = self._old

@@ -29,10 +29,12 @@ from typing import Literal
 import numpy as np
 
 from crunner_gym.config import CONFIG_DIR, load, nonnegative, positive
-from crunner_gym.control.balancer import compliance_gains
+from crunner_gym.control.balancer import NO_LANDING, compliance_gains
 from crunner_gym.control.inner_loop import InnerLoop
 from crunner_gym.control.params import ControllerConfig
-from crunner_gym.fast.planar import L_ADJUST, L_B0, L_B1, L_MAX, L_MIN, L_RESIDUAL, L_S, L_SIZE, L_SWING
+from crunner_gym.fast import loop
+from crunner_gym.fast.planar import L_ADJUST, L_B0, L_B1, L_MAX, L_MIN, L_RESIDUAL, L_S, L_SIZE, L_SWING, O_SIZE
+from crunner_gym.fast.tick import P_DDTAU, P_DDY, P_DTAU, P_DY, P_SIZE, P_Y, ROW
 from crunner_gym.gait.pattern import RIGHT, GaitPhase, PatternGenerator, reference
 from crunner_gym.planning.planners import StepPlanner, Touchdown
 from crunner_gym.primitives.grid import feasible_region
@@ -43,6 +45,8 @@ from crunner_gym.robot.sim import CRunnerSim
 DEFAULT_WALKING_YAML = CONFIG_DIR / "walking.yaml"
 HOLD_HEIGHT_MIN_M = 0.3   # [m] the CoM height Hold's omega assumes at least (a robot already falling)
 LIFTOFF_DSP_S = 0.01    # [s] the double support a lift-off re-plan tells the planner (none left: a short one)
+_A = {name: i for i, name in enumerate(loop.WALKER_ARGS)}     # loop_arguments' positions
+_NO_ERROR = np.zeros(3)     # the lift-off error's place before the lift-off
 
 
 @dataclass(frozen=True)
@@ -301,6 +305,72 @@ class Walker:
             if self._lift_error is None and self.config.liftoff_blend_fraction > 0.0:     # the lift-off's tick
                 self._lift_error = self.inner.balancer.foot_error()
         return TickInfo(ref, gait, tau_m, out.tau, out.W_bal, out.feasible, self._shift, touchdown)
+
+    # ---- the compiled loop's ticks (crunner_gym.fast.loop) -------------------------------------
+    def loop_arguments(self, state: np.ndarray) -> tuple | None:
+        """The walker's arguments of the compiled loop (:func:`crunner_gym.fast.loop.run`'s
+        ``t0`` to ``offset``, with fresh output buffers) for the ticks from now on, its scalars
+        written into ``state``; None where the next tick must run in Python: before the first
+        tick, with a primitive that has no table (:meth:`PatternGenerator.loop_arguments`)."""
+        pattern = self.pattern.loop_arguments()
+        if pattern is None or self._balancing is None or self._gains is None:
+            return None
+        state[loop.S_HELD], state[loop.S_IN_DSP], state[loop.S_SHIFT] = self.held_s, self._in_dsp, self._shift
+        inner, h = self.inner, self.config.hold
+        bal, sea, sim = inner.balancer, inner.sea, self.sim
+        n = 1 + (self._balancing[0] and self._balancing[1])
+        lift = self._lift_error
+        return (*pattern, h.band_m, h.dead_band_m, HOLD_HEIGHT_MIN_M, bal.gravity_m_s2, self._landed is not None,
+                0.0 if self._landed is None else float(self._landed[0]), self._felt, *self._balancing,
+                lift is not None, _NO_ERROR if lift is None else lift, self.config.liftoff_blend_fraction,
+                self.residual_m, self._landing, NO_LANDING,
+                *bal.model_arrays, inner.y_adr, sim.link_dof, bal.packed_gains(self._gains), bal.weight_N,
+                np.empty(O_SIZE), bal.G, np.empty((2, 3)), *bal.qp_arguments(n), np.empty(3), np.empty((2, 3)),
+                np.empty((loop.LOG_ROWS, 27)),
+                sea.K, sea.B, sea.gains.K_P, sea.gains.K_VP, sea.gains.K_VI, sea.speed_max, sea.torque_max, sea.dt,
+                sea.integral, sea.velocity_command, np.empty(6),
+                np.empty(P_SIZE), np.empty((2, 3)), np.empty(ROW), np.empty(ROW), np.empty(3), np.empty((2, 3)))
+
+    def loop_returned(self, state: np.ndarray, ticks: int, args: tuple) -> TickInfo | None:
+        """After the compiled loop ran ``ticks`` ticks on ``args`` (:meth:`loop_arguments`): the
+        walker's scalars and the QP's warm-start log from ``state``; the last tick's info (None
+        for none)."""
+        self.held_s, self._in_dsp, self._shift = float(state[loop.S_HELD]), bool(state[loop.S_IN_DSP]), \
+            float(state[loop.S_SHIFT])
+        n = 1 + (self._balancing[0] and self._balancing[1])
+        rows = int(state[loop.S_LOG_N])
+        if state[loop.S_LOG_CLEARED] or rows:
+            self.inner.balancer.qp.extend_log(n, bool(state[loop.S_LOG_CLEARED]), args[_A["log"]][:rows, :12 * n + 3],
+                                               bool(state[loop.S_FRESH]))
+        if ticks == 0:
+            return None
+        out = args[_A["out"]]
+        self.inner.balancer.keep_output(out)
+        return self._loop_info(state, args, out[:6], args[_A["W_bal"]], True)
+
+    def loop_fallback(self, state: np.ndarray, args: tuple) -> TickInfo:
+        """The rest of the tick the compiled loop left after its exact QP was not feasible (its
+        code in ``state``): the QP's fallback, the SEA cascade, the landing shift, as :meth:`tick`."""
+        self.loop_returned(state, 0, args)
+        bal = self.inner.balancer
+        out = bal.settle(int(state[loop.S_CODE]), self._balancing, args[_A["out"]], args[_A["W_int"]], args[_A["W_bal"]],
+                         args[_A["r"]])
+        if not self._in_dsp:
+            self._shift = bal.landing_shift()
+        ref = self._loop_reference(args, args[_A["offset"]])
+        tau_m = self.inner.motor_torque(out.tau, ref, self.sim.sensed())
+        return self._loop_info(state, args, out.tau, out.W_bal, out.feasible, tau_m)
+
+    def _loop_reference(self, args: tuple, offset: np.ndarray | None = None) -> Reference:
+        r = args[_A["ref"]]
+        return reference(r[P_Y:P_Y + 9], r[P_DY:P_DY + 9], r[P_DDY:P_DDY + 9], args[_A["W"]], self._balancing,
+                         dtau=r[P_DTAU:P_DTAU + 6], ddtau=r[P_DDTAU:P_DDTAU + 6], foot_offset=offset)
+
+    def _loop_info(self, state, args, tau_d, W_bal, feasible, tau_m=None) -> TickInfo:
+        p = self.pattern
+        gait = GaitPhase(p.stance, float(state[loop.S_T_STEP]) / p.current.duration_s, p.step_index)
+        return TickInfo(self._loop_reference(args), gait, args[_A["tau_m"]] if tau_m is None else tau_m, tau_d, W_bal,
+                        feasible, self._shift, False)
 
     def _hold_rate(self, sensed: tuple[np.ndarray, np.ndarray], ref: Reference) -> float:
         """The pattern clock's rate in the double support (:class:`Hold`), at the sensed state."""

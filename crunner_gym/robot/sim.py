@@ -96,6 +96,7 @@ class CRunnerSim:
         self._geom_view = None
         self._geom_checks = 0
         self._views = None
+        self._header = None          # (MjData, time and ncon views) of loop_views
         self.realism = realism if realism is not None else Realism()
         self.actuation = Actuation(self.realism, m.opt.timestep) if self.realism.actuates else None
         self.sensors = Sensors(self.realism, m.nq, m.nv, self.base_qpos, self.base_dof, self.joint_qpos,
@@ -310,27 +311,80 @@ class CRunnerSim:
         return kernels.fallen(qpos, qvel, g, n, self._is_body_geom, self._base_z_adr, float(base_height_min_m))
 
     def _contact_geoms(self, n: int) -> np.ndarray:
-        """The geom pairs (n, 2) of the current contacts, without building MuJoCo's contact list
-        objects (two of them cost ~5 us a tick): the list lives at the start of MjData's arena, a
-        fixed address, so one strided view over the arena serves every tick. The address is
-        checked again every 1024 calls and the view rebuilt if it ever moved."""
+        """The geom pairs (n, 2) of the current contacts, n > 0 (:meth:`_geom_pairs`' first n)."""
+        return self._geom_pairs()[:n]
+
+    def _geom_pairs(self) -> np.ndarray | None:
+        """The contacts' geom pairs, without building MuJoCo's contact list objects (two of them
+        cost ~5 us a tick): the list lives at the start of MjData's arena, a fixed address, so
+        one strided view over the arena (as many rows as it holds; the first ``ncon`` are the
+        contacts') serves every tick. The address is checked again every 1024 calls and the view
+        rebuilt if it ever moved. None before there was a contact to take the view from."""
         d = self.data
         view = self._geom_view
         self._geom_checks += 1
-        if view is None or view[0] is not d or (self._geom_checks & 1023 == 0 and
+        if view is None or view[0] is not d or (self._geom_checks & 1023 == 0 and d.ncon and
                                                 d.contact.geom.__array_interface__["data"][0] != view[1]):
+            if not d.ncon:
+                return None
             g = d.contact.geom                         # (ncon, 2) view, row stride sizeof(mjContact)
             ptr, stride = g.__array_interface__["data"][0], g.strides[0]
             rows = max((int(d.narena) - stride) // stride, 1)
             buf = (ctypes.c_byte * (rows * stride)).from_address(ptr)
             arr = np.lib.stride_tricks.as_strided(np.frombuffer(buf, dtype=np.int32), (rows, 2), (stride, g.strides[1]))
             view = self._geom_view = (d, ptr, arr, buf)
-        return view[2][:n]
+        return view[2]
+
+    def loop_views(self) -> tuple | None:
+        """The plant's arguments of the compiled loop (:func:`crunner_gym.fast.loop.run`'s
+        ``m_addr`` to ``applied``), or None where this sim does not step through
+        :func:`crunner_gym.fast.plant.drive_step` (actuator non-idealities, sensing noise, the RK4
+        integrator) or before the first contact (:meth:`_geom_pairs`). ``time_v``, ``ncon_v``: one-element views onto mjData's ``time`` and
+        ``ncon`` (``mjdata.h``: ``time`` just before ``energy``, ``ncon`` just after the ``timer``
+        array), made once per MjData and checked against the bindings' values, the time by a
+        value written through the bindings and read through the view."""
+        if self.actuation is not None or self.sensors is not None or not self._step_split:
+            return None
+        d, qpos, qvel, ctrl = self._arrays()
+        header = self._header
+        if header is None or header[0] is not d:
+            energy = d.energy.__array_interface__["data"][0]
+            timer = d.timer.duration
+            ncon_addr = timer.__array_interface__["data"][0] + timer.strides[0] * timer.shape[0]
+            time_v = np.frombuffer((ctypes.c_double * 1).from_address(energy - 8), dtype=np.float64)
+            ncon_v = np.frombuffer((ctypes.c_int32 * 1).from_address(ncon_addr), dtype=np.int32)
+            t = d.time
+            d.time = t + 1234.5
+            ok = time_v[0] == d.time
+            d.time = t
+            if not (ok and time_v[0] == d.time and ncon_v[0] == d.ncon):
+                raise RuntimeError(f"mjData's header is not at the layout crunner_gym reads (mujoco {mujoco.__version__})")
+            header = self._header = (d, time_v, ncon_v)
+        geoms = self._geom_pairs()
+        if geoms is None:
+            return None
+        return (self.model._address, d._address, qpos, qvel, ctrl, d.xfrc_applied, header[1], header[2], geoms,
+                self._is_body_geom, self._base_z_adr)
+
+    def loop_drive(self) -> tuple:
+        """The drive's arguments of the compiled loop (``rotor_p`` to ``applied``)."""
+        pj = self.limit_counts.per_joint
+        return (self.rotor_qpos, self.rotor_dof, self.joint_qpos, self.joint_dof, self._torque_max, self._speed_max,
+                self._deflection_max, pj["motor_torque"], pj["motor_speed"], pj["link_torque"],
+                self.motor_torque_applied)
+
+    def add_limit_ticks(self, torque: int, speed: int, link: int) -> None:
+        """Add limit ticks counted elsewhere (the compiled loop's) to :attr:`limit_counts`."""
+        c = self.limit_counts
+        c.motor_torque += torque
+        c.motor_speed += speed
+        c.link_torque += link
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_geom_view"] = None             # views into this MjData's memory: made again on use
         state["_views"] = None
+        state["_header"] = None
         return state
 
     def motor_power(self) -> np.ndarray:
