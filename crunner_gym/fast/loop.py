@@ -16,7 +16,8 @@ bit those of the Python tick.
 
 Events end a call *before* their tick (:data:`EVENT`: Python runs that tick): the step is over
 (the next one begins, the lift-off re-plan), a touchdown, a contact state other than the one
-the gains were made for, a foot planned down that has not felt the floor, the lift-off's tick
+the gains were made for, a foot planned down that feels the floor (while it reaches for it, the
+ticks run here, as :meth:`~crunner_gym.gait.walker.Walker.tick` reaches), the lift-off's tick
 (the swing foot's error is taken), a clock off a primitive's table, a full log. The QP's
 fallback ends a call in the middle of its tick (:data:`FALLBACK`: after the exact solve, which
 Python settles); a motor command that is not finite ends it before the plant step
@@ -86,12 +87,12 @@ def run(max_ticks, until_s, state,
         applied, push_start, push_dur, push_force, push_body,
         t0, new_table, new_T, new_ssp, new_k, old_table, old_T, same, rho, left, spl, anchor_spl, anchor_to,
         anchor_from, table_dt,
-        band, dead_band, h_min, gravity, has_landed, landed_x, felt, bal0, bal1, has_lift_error, lift_error,
-        liftoff_blend, residual, landing, no_landing,
+        band, dead_band, h_min, gravity, has_landed, landed_x, felt, foot_geom, t_touchdown, reach_speed, reach_max,
+        bal0, bal1, has_lift_error, lift_error, liftoff_blend, residual, landing, no_landing,
         bodies, anc, soles, y_adr, link_dof, gains, weight, out, G, W_int, q, A, bu, bl, f, wd, ptrs, x, lam,
         res32, first_mutable, r, W_bal, log,
         K, B, K_P, K_VP, K_VI, sea_speed_max, sea_torque_max, sea_dt, integral, v_cmd, tau_m,
-        ref, W, a_row, n_row, beta, offset):
+        ref, W, W_des, a_row, n_row, beta, offset):
     """Up to ``max_ticks`` ticks while the simulated time is below ``until_s`` [s] (the module
     docstring); returns (ticks run, why: DONE, FELL, EVENT, FALLBACK, BAD_COMMAND). The last
     tick's reference is in ``ref`` (layout :data:`crunner_gym.fast.tick.P_SIZE`) and ``W``, its
@@ -131,7 +132,16 @@ def run(max_ticks, until_s, state,
             rb0, rb1 = not single, True
         else:
             rb0, rb1 = True, not single
-        if rb0 != bal0 or rb1 != bal1 or (in_dsp and state[S_IN_DSP] == 0.0) or (in_dsp and not felt):
+        if in_dsp and state[S_IN_DSP] == 0.0:
+            return n, EVENT
+        reaching = in_dsp and not felt
+        if reaching:        # the foot planned down reaches for the floor, the other carries the robot
+            nc = ncon_v[0]
+            for k in range(nc):
+                if geoms[k, 0] == foot_geom[swing] or geoms[k, 1] == foot_geom[swing]:
+                    return n, EVENT         # it feels the floor this tick
+            rb0, rb1 = swing == 1, swing == 0
+        if rb0 != bal0 or rb1 != bal1:
             return n, EVENT
         if not in_dsp and not has_lift_error and liftoff_blend > 0.0:
             return n, EVENT
@@ -164,6 +174,12 @@ def run(max_ticks, until_s, state,
                     ddtau[i] = ddtau[i] * r2
         state[S_IN_DSP] = 1.0 if in_dsp else 0.0
         offset[:, :] = 0.0
+        W_des[:, :] = W
+        if reaching:
+            offset[swing, 0] = state[S_SHIFT]
+            offset[swing, 1] = -min(reach_speed * (now - t_touchdown), reach_max)
+            for c in range(3):
+                W_des[swing, c] = 0.0
         if in_dsp:
             lnd = no_landing
         else:
@@ -179,7 +195,7 @@ def run(max_ticks, until_s, state,
             lnd = landing
         # ---- balancer and QP
         code = qp.balance_qp(bodies, anc, soles, qpos, qvel, y_adr, link_dof, y, dy, ddy, bal0, bal1, offset, gains,
-                             weight, lnd, W, out, G, W_int, q, A, bu, bl, f, wd, ptrs, x, lam, res32, first_mutable,
+                             weight, lnd, W_des, out, G, W_int, q, A, bu, bl, f, wd, ptrs, x, lam, res32, first_mutable,
                              r, W_bal)
         state[S_T_STEP] = t_step
         if not code & qp.FEASIBLE:
@@ -235,12 +251,13 @@ WALKER_ARGS = _NAMES[_NAMES.index("t0"):]      # :meth:`crunner_gym.gait.walker.
 _INTS = {"max_ticks", "m_addr", "d_addr", "base_z_adr", "push_body", "first_mutable"}
 _BOOLS = {"same", "left", "has_landed", "felt", "bal0", "bal1", "has_lift_error"}
 _FLOATS = {"until_s", "fall_h", "dt", "torque_max", "speed_max", "t0", "new_T", "new_ssp", "new_k", "old_T", "rho",
-           "table_dt", "band", "dead_band", "h_min", "gravity", "landed_x", "liftoff_blend", "residual", "weight",
+           "table_dt", "band", "dead_band", "h_min", "gravity", "landed_x", "liftoff_blend", "residual", "weight", "t_touchdown",
+           "reach_speed", "reach_max",
            "K_P", "K_VP", "K_VI", "sea_speed_max", "sea_torque_max", "sea_dt"}
 _INT32_ARRAYS = {"ncon_v", "rotor_p", "rotor_v", "joint_p", "joint_v", "y_adr", "link_dof", "res32"}
-_INT64_ARRAYS = {"n_torque", "n_speed", "n_link", "ptrs"}
+_INT64_ARRAYS = {"n_torque", "n_speed", "n_link", "ptrs", "foot_geom"}
 _MATRICES = {"xfrc", "new_table", "old_table", "spl", "anchor_spl", "bodies", "anc", "soles", "G", "W_int", "A",
-             "W_bal", "log", "W", "offset"}
+             "W_bal", "log", "W", "W_des", "offset"}
 
 
 def _example(name: str):

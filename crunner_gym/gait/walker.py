@@ -321,7 +321,8 @@ class Walker:
         n = 1 + (self._balancing[0] and self._balancing[1])
         lift = self._lift_error
         return (*pattern, h.band_m, h.dead_band_m, HOLD_HEIGHT_MIN_M, bal.gravity_m_s2, self._landed is not None,
-                0.0 if self._landed is None else float(self._landed[0]), self._felt, *self._balancing,
+                0.0 if self._landed is None else float(self._landed[0]), self._felt, sim.foot_geom, self._t_touchdown,
+                self.config.reach.speed_mps, self.config.reach.max_m, *self._balancing,
                 lift is not None, _NO_ERROR if lift is None else lift, self.config.liftoff_blend_fraction,
                 self.residual_m, self._landing, NO_LANDING,
                 *bal.model_arrays, inner.y_adr, sim.link_dof, bal.packed_gains(self._gains), bal.weight_N,
@@ -329,7 +330,8 @@ class Walker:
                 np.empty((loop.LOG_ROWS, 27)),
                 sea.K, sea.B, sea.gains.K_P, sea.gains.K_VP, sea.gains.K_VI, sea.speed_max, sea.torque_max, sea.dt,
                 sea.integral, sea.velocity_command, np.empty(6),
-                np.empty(P_SIZE), np.empty((2, 3)), np.empty(ROW), np.empty(ROW), np.empty(3), np.empty((2, 3)))
+                np.empty(P_SIZE), np.empty((2, 3)), np.empty((2, 3)), np.empty(ROW), np.empty(ROW), np.empty(3),
+                np.empty((2, 3)))
 
     def loop_returned(self, state: np.ndarray, ticks: int, args: tuple) -> TickInfo | None:
         """After the compiled loop ran ``ticks`` ticks on ``args`` (:meth:`loop_arguments`): the
