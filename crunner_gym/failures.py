@@ -206,16 +206,17 @@ class FailureDetector:
 class FailureWatch(FailureDetector):
     """A :class:`FailureDetector` on a task's ticks: add it to ``task.observers`` (after the
     reset that starts the episode); it reads :func:`signals` each tick from :data:`PREROLL_S`
-    before ``start_s`` on (the runs that must hold a while can begin before ``start_s``; earlier
-    ticks cost nothing)."""
+    before ``start_s`` on (the runs that must hold a while can begin before ``start_s``) and
+    ignores the ticks that end earlier (``starts_s``: the task runs them compiled,
+    :meth:`crunner_gym.envs.task.WalkingTask.advance`)."""
 
     def __init__(self, task, start_s: float = 0.0):
         super().__init__(start_s)
         self.task = task
-        self._from_s = start_s - PREROLL_S
+        self.starts_s = start_s - PREROLL_S       # [s] simulated time
 
     def __call__(self, info) -> None:
-        if self.task.sim.data.time >= self._from_s:
+        if self.task.sim.data.time >= self.starts_s:
             self.update(signals(self.task, info))
 
 

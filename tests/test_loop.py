@@ -164,3 +164,34 @@ def test_noisy_sensing_runs_in_python(library):
     n, info = rollout.advance(50)
     assert n == 1 and info.tau_m.shape == (6,)
     assert rollout.run(max_ticks=100) == 100
+
+
+@pytest.mark.slow
+def test_an_observer_with_a_start_sees_the_same_episode():
+    """A failure watch promises to ignore the ticks before its ``starts_s``: the env runs those
+    compiled, and the watch and the states are what a tick-by-tick episode gives them."""
+    import gymnasium as gym
+
+    from crunner_gym.failures import FailureWatch
+
+    runs = []
+    for promise in (True, False):
+        env = gym.make("CRunner-v5")
+        env.reset(seed=3, options={"pushes": [Push.from_impulse(-30.0, 0.1, 2.6)]})
+        task = env.unwrapped.task
+        watch = FailureWatch(task, 2.6)
+        if promise:
+            task.observers.append(watch)
+        else:
+            task.observers.append(lambda info: watch(info))      # no starts_s: every tick in Python
+        rewards = []
+        for _ in range(45):
+            obs, reward, fell, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
+            rewards.append(reward)
+            if fell:
+                break
+        runs.append((obs, rewards, fell, watch.causes, env.unwrapped.data.qpos.copy()))
+    (obs, rewards, fell, causes, qpos), (obs2, rewards2, fell2, causes2, qpos2) = runs
+    np.testing.assert_array_equal(obs, obs2)
+    np.testing.assert_array_equal(qpos, qpos2)
+    assert rewards == rewards2 and fell == fell2 and causes == causes2

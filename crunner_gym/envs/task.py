@@ -279,12 +279,17 @@ class WalkingTask:
     def advance(self, max_ticks: int, until_s: float = math.inf) -> int:
         """Up to ``max_ticks`` ticks while the simulated time is below ``until_s`` [s] (at least
         one), ending after a fall and after a tick that ran in Python (an event's: a touchdown, a
-        new step, ...); returns the ticks run. Without :attr:`observers` the ticks between events
-        run compiled (:meth:`crunner_gym.rollout.Rollout.advance`), with them one :meth:`tick`
-        per call; the states are the same."""
+        new step, ...); returns the ticks run. The ticks between events run compiled
+        (:meth:`crunner_gym.rollout.Rollout.advance`; the states are those of :meth:`tick`) where
+        no observer sees them: without :attr:`observers`, or before every observer's
+        ``starts_s`` (an observer's promise to ignore the ticks that end before that simulated
+        time [s]); otherwise one :meth:`tick` per call."""
         if self.observers:
-            self.tick()
-            return 1
+            start = min(getattr(observe, "starts_s", -math.inf) for observe in self.observers)
+            until_s = min(until_s, start - 1.5 * self.timestep_s)     # no tick that ends at or after the start
+            if not self.sim.time < until_s:
+                self.tick()
+                return 1
         n, self.last_tick = self.rollout.advance(max_ticks, until_s)
         return n
 

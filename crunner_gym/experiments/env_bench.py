@@ -1,9 +1,11 @@
 """``crunner env-bench``: env steps per second and real-time factor on one core, beside
 Gymnasium's ``Walker2d-v5`` measured in the same run (a per-tick id, default ``CRunner-v5``, or
 a footstep id, whose env step is a gait step: ``env_dt_s`` is then the mean simulated time per
-step), and the median 1 kHz control tick
-(``tick_us``: the whole controller, physics and fall check, timed tick by tick on the same
-core; ``tick_us_mean`` beside it); the per-gait-step env's decisions per second
+step), and the 1 kHz control tick: ``loop_tick_us`` (``loop_tick_cpu_us``) per tick as the envs
+run them (:meth:`crunner_gym.rollout.Rollout.advance`: compiled between events, Python at the
+events), and the Python tick alone, ``tick_us`` its median (``tick_us_mean`` beside it: the whole
+controller, physics and fall check, timed tick by tick on the same core, the events' ticks
+among them); the per-gait-step env's decisions per second
 (``step_env_decisions_per_s``, ``step_env_decisions_per_cpu_s``: ``--step-env``, default
 ``CRunnerFootstep-v3`` with its planner, the zero action, ``--decisions`` of them);
 ``--profile``: the per-part breakdown of the tick [us per tick]; ``--workers N``: a
@@ -114,6 +116,21 @@ def tick_times(env, ticks: int, seed: int) -> tuple["np.ndarray", "np.ndarray"]:
         if rollout.fell:
             env.reset()
     return wall, cpu
+
+
+def loop_tick_time(env, ticks: int, seed: int) -> tuple[float, float]:
+    """Wall and thread CPU time [s] per control tick of ``ticks`` ticks as the env runs them:
+    :meth:`crunner_gym.rollout.Rollout.advance`, compiled between events, Python at the events
+    (zero action, a reset after a fall)."""
+    env.reset(seed=seed)
+    n = 0
+    t0, c0 = time.perf_counter(), time.thread_time()
+    while n < ticks:
+        rollout = env.unwrapped.rollout
+        n += rollout.advance(ticks - n)[0]
+        if rollout.fell:
+            env.reset()
+    return (time.perf_counter() - t0) / n, (time.thread_time() - c0) / n
 
 
 # parts of the tick: (name, what it covers); "rest" is the tick less every part (Python glue of
@@ -307,6 +324,7 @@ def run(args: argparse.Namespace) -> dict:
     _rate(env, 5, args.seed, lambda: zero)          # first episode: caches, tables of the start steps
     sps, rtf, sps_cpu, dt = _rate(env, args.steps, args.seed, lambda: zero)
     wall, cpu_s = tick_times(env, args.ticks, args.seed)
+    loop_wall, loop_cpu = loop_tick_time(env, 10 * args.ticks, args.seed)
     step_env = _make(args.step_env)
     step_zero = np.zeros(step_env.action_space.shape, dtype=np.float32)
     _rate(step_env, 2, args.seed, lambda: step_zero)     # its first decisions: caches, tables of the start steps
@@ -320,6 +338,7 @@ def run(args: argparse.Namespace) -> dict:
            "rtf_ratio_to_walker2d": rtf / ref_rtf, "tick_us": float(np.median(wall) * 1e6),
            "tick_us_mean": float(np.mean(wall) * 1e6), "tick_cpu_us": float(np.median(cpu_s) * 1e6),
            "tick_cpu_us_mean": float(np.mean(cpu_s) * 1e6), "ticks_timed": int(args.ticks),
+           "loop_tick_us": loop_wall * 1e6, "loop_tick_cpu_us": loop_cpu * 1e6, "loop_ticks_timed": 10 * int(args.ticks),
            "env_steps_per_cpu_s": sps_cpu, "env_rtf_cpu": sps_cpu * dt, "walker2d_rtf_cpu": ref_sps_cpu * ref_dt,
            "rtf_ratio_to_walker2d_cpu": sps_cpu * dt / (ref_sps_cpu * ref_dt), "cpu": cpu, "compile_s": compile_s,
            "step_env": args.step_env, "step_env_decisions_per_s": decisions,
