@@ -6,7 +6,8 @@ controller computes the motor torques (the walker of a
 or any object with ``reset()`` and ``tick()`` giving ``tau_m`` and ``qp_feasible``), the
 plant steps, the fall criterion of ``configs/walking.yaml`` (``fall``) is checked, and the
 observers see the tick. The Gymnasium envs and every command (walk, see-saw,
-rigid-compare, stand, push-eval, ...) run through it.
+rigid-compare, stand, push-eval, ...) run through it. :meth:`Rollout.advance` runs the ticks
+between events compiled (:mod:`crunner_gym.fast.loop`) for the walker, with the same states.
 
 :class:`Recorder` is an observer that keeps named channels per tick (:data:`CHANNELS`);
 :class:`Progress` one that shows the simulated time on a progress bar.

@@ -84,7 +84,8 @@ def _swing_wrench_after_liftoff(library, fraction):
         return tau_m, out
 
     walker.inner.compute = recording
-    rollout.run(until_s=4.805)
+    while system.sim.time < 4.805:      # tick by tick: the Python tick's compute (the compiled loop has its own)
+        rollout.tick()
     assert walker.pattern.step_index == 6 and not walker.pattern.gait(system.sim.time).phase > 0.01
     return outputs[-1][1], walker._lift_error
 

@@ -239,7 +239,7 @@ def _vector_rate(make, n: int, steps: int, kind: str, action_shape: tuple[int, .
         zero = np.zeros((n, *action_shape), dtype=np.float32)
         step = lambda: venv.step(zero)  # noqa: E731
     try:
-        for _ in range(3):
+        for _ in range(10):       # the workers' first steps: caches, tables of the start steps
             step()
         t0 = time.perf_counter()
         for _ in range(steps):
@@ -349,5 +349,5 @@ def run(args: argparse.Namespace) -> dict:
     if args.workers:
         if affinity is not None:
             os.sched_setaffinity(0, affinity)     # the workers inherit it
-        out.update(vector(args.env, kwargs, args.workers, max(args.steps // 2, 20), env.action_space.shape))
+        out.update(vector(args.env, kwargs, args.workers, max(args.steps, 20), env.action_space.shape))
     return out

@@ -12,6 +12,9 @@ The per-tick arithmetic runs in compiled kernels (:mod:`crunner_gym.fast`): the 
 sample, the balancer's kinematics pass (which also gives eq. (17)'s CoM terms, so the
 reference's and the robot's CoM are computed once per tick), the QP data, the cascade; the
 planner, the gains of a new contact state and the touchdown logic stay in Python (rare).
+:meth:`Walker.tick` is one tick in Python; between events the rollout runs many ticks in one
+compiled call (:func:`crunner_gym.fast.loop.run`, the same states bit for bit) on
+:meth:`Walker.loop_arguments`, and hands the events' ticks back to :meth:`Walker.tick`.
 
 Step timing: with a primitive source over durations
 (:class:`~crunner_gym.primitives.source.PrimitiveSource`) the planner's
