@@ -93,17 +93,26 @@ def test_the_compiled_ticks_are_the_python_ticks_bit_for_bit(name, library):
             return tick()
 
         system.walker.tick = counted
-        if compiled:
-            ticks = rollout.run(until_s=duration_s)
-        else:
-            ticks = 0
-            while system.sim.time < duration_s and not rollout.fell:
-                rollout.tick()
-                ticks += 1
-        runs.append((_state(system, rollout), ticks, python_ticks))
-    (slow, ticks, _), (fast, fast_ticks, python_ticks) = runs
+        infos, ticks = {}, 0        # tick count -> the info of that tick (every one; the compiled calls' last)
+        while system.sim.time < duration_s and not rollout.fell:
+            if compiled:
+                n, info = rollout.advance(10 ** 6, duration_s)
+            else:
+                n, info = 1, rollout.tick()
+            ticks += n
+            infos[ticks] = info
+        runs.append((_state(system, rollout), ticks, python_ticks, infos))
+    (slow, ticks, _, every), (fast, fast_ticks, python_ticks, last) = runs
     _same(slow, fast)
     assert fast_ticks == ticks
+    for k, info in last.items():       # the info of each call's last tick: the Python tick's
+        ref = every[k]
+        assert (info.gait, info.reference.balancing, info.qp_feasible, info.touchdown, info.swing_offset_m) == \
+            (ref.gait, ref.reference.balancing, ref.qp_feasible, ref.touchdown, ref.swing_offset_m), k
+        for name in ("tau_m", "tau_d", "W_bal"):
+            np.testing.assert_array_equal(getattr(info, name), getattr(ref, name), err_msg=name)
+        for name in ("y", "dy", "ddy", "wrenches", "dtau", "ddtau"):
+            np.testing.assert_array_equal(getattr(info.reference, name), getattr(ref.reference, name), err_msg=name)
     assert not fast["fell"]
     assert python_ticks < 0.05 * ticks, f"{python_ticks} of {ticks} ticks ran in Python"
     assert len(loop.run.signatures) == 1       # one compiled specialization serves every scenario

@@ -362,20 +362,26 @@ class Walker:
                          args[_A["r"]])
         if not self._in_dsp:
             self._shift = bal.landing_shift()
-        ref = self._loop_reference(args, args[_A["offset"]])
+        ref = self._loop_reference(args, self._balancing, args[_A["W_des"]], args[_A["offset"]])    # the balancer's
         tau_m = self.inner.motor_torque(out.tau, ref, self.sim.sensed())
         return self._loop_info(state, args, out.tau, out.W_bal, out.feasible, tau_m)
 
-    def _loop_reference(self, args: tuple, offset: np.ndarray | None = None) -> Reference:
+    def _loop_reference(self, args: tuple, balancing: tuple[bool, bool], wrenches: np.ndarray,
+                        offset: np.ndarray | None = None) -> Reference:
+        """The reference of the compiled loop's last tick (its buffers) with this contact state."""
         r = args[_A["ref"]]
-        return reference(r[P_Y:P_Y + 9], r[P_DY:P_DY + 9], r[P_DDY:P_DDY + 9], args[_A["W"]], self._balancing,
+        return reference(r[P_Y:P_Y + 9], r[P_DY:P_DY + 9], r[P_DDY:P_DDY + 9], wrenches, balancing,
                          dtau=r[P_DTAU:P_DTAU + 6], ddtau=r[P_DDTAU:P_DDTAU + 6], foot_offset=offset)
 
     def _loop_info(self, state, args, tau_d, W_bal, feasible, tau_m=None) -> TickInfo:
+        """:meth:`tick`'s info of the compiled loop's last tick: the pattern's reference (its
+        contact state, not a reaching foot's)."""
         p = self.pattern
         gait = GaitPhase(p.stance, float(state[loop.S_T_STEP]) / p.current.duration_s, p.step_index)
-        return TickInfo(self._loop_reference(args), gait, args[_A["tau_m"]] if tau_m is None else tau_m, tau_d, W_bal,
-                        feasible, self._shift, False)
+        stance_only = (True, False) if p.stance == RIGHT else (False, True)
+        ref = self._loop_reference(args, (True, True) if self._in_dsp else stance_only, args[_A["W"]])
+        return TickInfo(ref, gait, args[_A["tau_m"]] if tau_m is None else tau_m, tau_d, W_bal, feasible, self._shift,
+                        False)
 
     def _hold_rate(self, sensed: tuple[np.ndarray, np.ndarray], ref: Reference) -> float:
         """The pattern clock's rate in the double support (:class:`Hold`), at the sensed state."""
