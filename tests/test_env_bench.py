@@ -17,8 +17,11 @@ def _bench(capsys, *argv):
 def test_env_bench_reports_tick_and_profile(capsys):
     res = _bench(capsys, "--steps", "3", "--ticks", "200", "--profile", "--decisions", "2")
     for key in (*KEPT, "tick_us", "tick_us_mean", "tick_cpu_us", "env_rtf_cpu", "compile_s",
-                "step_env_decisions_per_s", "step_env_decisions_per_cpu_s"):
+                "step_env_decisions_per_s", "step_env_decisions_per_cpu_s", "loop_tick_us", "loop_tick_cpu_us",
+                "python_env_rtf_cpu", "python_step_env_decisions_per_cpu_s", "loop_speedup_env",
+                "loop_speedup_step_env"):
         assert res[key] > 0, key
+    assert res["loop_ticks_timed"] == 2000
     # the per-gait-step env's decisions: one gait step of simulated time each (0.6 - 1.07 s on the 2-D library)
     assert res["step_env"] == "CRunnerFootstep-v3" and 0.5 < res["step_env_decision_dt_s"] < 1.1
     prof = res["profile"]

@@ -3,7 +3,8 @@ Gymnasium's ``Walker2d-v5`` measured in the same run (a per-tick id, default ``C
 a footstep id, whose env step is a gait step: ``env_dt_s`` is then the mean simulated time per
 step), and the 1 kHz control tick: ``loop_tick_us`` (``loop_tick_cpu_us``) per tick as the envs
 run them (:meth:`crunner_gym.rollout.Rollout.advance`: compiled between events, Python at the
-events), and the Python tick alone, ``tick_us`` its median (``tick_us_mean`` beside it: the whole
+events; ``loop_speedup_env``, ``loop_speedup_step_env``: the env and the per-gait-step env
+against themselves with every tick in Python, ``python_*`` keys), and the Python tick alone, ``tick_us`` its median (``tick_us_mean`` beside it: the whole
 controller, physics and fall check, timed tick by tick on the same core, the events' ticks
 among them); the per-gait-step env's decisions per second
 (``step_env_decisions_per_s``, ``step_env_decisions_per_cpu_s``: ``--step-env``, default
@@ -86,6 +87,10 @@ def _rate(env, steps: int, seed: int, action) -> tuple[float, float, float, floa
             env.reset()
     wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
     return steps / wall, simulated / wall, steps / cpu, simulated / steps
+
+
+def _every_tick(info) -> None:
+    """An observer of every tick (none of them compiled: the Python tick's rates)."""
 
 
 def _pin(cpu: int | None) -> int | None:
@@ -329,6 +334,11 @@ def run(args: argparse.Namespace) -> dict:
     step_zero = np.zeros(step_env.action_space.shape, dtype=np.float32)
     _rate(step_env, 2, args.seed, lambda: step_zero)     # its first decisions: caches, tables of the start steps
     decisions, _, decisions_cpu, decision_dt = _rate(step_env, args.decisions, args.seed, lambda: step_zero)
+    python = {}         # the same with every tick in Python (an observer that sees every tick)
+    for name, e, n, zero_action in (("env", env, args.steps, zero), ("step_env", step_env, args.decisions, step_zero)):
+        e.unwrapped.task.observers.append(_every_tick)
+        python[name] = _rate(e, n, args.seed, lambda z=zero_action: z)[2]
+        e.unwrapped.task.observers.remove(_every_tick)
     ref = gym.make("Walker2d-v5")
     ref.action_space.seed(args.seed)
     ref_sps, ref_rtf, ref_sps_cpu, _ = _rate(ref, max(args.steps, 2000), args.seed, ref.action_space.sample)
@@ -342,7 +352,9 @@ def run(args: argparse.Namespace) -> dict:
            "env_steps_per_cpu_s": sps_cpu, "env_rtf_cpu": sps_cpu * dt, "walker2d_rtf_cpu": ref_sps_cpu * ref_dt,
            "rtf_ratio_to_walker2d_cpu": sps_cpu * dt / (ref_sps_cpu * ref_dt), "cpu": cpu, "compile_s": compile_s,
            "step_env": args.step_env, "step_env_decisions_per_s": decisions,
-           "step_env_decisions_per_cpu_s": decisions_cpu, "step_env_decision_dt_s": decision_dt}
+           "step_env_decisions_per_cpu_s": decisions_cpu, "step_env_decision_dt_s": decision_dt,
+           "python_env_rtf_cpu": python["env"] * dt, "python_step_env_decisions_per_cpu_s": python["step_env"],
+           "loop_speedup_env": sps_cpu / python["env"], "loop_speedup_step_env": decisions_cpu / python["step_env"]}
     if args.profile:
         out["profile"] = profile(env, args.ticks, args.seed)
         _print_profile(out["profile"])
