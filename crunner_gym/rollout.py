@@ -52,6 +52,7 @@ class Rollout:
         self.fell = False
         self.effort_Nm2s = 0.0      # int tau_m' tau_m dt since the reset (eq. (5)) [N^2 m^2 s]
         self.qp_infeasible_ticks = 0
+        self._infeasible_run = False     # QP fallbacks in a row: the ticks run in Python until a feasible one
         self.started = False        # reset() has set the controller's start state
 
     @classmethod
@@ -66,6 +67,7 @@ class Rollout:
         self.fell = False
         self.effort_Nm2s = 0.0
         self.qp_infeasible_ticks = 0
+        self._infeasible_run = False
         self.started = True
 
     def tick(self) -> Any:
@@ -97,15 +99,19 @@ class Rollout:
         a :class:`~crunner_gym.gait.walker.Walker` on a sim that steps compiled
         (:meth:`~crunner_gym.robot.sim.CRunnerSim.loop_views`); an event's tick (a touchdown, a
         new step, a contact change, a QP fallback, ...) and every tick of another controller run
-        in Python, :meth:`tick`."""
+        in Python, :meth:`tick`; so do the ticks of a run of QP fallbacks (a fall: each would end a
+        compiled call) up to the first feasible one."""
         if not self.started:
             raise NotResetError("call Rollout.reset() before tick() or run(): it sets the controller's start state")
         sim, walker = self.sim, self.controller
         plant = sim.loop_views() if hasattr(walker, "loop_arguments") else None
         state = np.zeros(loop.S_SIZE)
-        args = None if plant is None or not sim.time < until_s else walker.loop_arguments(state)
+        args = None if plant is None or not sim.time < until_s or self._infeasible_run else \
+            walker.loop_arguments(state)
         if args is None:
-            return 1, self.tick()
+            info = self.tick()
+            self._infeasible_run = self._infeasible_run and not info.qp_feasible
+            return 1, info
         state[loop.S_EFFORT], state[loop.S_PUSH] = self.effort_Nm2s, self.pushes.applied_N
         n, why = loop.run(max_ticks, until_s, state, *plant, self.fall.base_height_min_m, self._dt, *sim.loop_drive(),
                           *self.pushes.arrays(), *args)
@@ -115,6 +121,7 @@ class Rollout:
         if why == loop.FALLBACK:
             info = walker.loop_fallback(state, args)
             self._plant(info)
+            self._infeasible_run = n == 0      # fallbacks in a row (a fall): in Python until a feasible tick
             return n + 1, info
         info = walker.loop_returned(state, n, args)
         if why == loop.BAD_COMMAND:

@@ -114,7 +114,8 @@ def test_the_compiled_ticks_are_the_python_ticks_bit_for_bit(name, library):
         for name in ("y", "dy", "ddy", "wrenches", "dtau", "ddtau"):
             np.testing.assert_array_equal(getattr(info.reference, name), getattr(ref.reference, name), err_msg=name)
     assert not fast["fell"]
-    assert python_ticks < 0.05 * ticks, f"{python_ticks} of {ticks} ticks ran in Python"
+    # Python runs the events' ticks and the runs of QP fallbacks (each with the feasible tick that ends it)
+    assert python_ticks < 0.05 * ticks + 2 * fast["fallbacks"], f"{python_ticks} of {ticks} ticks ran in Python"
     assert len(loop.run.signatures) == 1       # one compiled specialization serves every scenario
 
 
