@@ -2,8 +2,9 @@
 
 The layout of RL Baselines3 Zoo's ``hyperparams/<algo>.yml``: one block per env id with
 ``n_envs``, ``n_timesteps``, ``policy``, ``normalize`` and ``env_kwargs`` (keywords of
-``gym.make`` for the training and the held-out envs) as in the Zoo, every other key a keyword of
-the SB3 algorithm. Differences: ``policy_kwargs`` and ``normalize`` are YAML mappings, not
+``gym.make`` for the training and the held-out envs) as in the Zoo, ``action_cost`` (the
+training reward's cost of the action, :class:`learning.training.ActionCost`; default 0), every
+other key a keyword of the SB3 algorithm. Differences: ``policy_kwargs`` and ``normalize`` are YAML mappings, not
 Python strings to eval, ``env_kwargs.pushes`` is a mapping of
 :class:`~crunner_gym.pushes.RandomPushes` fields and ``env_kwargs.residuals`` a list (the
 env's tuple).
@@ -21,6 +22,7 @@ from crunner_gym.pushes import RandomPushes
 HYPERPARAMS_DIR = CONFIG_DIR / "rl"
 ALGOS = ("ppo", "sac")
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs")   # the Zoo's keys, not algorithm keywords
+OUR_KEYS = ("action_cost",)     # this project's, not the algorithm's: the training reward's action cost
 
 
 def check_algo(algo: str) -> str:
@@ -67,7 +69,7 @@ def jsonable_env_kwargs(env_kwargs: dict) -> dict:
 
 def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> dict:
     """The hyperparameter block of ``env_id`` in ``path`` (default ``configs/rl/<algo>.yml``):
-    ``{"n_envs", "n_timesteps", "policy", "normalize" (a VecNormalize keyword mapping or None),
+    ``{"n_envs", "n_timesteps", "action_cost", "policy", "normalize" (a VecNormalize keyword mapping or None),
     "env_kwargs" (keywords of ``gym.make`` for the training and the held-out envs, :func:`env_kwargs_from_mapping`),
     "kwargs" (the algorithm's keywords)}``; InputError naming the file for a missing block or
     a bad Zoo key (an unknown algorithm keyword is the algorithm's own TypeError; an unknown env
@@ -93,7 +95,10 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> 
     elif not isinstance(normalize, dict):
         raise InputError(f"{path}: {env_id}.normalize must be true, false or a mapping of VecNormalize "
                          f"keywords, got {normalize!r}")
-    return {"n_envs": int(block["n_envs"]), "n_timesteps": int(block["n_timesteps"]),
+    cost = block.get("action_cost", 0.0)
+    if isinstance(cost, bool) or not isinstance(cost, (int, float)) or not cost >= 0.0 or cost == float("inf"):
+        raise InputError(f"{path}: {env_id}.action_cost must be a finite number >= 0, got {cost!r}")
+    return {"n_envs": int(block["n_envs"]), "n_timesteps": int(block["n_timesteps"]), "action_cost": float(cost),
             "policy": block.get("policy", "MlpPolicy"), "normalize": normalize,
             "env_kwargs": env_kwargs_from_mapping(f"{path}: {env_id}.env_kwargs", block.get("env_kwargs")),
-            "kwargs": {k: v for k, v in block.items() if k not in ZOO_KEYS}}
+            "kwargs": {k: v for k, v in block.items() if k not in ZOO_KEYS + OUR_KEYS}}

@@ -118,9 +118,27 @@ class ProgressBar(BaseCallback):
         self.bar.close()
 
 
-def _make_env(env_id: str, **kwargs):
-    """``gym.make`` in an env worker process: this module's import registers the crunner ids there."""
-    return gym.make(env_id, **kwargs)
+class ActionCost(gym.Wrapper):
+    """The training reward less ``weight`` times the squared norm of the (clipped) action, once
+    per env step: a residual pays for moving away from the zero action (the planner alone); the
+    info keeps the env's own reward terms, and ``reward_action`` beside them."""
+
+    def __init__(self, env: gym.Env, weight: float):
+        super().__init__(env)
+        self.weight = float(weight)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        cost = self.weight * float(np.sum(a * a))
+        return obs, reward - cost, terminated, truncated, {**info, "reward_action": -cost}
+
+
+def _make_env(env_id: str, action_cost: float = 0.0, **kwargs):
+    """``gym.make`` in an env worker process (this module's import registers the crunner ids
+    there), with :class:`ActionCost` where ``action_cost`` > 0."""
+    env = gym.make(env_id, **kwargs)
+    return ActionCost(env, action_cost) if action_cost > 0.0 else env
 
 
 def _last_checkpoint(folder: Path):
@@ -167,7 +185,7 @@ def train(algo: str, env_id: str, seed: int, out: str | Path, total_steps: int |
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # make_vec_env defaults render_mode to "rgb_array"; the training never renders
-    envs = make_vec_env(functools.partial(_make_env, env_id), n_envs=n_envs, seed=seed,
+    envs = make_vec_env(functools.partial(_make_env, env_id, hp["action_cost"]), n_envs=n_envs, seed=seed,
                         env_kwargs={"render_mode": None, **env_kwargs},
                         vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv)
     cls = algorithm(algo)

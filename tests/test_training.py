@@ -72,6 +72,30 @@ def test_hyperparameter_files_in_the_zoo_layout(tmp_path):
     bad.write_text(yaml.safe_dump({ENV: {"n_envs": 1, "n_timesteps": 10, "normalize": "yes"}}))
     with pytest.raises(InputError, match="normalize must be"):
         load_hyperparams("ppo", ENV, bad)
+    for cost in (-0.1, "much", True):
+        bad.write_text(yaml.safe_dump({ENV: {"n_envs": 1, "n_timesteps": 10, "action_cost": cost}}))
+        with pytest.raises(InputError, match="action_cost must be a finite number >= 0"):
+            load_hyperparams("ppo", ENV, bad)
+
+
+def test_an_action_cost_is_taken_from_the_training_reward_only(tmp_path):
+    """``action_cost`` in a block: the training envs' reward less w |a|^2 per env step (the env's
+    own terms in the info, the cost beside them); not a keyword of the algorithm."""
+    from learning.training import ActionCost
+
+    block = tmp_path / "cost.yml"
+    block.write_text(yaml.safe_dump({ENV: {"n_envs": 1, "n_timesteps": 10, "action_cost": 0.5}}))
+    hp = load_hyperparams("ppo", ENV, block)
+    assert hp["action_cost"] == 0.5 and "action_cost" not in hp["kwargs"]
+    assert load_hyperparams("ppo", ENV)["action_cost"] == 0.0
+    plain, costly = gym.make("CRunner-v5"), ActionCost(gym.make("CRunner-v5"), 0.5)
+    for env in (plain, costly):
+        env.reset(seed=1)
+    for a, cost in ((0.4, 0.08), (1.7, 0.5)):         # the action clipped, as the env clips it
+        _, r0, *_ = plain.step(np.array([min(a, 1.0)], dtype=np.float32))
+        _, r1, *_, info = costly.step(np.array([a], dtype=np.float32))
+        assert r1 == pytest.approx(r0 - cost) and info["reward_action"] == pytest.approx(-cost)
+        assert sum(v for k, v in info.items() if k.startswith("reward_") and k != "reward_action") == pytest.approx(r0)
 
 
 def test_env_kwargs_of_a_block_with_pushes_as_a_mapping(tmp_path):
