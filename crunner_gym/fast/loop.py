@@ -37,7 +37,7 @@ import llvmlite.binding as llvm
 import numba as nb
 import numpy as np
 
-from crunner_gym.fast import daqp_c, planar, plant, qp, tabulate, tick
+from crunner_gym.fast import planar, plant, qp, tabulate, tick
 
 DONE, FELL, EVENT, FALLBACK, BAD_COMMAND = 0, 1, 2, 3, 4      # why a call returned
 # state: the pattern clock's held time [s], in double support (0/1), the swing foot's landing shift

@@ -427,7 +427,6 @@ class Walker:
             return
         c_ref, v_ref = self.reference_com(ref)
         stance_ref = self.pattern.anchor_x_m
-        cur = self.pattern.current
         task = self.planner.next_task(Touchdown(
             com[0], vcom[0], com[1] - landed_m[1], float(sim.foot_pose(gait.stance)[0]), float(landed_m[0]),
             c_ref[0], v_ref, c_ref[1] - self.pattern.anchor_z_m, stance_ref, stance_ref + self.pattern.current_k,
