@@ -1,7 +1,8 @@
 # PPO hyperparameters of a residual policy over the planner (learning/training.py,
 # `crunner train --algo ppo`). Layout of RL Baselines3 Zoo's hyperparams/ppo.yml: one block per
 # env id; n_envs, n_timesteps, policy, normalize and env_kwargs (gym.make keywords of the
-# training and held-out envs) as in the Zoo, every other key a keyword of stable_baselines3.PPO.
+# training and held-out envs) as in the Zoo, action_cost (w: the training reward less w |a|^2 per
+# env step, learning.training.ActionCost; default 0), every other key a keyword of stable_baselines3.PPO.
 # Unlike the Zoo, policy_kwargs and normalize are YAML mappings, not Python strings to eval,
 # env_kwargs.pushes a mapping of crunner_gym.pushes.RandomPushes fields and env_kwargs.residuals
 # a list of the env's residuals ("landing", "timing", "damping").

@@ -1,5 +1,6 @@
 # SAC hyperparameters of a residual policy over the planner (learning/training.py,
 # `crunner train --algo sac`). Layout of RL Baselines3 Zoo's hyperparams/sac.yml (see ppo.yml beside it).
+# A block may set action_cost (w: the training reward less w |a|^2 per env step; default 0).
 
 # Per tick (10 Hz control): the env ids' own residuals (landing).
 CRunnerPush-v2: &tick
