@@ -147,10 +147,7 @@ class CRunnerSim:
         ValueError for a command that was not finite."""
         if flags < 0:
             raise ValueError(f"motor torque must be 6 finite numbers, got {tau_m_cmd!r}")
-        counts = self.limit_counts
-        counts.motor_torque += flags & 1
-        counts.motor_speed += (flags >> 1) & 1
-        counts.link_torque += (flags >> 2) & 1
+        self.add_limit_ticks(flags & 1, (flags >> 1) & 1, (flags >> 2) & 1)
 
     def _arrays(self) -> tuple[mujoco.MjData, np.ndarray, np.ndarray, np.ndarray]:
         """(data, qpos, qvel, ctrl): MjData's arrays as views made once (each attribute access
@@ -337,12 +334,13 @@ class CRunnerSim:
 
     def loop_views(self) -> tuple | None:
         """The plant's arguments of the compiled loop (:func:`crunner_gym.fast.loop.run`'s
-        ``m_addr`` to ``applied``), or None where this sim does not step through
+        ``m_addr`` to ``base_z_adr``), or None where this sim does not step through
         :func:`crunner_gym.fast.plant.drive_step` (actuator non-idealities, sensing noise, the RK4
-        integrator) or before the first contact (:meth:`_geom_pairs`). ``time_v``, ``ncon_v``: one-element views onto mjData's ``time`` and
-        ``ncon`` (``mjdata.h``: ``time`` just before ``energy``, ``ncon`` just after the ``timer``
-        array), made once per MjData and checked against the bindings' values, the time by a
-        value written through the bindings and read through the view."""
+        integrator) or before the first contact (:meth:`_geom_pairs`). ``time_v``, ``ncon_v``:
+        one-element views onto mjData's ``time`` and ``ncon`` (``mjdata.h``: ``time`` just before
+        ``energy``, ``ncon`` just after the ``timer`` array), made once per MjData and checked
+        against the bindings' values, the time by a value written through the bindings and read
+        through the view."""
         if self.actuation is not None or self.sensors is not None or not self._step_split:
             return None
         d, qpos, qvel, ctrl = self._arrays()
