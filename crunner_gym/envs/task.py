@@ -14,7 +14,6 @@ spaces, the reward and the arguments.
 from __future__ import annotations
 
 import math
-
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
