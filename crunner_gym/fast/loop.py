@@ -10,9 +10,8 @@ the double support's hold (:class:`crunner_gym.gait.walker.Hold`), eq. (17)'s la
 with the lift-off error fading out, the balancer and its force QP
 (:func:`crunner_gym.fast.qp.balance_qp`) with the QP's warm-start log kept in ``log``, the SEA
 cascade, the drive limits and MuJoCo's step (:func:`crunner_gym.fast.plant.drive_step`), the
-effort integral and the fall check. Powers are libm's ``pow``, as CPython's ``**`` computes them
-(LLVM would turn ``x ** 2`` into ``x * x``, which rounds differently), so the states are bit for
-bit those of the Python tick.
+effort integral and the fall check. Powers are libm's ``pow`` (:data:`crunner_gym.fast.tick.pow_`),
+as CPython's ``**`` computes them, so the states are bit for bit those of the Python tick.
 
 Events end a call *before* their tick (:data:`EVENT`: Python runs that tick): the step is over
 (the next one begins, the lift-off re-plan), a touchdown, a contact state other than the one
@@ -30,10 +29,6 @@ Python settles); a motor command that is not finite ends it before the plant ste
 
 from __future__ import annotations
 
-import ctypes
-import math
-
-import llvmlite.binding as llvm
 import numba as nb
 import numpy as np
 
@@ -47,38 +42,7 @@ DONE, FELL, EVENT, FALLBACK, BAD_COMMAND = 0, 1, 2, 3, 4      # why a call retur
 (S_HELD, S_IN_DSP, S_SHIFT, S_EFFORT, S_PUSH, S_T_STEP, S_LOG_N, S_LOG_CLEARED, S_FRESH, S_LIM_TORQUE,
  S_LIM_SPEED, S_LIM_LINK, S_CODE, S_SIZE) = range(14)
 LOG_ROWS = 256           # the QP log's rows one call can keep (then an event: Python takes them)
-GRID_TOL = 1e-6          # a clock within this many table steps of a row takes the row (Primitive.row)
 STEP_TOL_S = 1e-9        # PatternGenerator.step_over's tolerance [s]
-
-llvm.add_symbol("crunner_libm_pow", ctypes.cast(ctypes.CDLL(None).pow, ctypes.c_void_p).value)
-pow_ = nb.types.ExternalFunction("crunner_libm_pow", nb.types.float64(nb.types.float64, nb.types.float64))
-
-
-@nb.njit(cache=True)
-def table_sample(table, dt, t, out):
-    """:meth:`crunner_gym.primitives.primitive.Primitive.row` with ``interpolate``: the row of a
-    grid instant, else linear between rows, into ``out``; False (nothing written) off the table."""
-    i = t / dt
-    j = int(math.floor(i + 0.5))
-    if abs(i - j) < GRID_TOL and 0 <= j < table.shape[0]:
-        out[:] = table[j]
-        return True
-    if 0.0 <= t <= (table.shape[0] - 1) * dt:
-        tabulate.table_row(table, dt, t, out)
-        return True
-    return False
-
-
-@nb.njit(cache=True)
-def time_warp(t, t_ssp, rho):
-    """:func:`crunner_gym.gait.pattern.time_warp`: tau(t), tau', tau''."""
-    s = min(t / t_ssp, 1.0)
-    d = rho - 1.0
-    tau = t + d * t_ssp * pow_(s, 3.0) * (10.0 + s * (-15.0 + 6.0 * s))
-    rate = 1.0 + d * 30.0 * pow_(s, 2.0) * pow_(1.0 - s, 2.0)
-    rate_dot = d * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / t_ssp
-    return tau, rate, rate_dot
-
 
 @nb.njit(cache=True)
 def run(max_ticks, until_s, state,
@@ -113,17 +77,17 @@ def run(max_ticks, until_s, state,
         if t >= t0 + new_T - STEP_TOL_S:
             return n, EVENT
         t_step = min(max(t - t0, 0.0), new_T)
-        if not table_sample(new_table, table_dt, t_step, n_row):
+        if not tabulate.table_sample(new_table, table_dt, t_step, True, n_row):
             return n, EVENT
         if same:
             a = n_row
         else:
             a = a_row
             if rho != rho:      # NaN: the same timing
-                if not table_sample(old_table, table_dt, t_step, a_row):
+                if not tabulate.table_sample(old_table, table_dt, t_step, True, a_row):
                     return n, EVENT
             else:
-                tau, rate, rate_dot = time_warp(t_step, new_ssp, rho)
+                tau, rate, rate_dot = tick.time_warp(t_step, new_ssp, rho)
                 tabulate.table_row(old_table, table_dt, min(tau, old_T), a_row)
                 tabulate.chain_rule(a_row, rate, rate_dot)
         single = t_step < new_ssp
@@ -165,7 +129,7 @@ def run(max_ticks, until_s, state,
             rate = min(max((band + dead_band - lag0) / (band + v_term), 0.0), 1.0)
             if rate < 1.0:
                 state[S_HELD] += (1.0 - rate) * dt
-                r2 = pow_(rate, 2.0)
+                r2 = tick.pow_(rate, 2.0)
                 for i in range(9):
                     dy[i] = dy[i] * rate
                     ddy[i] = ddy[i] * r2
@@ -190,7 +154,7 @@ def run(max_ticks, until_s, state,
                 for c in range(3):
                     offset[swing, c] = lift_error[c] * fade
             landing[planar.L_SWING] = swing
-            landing[planar.L_S] = 3.0 * pow_(s, 2.0) - 2.0 * pow_(s, 3.0)
+            landing[planar.L_S] = 3.0 * tick.pow_(s, 2.0) - 2.0 * tick.pow_(s, 3.0)
             landing[planar.L_RESIDUAL] = residual
             lnd = landing
         # ---- balancer and QP

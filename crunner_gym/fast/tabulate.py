@@ -448,6 +448,25 @@ def table_row(table, dt, t, out):
         out[c] = table[i, c] + f * (table[i + 1, c] - table[i, c])
 
 
+GRID_TOL = 1e-6          # a time within this many table steps of a row takes the row
+
+
+@nb.njit(cache=True)
+def table_sample(table, dt, t, interpolate, out):
+    """The packed row of a 1 ms table at ``t`` [s] into ``out``: a grid instant's row (within
+    :data:`GRID_TOL` steps), else with ``interpolate`` :func:`table_row` inside the table's span;
+    False (nothing written) otherwise (:meth:`crunner_gym.primitives.primitive.Primitive.row`)."""
+    i = t / dt
+    j = int(math.floor(i + 0.5))
+    if abs(i - j) < GRID_TOL and 0 <= j < table.shape[0]:
+        out[:] = table[j]
+        return True
+    if interpolate and 0.0 <= t <= (table.shape[0] - 1) * dt:
+        table_row(table, dt, t, out)
+        return True
+    return False
+
+
 @nb.njit(cache=True)
 def chain_rule(row, rate, rate_dot):
     """A packed row of y(tau) sampled at tau(t), rewritten in place as the derivatives in t:
@@ -465,6 +484,7 @@ def warm_up() -> None:
     """Compile the kernel on the argument types the primitives pass."""
     row = np.zeros(ROW)
     table_row(np.zeros((3, ROW)), 1e-3, 1.5e-3, row)
+    table_sample(np.zeros((3, ROW)), 1e-3, 1.5e-3, True, row)
     chain_rule(row, 1.1, 0.1)
     bodies = np.zeros((NB, 7))
     bodies[:, 0] = [-1, 0, 1, 2, 0, 4, 5]

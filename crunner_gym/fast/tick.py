@@ -12,12 +12,35 @@ ddtau (6), in the primitive's own frame.
 
 from __future__ import annotations
 
+import ctypes
+
+import llvmlite.binding as llvm
 import numba as nb
 import numpy as np
 
 R_Y, R_DY, R_DDY, R_W, R_TAU, R_DTAU, R_DDTAU, ROW = 0, 9, 18, 27, 33, 39, 45, 51
 # pattern sample output: y, dy, ddy, dtau, ddtau (the wrenches into their own (2, 3) array)
 P_Y, P_DY, P_DDY, P_DTAU, P_DDTAU, P_SIZE = 0, 9, 18, 27, 33, 39
+
+
+# libm's pow, as CPython's ``**`` computes it, under a name LLVM does not know (it would turn
+# ``x ** 2`` into ``x * x``, which rounds differently)
+llvm.add_symbol("crunner_libm_pow", ctypes.cast(ctypes.CDLL(None).pow, ctypes.c_void_p).value)
+pow_ = nb.types.ExternalFunction("crunner_libm_pow", nb.types.float64(nb.types.float64, nb.types.float64))
+
+
+@nb.njit(cache=True)
+def time_warp(t_s, t_ssp_s, rho):
+    """tau(t) of :mod:`crunner_gym.gait.pattern`'s steps of different durations and its first
+    two derivatives, for a new single support ``t_ssp_s`` [s] and the ratio ``rho`` = old / new
+    single support: tau = t + (rho - 1) t_ssp h(s), h(s) = 10 s^3 - 15 s^4 + 6 s^5, s = min(t /
+    t_ssp, 1)."""
+    s = min(t_s / t_ssp_s, 1.0)
+    d = rho - 1.0
+    tau = t_s + d * t_ssp_s * pow_(s, 3.0) * (10.0 + s * (-15.0 + 6.0 * s))
+    rate = 1.0 + d * 30.0 * pow_(s, 2.0) * pow_(1.0 - s, 2.0)
+    rate_dot = d * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / t_ssp_s
+    return tau, rate, rate_dot
 
 
 @nb.njit(cache=True)
@@ -284,6 +307,7 @@ def warm_up() -> None:
     spl[0, 4:] = spl[1, 3:7] = spl[2, 2:4] = 1.0
     spl[6, :2] = 0.0, 1.0
     blend_weight(spl, 0.3, out)
+    time_warp(0.2, 0.4, 1.2)
     row = np.zeros(ROW)
     pattern_sample(row, row, False, spl, spl, 0.3, out, np.zeros(2), np.zeros(2), True, True, np.zeros(P_SIZE),
                    np.zeros((2, 3)))

@@ -45,7 +45,7 @@ from typing import NamedTuple
 import numpy as np
 
 from crunner_gym.fast.tabulate import chain_rule, table_row
-from crunner_gym.fast.tick import P_DDTAU, P_DDY, P_DTAU, P_DY, P_SIZE, P_Y, ROW, pattern_sample
+from crunner_gym.fast.tick import P_DDTAU, P_DDY, P_DTAU, P_DY, P_SIZE, P_Y, ROW, pattern_sample, time_warp
 from crunner_gym.gait.blend import BlendWeight
 from crunner_gym.primitives.protocol import PrimitiveFor
 from crunner_gym.primitives.reference import Reference, mirror  # noqa: F401  (mirror: re-exported)
@@ -238,17 +238,6 @@ class PatternGenerator:
             row, torques = _row(old, tau)
         chain_rule(row, rate, rate_dot)
         return row, torques
-
-
-def time_warp(t_s: float, t_ssp_s: float, rho: float) -> tuple[float, float, float]:
-    """tau(t) of the module docstring and its first two derivatives, for a new single support
-    ``t_ssp_s`` [s] and the ratio ``rho`` = old / new single support."""
-    s = min(t_s / t_ssp_s, 1.0)
-    d = rho - 1.0
-    tau = t_s + d * t_ssp_s * s ** 3 * (10.0 + s * (-15.0 + 6.0 * s))
-    rate = 1.0 + d * 30.0 * s ** 2 * (1.0 - s) ** 2
-    rate_dot = d * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / t_ssp_s
-    return tau, rate, rate_dot
 
 
 def _row(prim, t_step: float) -> tuple[np.ndarray, bool]:

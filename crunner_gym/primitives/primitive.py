@@ -68,13 +68,8 @@ class Primitive:
         times the second derivative, e.g. at most 1.3e-5 in y over the 0.14 m step): the pattern
         generator's, whose clock leaves the grid while a double support is held."""
         table = self.table
-        i = t_s / self.TABLE_DT_S
-        j = int(round(i))
-        if abs(i - j) < 1e-6 and 0 <= j < len(table):
-            return table[j]
-        if interpolate and 0.0 <= t_s <= (len(table) - 1) * self.TABLE_DT_S:
-            out = np.empty(table.shape[1])
-            tabulate.table_row(table, self.TABLE_DT_S, t_s, out)
+        out = np.empty(table.shape[1])
+        if tabulate.table_sample(table, self.TABLE_DT_S, float(t_s), interpolate, out):
             return out
         return pack(self.evaluate(t_s))
 
