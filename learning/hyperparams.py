@@ -17,11 +17,13 @@ from pathlib import Path
 
 from crunner_gym.config import CONFIG_DIR, load_yaml
 from crunner_gym.errors import InputError
+from crunner_gym.paths import PACKAGE_ROOT
 from crunner_gym.pushes import RandomPushes
 
 HYPERPARAMS_DIR = CONFIG_DIR / "rl"
 ALGOS = ("ppo", "sac")
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs")   # the Zoo's keys, not algorithm keywords
+PATH_KEYWORDS = ("library", "generator")     # env keywords that name data files or folders
 OUR_KEYS = ("action_cost",)     # this project's, not the algorithm's: the training reward's action cost
 
 
@@ -35,12 +37,16 @@ def check_algo(algo: str) -> str:
 def env_kwargs_from_mapping(where: str, value) -> dict:
     """The Zoo's ``env_kwargs`` of a block (``where`` names it in errors): keywords of ``gym.make``,
     ``pushes`` a mapping of :class:`~crunner_gym.pushes.RandomPushes` fields made into one,
-    ``residuals`` a list made into the env's tuple."""
+    ``residuals`` a list made into the env's tuple, a relative ``library`` or ``generator`` path
+    taken from the project's root (the folder of ``configs/``), so that a block runs from any folder."""
     if value is None:
         return {}
     if not isinstance(value, dict):
         raise InputError(f"{where} must be a mapping of env keywords, got {value!r}")
     kwargs = dict(value)
+    for name in PATH_KEYWORDS:
+        if isinstance(kwargs.get(name), str) and not Path(kwargs[name]).is_absolute():
+            kwargs[name] = str(PACKAGE_ROOT / kwargs[name])
     if isinstance(kwargs.get("residuals"), list):
         kwargs["residuals"] = tuple(kwargs["residuals"])
     pushes = kwargs.get("pushes")

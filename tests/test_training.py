@@ -7,6 +7,7 @@ train``'s defaults are the shipped policy's recipe; learning curves; ``crunner t
 ``crunner evaluate``."""
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -19,6 +20,7 @@ from crunner_gym.cli import build_parser, main
 from crunner_gym.envs import REGISTERED_ENV_IDS
 from crunner_gym.errors import InputError
 from crunner_gym.experiments.train import DEFAULT_SEED
+from crunner_gym.paths import PRIMITIVE_LIBRARY
 from crunner_gym.pushes import RandomPushes
 from learning.curves import learning_curves
 from learning.hyperparams import jsonable_env_kwargs, load_hyperparams
@@ -113,6 +115,11 @@ def test_env_kwargs_of_a_block_with_pushes_as_a_mapping(tmp_path):
         "residuals"] == ["damping"]
     f = tmp_path / "hp.yml"
     block = {"n_envs": 1, "n_timesteps": 10}
+    # a relative library path is the project's, whatever the working folder; an absolute one is kept
+    f.write_text(yaml.safe_dump({ENV: {**block, "env_kwargs": {"library": "optimization/data/primitives.npz",
+                                                               "generator": str(tmp_path)}}}))
+    kw = load_hyperparams("ppo", ENV, f)["env_kwargs"]
+    assert kw["library"] == str(PRIMITIVE_LIBRARY) and Path(kw["library"]).is_file() and kw["generator"] == str(tmp_path)
     for env_kwargs, message in (({"pushes": {"impulse_max": 3.0}}, r"env_kwargs\.pushes\.impulse_max: not a RandomPushes"),
                                 ({"pushes": {"interval_s": "often"}}, r"env_kwargs\.pushes\.interval_s must be a number"),
                                 ({"pushes": {"impulse_min_Ns": 9.0, "impulse_max_Ns": 3.0}},
