@@ -415,6 +415,8 @@ def test_bad_actions_and_clipping():
      r"damping_range must satisfy 0 < xi_lo <= 0.7"),
     ({"residuals": ("damping",), "damping_range": (0.0, 1.0)}, ValueError, "damping_range must satisfy"),
     ({"damping_range": 0.5}, TypeError, "damping_range must be two numbers"),
+    ({"residual_gate_mps": 0.0}, ValueError, r"residual_gate_mps must be > 0 m/s"),
+    ({"residual_gate_mps": "0.2"}, TypeError, "residual_gate_mps must be a number"),
     ({"randomization": 0.1}, TypeError, "randomization must be"),
     ({"reset_noise_scale": -1e-3}, ValueError, r"reset_noise_scale must be >= 0"),
     ({"terrain": "hills"}, ValueError, "terrain must be one of"),

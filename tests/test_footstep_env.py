@@ -226,3 +226,35 @@ def test_crunner_video_of_a_footstep_env_is_true_to_simulated_time(capsys, tmp_p
     assert out.stat().st_size > 1000
     assert main(["video", "--env", "CRunnerStep-v1", "--out", str(out)]) == 2
     assert "--env must be one of" in capsys.readouterr().err
+
+
+def test_the_residual_gate_leaves_walking_to_the_model_based_system_until_a_push_opens_it():
+    """With ``residual_gate_mps`` the action is scaled by clip(|v_err| / v_gate - 1, 0, 1) at each
+    decision: full actions while the robot walks near its speed give the zero action's steps bit
+    for bit; a push opens the gate in proportion to the velocity error, and the walk departs."""
+    residuals, gate_mps = ("landing", "timing", "damping"), 0.25
+    push = [Push.from_impulse(30.0, 0.1, 3.4)]
+    kwargs = dict(residuals=residuals, episode_s=6.0, reset_noise_scale=0.0)
+    zero, gated = (gym.make("CRunnerFootstep-v3", **kwargs, **extra) for extra in ({}, {"residual_gate_mps": gate_mps}))
+    assert gated.unwrapped.residual_gate_mps == gate_mps and zero.unwrapped.task.residual_gate() == 1.0
+    zero.reset(seed=0, options={"pushes": push})
+    _, info = gated.reset(seed=0, options={"pushes": push})
+    full = np.ones(3, dtype=np.float32)
+    gates, departed = [], False
+    while True:
+        v_err = info["com_velocity_mps"] - gated.unwrapped.target_speed_mps
+        a = zero.step(np.zeros(3, dtype=np.float32))
+        b = gated.step(full)
+        info = b[4]
+        gates.append(gated.unwrapped.task.gate)
+        assert gates[-1] == min(max(abs(v_err) / gate_mps - 1.0, 0.0), 1.0)
+        if gates[-1] == 0.0 and not departed:
+            assert same([a], [b])
+        departed = departed or gates[-1] > 0.0
+        if b[2] or b[3]:
+            break
+    opened = [i for i, g in enumerate(gates) if g > 0.0]
+    assert opened and b[4]["time_s"] > 3.5 and max(gates) > 0.5     # the push's decision and after it
+    assert gates[:opened[0]] == [0.0] * opened[0] and opened[0] >= 4     # closed over the walk before it
+    for env in (zero, gated):
+        env.close()

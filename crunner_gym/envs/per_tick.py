@@ -43,7 +43,11 @@ Action Space
       ``balancer.com_damping_ratio`` xi_0, +1 xi_hi.
 
     A residual the agent does not act on stays at zero (the configured damping). Out-of-bound
-    actions are clipped; a non-finite action or another shape is a ``ValueError``.
+    actions are clipped; a non-finite action or another shape is a ``ValueError``. With
+    ``residual_gate_mps`` v_gate the clipped action is scaled by a gate on the CoM velocity error
+    at the step, g = clip(|v_x - target speed| / v_gate - 1, 0, 1): zero while the robot walks
+    within v_gate of its speed (undisturbed walking is the model-based system's, bit for bit),
+    the whole action from 2 v_gate (``task.gate`` is the last step's).
 
 Observation Space
     ``Box(-inf, inf, (43,), float64)``; ``observation_structure`` maps each name to its index
@@ -144,6 +148,8 @@ Arguments
     ``max_timing_residual_s`` single-support residual at action 1 [s], > 0  0.1
     ``damping_range``         (xi_lo, xi_hi) of the damping at -1, +1, with (0.1, 1.0)
                               0 < xi_lo <= xi_0 <= xi_hi
+    ``residual_gate_mps``     v_gate of the action's gate [m/s], > 0, or    None (no gate)
+                              None (Action Space)
     ``episode_s``             episode length [s], > 0                       20
     ``pushes``                :class:`~crunner_gym.pushes.RandomPushes`, a  None (Push-v4: the
                               mapping of its fields (the others its         defaults)

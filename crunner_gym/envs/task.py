@@ -111,7 +111,7 @@ class WalkingTask:
     def __init__(self, residuals: Sequence[str], step_planner: str | None = None,
                  target_speed_mps: float | None = None, max_residual_m: float = 0.1,
                  max_timing_residual_s: float = 0.1, damping_range: tuple[float, float] = (0.1, 1.0),
-                 episode_s: float = 20.0, pushes: RandomPushes | Mapping | None = None,
+                 residual_gate_mps: float | None = None, episode_s: float = 20.0, pushes: RandomPushes | Mapping | None = None,
                  randomization: Randomization | None = None, reset_noise_scale: float = 5e-3,
                  terrain: str | Seesaw = "flat", generator: Generator | str | Path | None = None,
                  library: PrimitiveLibrary | str | Path | None = None,
@@ -128,6 +128,9 @@ class WalkingTask:
         except (TypeError, ValueError):
             raise TypeError(f"damping_range must be two numbers (xi_lo, xi_hi), got {damping_range!r}") from None
         self.damping_range = (lo, hi)
+        self.residual_gate_mps = None if residual_gate_mps is None else positive("residual_gate_mps",
+                                                                                 residual_gate_mps, " m/s")
+        self.gate = 1.0               # the last action's gate (1 without residual_gate_mps)
         self.episode_s = positive("episode_s", episode_s, " s")
         self.random_pushes = check_pushes(pushes)
         self.randomization = instance("randomization", randomization, (Randomization,),
@@ -249,9 +252,19 @@ class WalkingTask:
         xi_0 = self.system.controller.balancer.com_damping_ratio
         return xi_0 + a * (hi - xi_0) if a >= 0.0 else xi_0 + a * (xi_0 - lo)
 
+    def residual_gate(self) -> float:
+        """The gate g in [0, 1] the action is scaled by now: 1 without ``residual_gate_mps``, else
+        g = clip(|v_err| / v_gate - 1, 0, 1), v_err the CoM x velocity less the target speed
+        [m/s]: 0 (the model-based system alone) while |v_err| <= v_gate, full from 2 v_gate."""
+        if self.residual_gate_mps is None:
+            return 1.0
+        v_err = float(self.sim.com_velocity()[0]) - self.system.walking.target_speed_mps
+        return min(max(abs(v_err) / self.residual_gate_mps - 1.0, 0.0), 1.0)
+
     def act(self, action) -> None:
-        """Check the action (shape, finite), clip it into [-1, 1] and set the residuals it names
-        in the walker; the others keep the reset's zero (the configured damping)."""
+        """Check the action (shape, finite), clip it into [-1, 1], scale it by the gate
+        (:meth:`residual_gate`) and set the residuals it names in the walker; the others keep the
+        reset's zero (the configured damping)."""
         if self.needs_reset:
             raise ResetNeeded("call reset() before step()")
         a = np.asarray(action, dtype=float)
@@ -260,7 +273,8 @@ class WalkingTask:
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {action!r}")
         walker = self.walker
-        for name, v in zip(self.residuals, np.clip(a, -1.0, 1.0)):
+        self.gate = self.residual_gate()
+        for name, v in zip(self.residuals, self.gate * np.clip(a, -1.0, 1.0) + 0.0):     # + 0.0: no -0.0
             if name == "landing":
                 walker.set_residual(float(v) * self.max_residual_m)
             elif name == "timing":
@@ -352,7 +366,8 @@ def task_attributes(cls: type) -> type:
              "walker": lambda t: t.walker, "model": lambda t: t.sim.model, "data": lambda t: t.sim.data,
              "pushes": lambda t: t.pushes, "residuals": lambda t: t.residuals,
              "max_residual_m": lambda t: t.max_residual_m, "max_timing_residual_s": lambda t: t.max_timing_residual_s,
-             "damping_range": lambda t: t.damping_range, "episode_s": lambda t: t.episode_s,
+             "damping_range": lambda t: t.damping_range, "residual_gate_mps": lambda t: t.residual_gate_mps,
+             "episode_s": lambda t: t.episode_s,
              "target_speed_mps": lambda t: t.system.walking.target_speed_mps,
              "step_planner": lambda t: t.system.walking.step_planner,
              "speed_range_mps": lambda t: t.system.speed_range_mps}
