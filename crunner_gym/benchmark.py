@@ -255,8 +255,7 @@ class PolicySpec:
 
 
 def _walks_2d(env_id: str, kwargs: dict) -> bool:
-    """Whether ``env_id`` made with ``kwargs`` walks a 2-D library (its ``library`` keyword's, else
-    the env's default)."""
+    """Whether ``env_id`` made with ``kwargs`` walks a 2-D library by default."""
     env = gym.make(env_id, **kwargs)
     try:
         return len(env.unwrapped.system.source.grid.libraries) > 1
@@ -267,9 +266,9 @@ def _walks_2d(env_id: str, kwargs: dict) -> bool:
 def trial_env(controller: str, protocol: PushProtocol, policy: PolicySpec | None = None) -> tuple[str, dict]:
     """(env id, ``gym.make`` keywords) of ``controller``'s trials: the library kind decides
     first, the 2-D one for the timing planners (:data:`TIMING_PLANNERS`) and for a policy trained
-    on one (its ``library`` keyword's kind, else its env's default), else the 1-D one (the
-    protocol's files of that kind: a policy trained on a 1-D library is compared with its planner
-    alone on the same library); a planner alone walks the per-tick env
+    on one (its ``library`` keyword's kind: a folder, not a ``.npz`` file; without the keyword its
+    env's default), else the 1-D one (the protocol's files of that kind: a policy trained on a 1-D
+    library is compared with its planner alone on the same library); a planner alone walks the per-tick env
     (:data:`ZERO_ACTION_ENV`) on that library with the zero action, ``P+rl`` the policy's env
     with planner P and the policy's acting keywords. The protocol's keywords: its speed, library, realism,
     configuration overrides, the flat floor, no reset noise (the exact start: the protocol
@@ -281,8 +280,8 @@ def trial_env(controller: str, protocol: PushProtocol, policy: PolicySpec | None
         if policy is None:
             raise InputError(f"controller {controller}: a +rl controller needs a policy")
         env_id, kwargs = policy.env_id, policy.acting_kwargs
-        trained = {"library": policy.env_kwargs["library"]} if policy.env_kwargs.get("library") is not None else {}
-        two_d = _walks_2d(env_id, {**kwargs, **trained})
+        trained = policy.env_kwargs.get("library")
+        two_d = _walks_2d(env_id, kwargs) if trained is None else Path(trained).suffix != ".npz"
     else:
         two_d = planner in TIMING_PLANNERS
         env_id, kwargs = ZERO_ACTION_ENV, {}

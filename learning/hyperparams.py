@@ -68,9 +68,13 @@ def env_kwargs_from_mapping(where: str, value) -> dict:
 
 def jsonable_env_kwargs(env_kwargs: dict) -> dict:
     """``env_kwargs`` as train.json and a sweep's results file keep them: a RandomPushes as its
-    fields, a tuple as a list (what :func:`env_kwargs_from_mapping` reads back)."""
-    return {k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else list(v) if isinstance(v, tuple) else v
-            for k, v in env_kwargs.items()}
+    fields, a tuple as a list, a ``library`` or ``generator`` path inside the project relative to
+    its root (what :func:`env_kwargs_from_mapping` reads back, in this project or a copy of it)."""
+    def jsonable(k, v):
+        if k in PATH_KEYWORDS and isinstance(v, (str, Path)) and Path(v).is_relative_to(PACKAGE_ROOT):
+            return str(Path(v).relative_to(PACKAGE_ROOT))
+        return dataclasses.asdict(v) if dataclasses.is_dataclass(v) else list(v) if isinstance(v, tuple) else v
+    return {k: jsonable(k, v) for k, v in env_kwargs.items()}
 
 
 def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None) -> dict:

@@ -75,10 +75,11 @@ def test_which_env_and_library_each_controller_walks():
     step = PolicySpec("CRunnerFootstepPush-v3", zero_policy)
     env_id, kw = trial_env("mpc+rl", PushProtocol(timing_library="2d"), step)
     assert env_id == "CRunnerFootstepPush-v3" and kw["library"] == "2d" and kw["step_planner"] == "mpc"
-    # a footstep policy trained on a 1-D library walks the protocol's 1-D library, as its planner alone
-    one_d = PolicySpec("CRunnerFootstepPush-v3", zero_policy, {"library": str(PRIMITIVE_LIBRARY)})
-    env_id, kw = trial_env("mpc+rl", PushProtocol(library="1d.npz", timing_library="2d"), one_d)
-    assert env_id == "CRunnerFootstepPush-v3" and kw["library"] == "1d.npz"
+    # the kind of library a policy was trained on (its file need not be here): the protocol's of that kind
+    for trained, walked in (("elsewhere/primitives.npz", "1d.npz"), ("elsewhere/timing", "2d")):
+        spec = PolicySpec("CRunnerFootstepPush-v3", zero_policy, {"library": trained})
+        env_id, kw = trial_env("mpc+rl", PushProtocol(library="1d.npz", timing_library="2d"), spec)
+        assert env_id == "CRunnerFootstepPush-v3" and kw["library"] == walked
     with pytest.raises(InputError, match=r"unknown controller 'mpc\+ml'"):
         trial_env("mpc+ml", p)
     with pytest.raises(InputError, match="needs a policy"):

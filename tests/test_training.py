@@ -120,6 +120,8 @@ def test_env_kwargs_of_a_block_with_pushes_as_a_mapping(tmp_path):
                                                                "generator": str(tmp_path)}}}))
     kw = load_hyperparams("ppo", ENV, f)["env_kwargs"]
     assert kw["library"] == str(PRIMITIVE_LIBRARY) and Path(kw["library"]).is_file() and kw["generator"] == str(tmp_path)
+    recorded = jsonable_env_kwargs(kw)      # train.json: the project's paths relative, so a copied run still loads
+    assert recorded["library"] == "optimization/data/primitives.npz" and recorded["generator"] == str(tmp_path)
     for env_kwargs, message in (({"pushes": {"impulse_max": 3.0}}, r"env_kwargs\.pushes\.impulse_max: not a RandomPushes"),
                                 ({"pushes": {"interval_s": "often"}}, r"env_kwargs\.pushes\.interval_s must be a number"),
                                 ({"pushes": {"impulse_min_Ns": 9.0, "impulse_max_Ns": 3.0}},
