@@ -2,6 +2,7 @@
 ``crunner evaluate`` load."""
 
 import json
+import shutil
 
 import gymnasium as gym
 import pytest
@@ -10,6 +11,7 @@ import yaml
 import crunner_gym  # noqa: F401  (registers the ids)
 from crunner_gym.cli import main
 from crunner_gym.config import CONFIG_DIR
+from crunner_gym.paths import PRIMITIVE_LIBRARY
 
 
 @pytest.mark.slow
@@ -52,6 +54,14 @@ def test_tiny_train_run_gives_a_policy_push_eval_and_evaluate_load(capsys, tmp_p
     ev = json.loads(capsys.readouterr().out)
     assert ev["env_kwargs"] == {"episode_s": 1.0, "pushes": None, "max_residual_m": 0.05}
     assert ev["policy_mean_distance_m"] < 0.5          # 1 s of walking, not 8
+    # a library path typed on the command line is the working folder's
+    shutil.copy(PRIMITIVE_LIBRARY, tmp_path / "lib.npz")
+    monkeypatch.chdir(tmp_path)
+    assert main(["evaluate", "--json", "--no-progress", "--policy", str(out / "policy.zip"), "--episodes", "1",
+                 "--workers", "1", "--env-set", "episode_s=0.5", "--env-set", "library=lib.npz",
+                 "--out", str(tmp_path / "ev3")]) == 0
+    assert json.loads(capsys.readouterr().out)["env_kwargs"]["library"] == str(tmp_path / "lib.npz")
+    monkeypatch.undo()
     for bad, named in (("nope=1", "unexpected keyword argument 'nope'"), ("episode_s", "expects KEY=VALUE"),
                        ("pushes.impulse_min_Ns=x", "must be a number")):
         assert main(["evaluate", "--policy", str(out / "policy.zip"), "--env-set", bad, "--out", str(tmp_path)]) == 2

@@ -4,7 +4,8 @@ speed, actuator-limit ticks;
 on the env the policy was trained on, with the keywords it was trained with (its run's
 ``train.json``: ``env``, ``hyperparams.env_kwargs``), unless ``--env`` names another with the
 same observation and action shapes (then with that env's defaults). ``--env-set KEY=VALUE``
-changes one of those keywords (dotted into a mapping, the value parsed as YAML), e.g. a
+changes one of those keywords (dotted into a mapping, the value parsed as YAML; a ``library`` or
+``generator`` path relative to the working folder), e.g. a
 push-trained policy walking undisturbed on its own action scales: ``--env-set pushes=null
 --env-set episode_s=20``.
 
@@ -60,7 +61,7 @@ def run(args: argparse.Namespace) -> dict:
     from crunner_gym.config import dotted_overrides
     from crunner_gym.errors import InputError
     from crunner_gym.sweep import Job, Runner, job_id, options_from_args, report
-    from learning.hyperparams import jsonable_env_kwargs
+    from learning.hyperparams import PATH_KEYWORDS, jsonable_env_kwargs
     from learning.policy import (SHIPPED_POLICY, PolicyFromBytes, check_policy_env, load_policy, policy_env,
                                  policy_env_kwargs, policy_files)
     from learning.rollouts import SUMMARY_KEYS, summarize
@@ -75,7 +76,10 @@ def run(args: argparse.Namespace) -> dict:
     env_id = args.env if args.env is not None else policy_env(path)
     # the training keywords, as train.json has them (JSON: a sweep job's parameters travel as JSON)
     kwargs = jsonable_env_kwargs(policy_env_kwargs(path)) if args.env is None else {}
-    kwargs = {**kwargs, **dotted_overrides(args.env_set, kwargs, "--env-set")}
+    typed = dotted_overrides(args.env_set, kwargs, "--env-set")
+    # a path typed here is this folder's (a relative one in train.json is the project's)
+    typed = {k: str(Path(v).resolve()) if k in PATH_KEYWORDS and isinstance(v, str) else v for k, v in typed.items()}
+    kwargs = {**kwargs, **typed}
     check_policy_env(policy, env_id, kwargs)    # a bad keyword or value: named before any episode
     files = policy_files(path)
     jobs = {who: [Job(job_id(controller=who, seed=args.seed + k), _episode,
